@@ -1,0 +1,477 @@
+//! The wire codec: one protocol-version byte, then bincode 2 (`config::standard()`) with an
+//! explicit size limit. Decoding rejects other versions, oversized payloads, trailing bytes and
+//! non-finite numbers, each with its own [`CodecError`] so callers can count drops by kind.
+
+use serde::Serialize;
+use serde::de::DeserializeOwned;
+
+use crate::msg::{AttentionReport, ClockTick, Pose, PoseFrame, VelocityCommand};
+use crate::scenario::Scenario;
+
+/// Version byte that starts every payload.
+pub const PROTOCOL_VERSION: u8 = 1;
+
+/// Largest payload accepted, version byte included (1 MiB: a pose frame of ~16 000 agents).
+pub const MAX_PAYLOAD: usize = 1 << 20;
+
+type Config = bincode::config::Configuration<
+    bincode::config::LittleEndian,
+    bincode::config::Varint,
+    bincode::config::Limit<MAX_PAYLOAD>,
+>;
+
+const fn config() -> Config {
+    bincode::config::standard().with_limit::<MAX_PAYLOAD>()
+}
+
+/// Why a payload was rejected.
+#[derive(Debug, thiserror::Error, Clone, PartialEq, Eq)]
+pub enum CodecError {
+    #[error("empty payload")]
+    Empty,
+    #[error("payload of {len} bytes exceeds the {max}-byte limit")]
+    TooLarge { len: usize, max: usize },
+    #[error("protocol version {found}, expected {expected}")]
+    Version { found: u8, expected: u8 },
+    #[error("{kind}: decode failed: {reason}")]
+    Decode { kind: &'static str, reason: String },
+    #[error("{kind}: {extra} trailing bytes after the message")]
+    Trailing { kind: &'static str, extra: usize },
+    #[error("{kind}: invalid field `{field}`: {reason}")]
+    Invalid {
+        kind: &'static str,
+        field: &'static str,
+        reason: String,
+    },
+    #[error("{kind}: encode failed: {reason}")]
+    Encode { kind: &'static str, reason: String },
+}
+
+impl CodecError {
+    /// A short stable label, for drop counters.
+    #[must_use]
+    pub fn label(&self) -> &'static str {
+        match self {
+            Self::Empty => "empty",
+            Self::TooLarge { .. } => "too-large",
+            Self::Version { .. } => "version",
+            Self::Decode { .. } => "decode",
+            Self::Trailing { .. } => "trailing",
+            Self::Invalid { .. } => "invalid",
+            Self::Encode { .. } => "encode",
+        }
+    }
+}
+
+/// A field that failed validation.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Invalid {
+    pub field: &'static str,
+    pub reason: String,
+}
+
+impl Invalid {
+    fn new(field: &'static str, reason: impl Into<String>) -> Self {
+        Self {
+            field,
+            reason: reason.into(),
+        }
+    }
+}
+
+/// Check that `x` is finite.
+pub fn finite(field: &'static str, x: f64) -> Result<(), Invalid> {
+    if x.is_finite() {
+        Ok(())
+    } else {
+        Err(Invalid::new(field, format!("{x} is not finite")))
+    }
+}
+
+/// A type that travels on the wire.
+pub trait Message: Serialize + DeserializeOwned {
+    /// Name used in errors and logs.
+    const KIND: &'static str;
+    /// Semantic checks after decoding (finite numbers, ordering, ranges).
+    fn validate(&self) -> Result<(), Invalid>;
+}
+
+/// Encode a message: version byte + bincode.
+pub fn encode<M: Message>(msg: &M) -> Result<Vec<u8>, CodecError> {
+    msg.validate().map_err(|e| CodecError::Invalid {
+        kind: M::KIND,
+        field: e.field,
+        reason: e.reason,
+    })?;
+    let mut out = vec![PROTOCOL_VERSION];
+    bincode::serde::encode_into_std_write(msg, &mut out, config()).map_err(|e| {
+        CodecError::Encode {
+            kind: M::KIND,
+            reason: e.to_string(),
+        }
+    })?;
+    if out.len() > MAX_PAYLOAD {
+        return Err(CodecError::TooLarge {
+            len: out.len(),
+            max: MAX_PAYLOAD,
+        });
+    }
+    Ok(out)
+}
+
+/// Decode and validate a payload. Never panics, never allocates beyond [`MAX_PAYLOAD`].
+pub fn decode<M: Message>(bytes: &[u8]) -> Result<M, CodecError> {
+    let (&version, body) = bytes.split_first().ok_or(CodecError::Empty)?;
+    if bytes.len() > MAX_PAYLOAD {
+        return Err(CodecError::TooLarge {
+            len: bytes.len(),
+            max: MAX_PAYLOAD,
+        });
+    }
+    if version != PROTOCOL_VERSION {
+        return Err(CodecError::Version {
+            found: version,
+            expected: PROTOCOL_VERSION,
+        });
+    }
+    let (msg, used): (M, usize) =
+        bincode::serde::decode_from_slice(body, config()).map_err(|e| CodecError::Decode {
+            kind: M::KIND,
+            reason: e.to_string(),
+        })?;
+    if used != body.len() {
+        return Err(CodecError::Trailing {
+            kind: M::KIND,
+            extra: body.len() - used,
+        });
+    }
+    msg.validate().map_err(|e| CodecError::Invalid {
+        kind: M::KIND,
+        field: e.field,
+        reason: e.reason,
+    })?;
+    Ok(msg)
+}
+
+fn validate_pose(p: &Pose) -> Result<(), Invalid> {
+    finite("stamp", p.stamp)?;
+    finite("x", p.x)?;
+    finite("y", p.y)?;
+    finite("theta", p.theta)?;
+    finite("v", p.v)?;
+    finite("omega", p.omega)
+}
+
+impl Message for Pose {
+    const KIND: &'static str = "pose";
+    fn validate(&self) -> Result<(), Invalid> {
+        validate_pose(self)
+    }
+}
+
+impl Message for PoseFrame {
+    const KIND: &'static str = "pose-frame";
+    fn validate(&self) -> Result<(), Invalid> {
+        finite("stamp", self.stamp)?;
+        for p in &self.poses {
+            validate_pose(p)?;
+        }
+        if self.poses.windows(2).any(|w| w[0].agent >= w[1].agent) {
+            return Err(Invalid::new(
+                "poses",
+                "not sorted by agent id, or a duplicate id",
+            ));
+        }
+        Ok(())
+    }
+}
+
+impl Message for VelocityCommand {
+    const KIND: &'static str = "command";
+    fn validate(&self) -> Result<(), Invalid> {
+        finite("v", self.v)?;
+        finite("omega", self.omega)
+    }
+}
+
+impl Message for AttentionReport {
+    const KIND: &'static str = "attention";
+    fn validate(&self) -> Result<(), Invalid> {
+        for e in &self.edges {
+            finite("edges.weight", e.weight)?;
+            if e.weight < 0.0 {
+                return Err(Invalid::new(
+                    "edges.weight",
+                    format!("{} is negative", e.weight),
+                ));
+            }
+            if e.neighbour == self.agent {
+                return Err(Invalid::new(
+                    "edges.neighbour",
+                    "an agent cannot attend to itself",
+                ));
+            }
+        }
+        if let Some(s) = &self.stmd {
+            finite("stmd.peak_flow", s.peak_flow)?;
+            finite("stmd.bearing", s.bearing)?;
+            finite("stmd.tokens", s.tokens)?;
+        }
+        Ok(())
+    }
+}
+
+impl Message for ClockTick {
+    const KIND: &'static str = "clock";
+    fn validate(&self) -> Result<(), Invalid> {
+        finite("stamp", self.stamp)?;
+        finite("dt", self.dt)?;
+        if self.dt <= 0.0 {
+            return Err(Invalid::new("dt", "must be > 0"));
+        }
+        Ok(())
+    }
+}
+
+impl Message for Scenario {
+    const KIND: &'static str = "scenario";
+    fn validate(&self) -> Result<(), Invalid> {
+        self.check()
+            .map_err(|(field, reason)| Invalid { field, reason })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::msg::{AttentionEdge, ClockMode, StmdReport};
+    use proptest::prelude::*;
+    use rand::{RngExt, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    fn finite_f64() -> impl Strategy<Value = f64> {
+        prop::num::f64::NORMAL | prop::num::f64::ZERO | prop::num::f64::SUBNORMAL
+    }
+
+    fn pose() -> impl Strategy<Value = Pose> {
+        (
+            any::<u32>(),
+            any::<u64>(),
+            finite_f64(),
+            finite_f64(),
+            finite_f64(),
+            finite_f64(),
+            finite_f64(),
+            finite_f64(),
+        )
+            .prop_map(|(agent, tick, stamp, x, y, theta, v, omega)| Pose {
+                agent,
+                tick,
+                stamp,
+                x,
+                y,
+                theta,
+                v,
+                omega,
+            })
+    }
+
+    fn frame() -> impl Strategy<Value = PoseFrame> {
+        (
+            any::<u64>(),
+            finite_f64(),
+            prop::collection::vec(pose(), 0..40),
+        )
+            .prop_map(|(tick, stamp, mut poses)| {
+                poses.sort_by_key(|p| p.agent);
+                poses.dedup_by_key(|p| p.agent);
+                PoseFrame { tick, stamp, poses }
+            })
+    }
+
+    fn attention() -> impl Strategy<Value = AttentionReport> {
+        let edge = (any::<u32>(), 0.0..1e6f64)
+            .prop_map(|(neighbour, weight)| AttentionEdge { neighbour, weight });
+        let stmd = prop::option::of(
+            (
+                finite_f64(),
+                finite_f64(),
+                prop::option::of(any::<u32>()),
+                prop::option::of(any::<u32>()),
+                any::<bool>(),
+                0.0..10.0f64,
+            )
+                .prop_map(
+                    |(peak_flow, bearing, candidate, target, switched, tokens)| StmdReport {
+                        peak_flow,
+                        bearing,
+                        candidate,
+                        target,
+                        switched,
+                        tokens,
+                    },
+                ),
+        );
+        (
+            any::<u32>(),
+            any::<u64>(),
+            prop::collection::vec(edge, 0..30),
+            stmd,
+        )
+            .prop_map(|(agent, tick, mut edges, stmd)| {
+                edges.retain(|e| e.neighbour != agent);
+                AttentionReport {
+                    agent,
+                    tick,
+                    edges,
+                    stmd,
+                }
+            })
+    }
+
+    proptest! {
+        #[test]
+        fn pose_round_trips(p in pose()) {
+            prop_assert_eq!(decode::<Pose>(&encode(&p).unwrap()).unwrap(), p);
+        }
+
+        #[test]
+        fn frame_round_trips(f in frame()) {
+            prop_assert_eq!(decode::<PoseFrame>(&encode(&f).unwrap()).unwrap(), f);
+        }
+
+        #[test]
+        fn command_round_trips(agent in any::<u32>(), tick in any::<u64>(), v in finite_f64(), omega in finite_f64()) {
+            let c = VelocityCommand { agent, tick, v, omega };
+            prop_assert_eq!(decode::<VelocityCommand>(&encode(&c).unwrap()).unwrap(), c);
+        }
+
+        #[test]
+        fn attention_round_trips(a in attention()) {
+            prop_assert_eq!(decode::<AttentionReport>(&encode(&a).unwrap()).unwrap(), a);
+        }
+
+        #[test]
+        fn clock_round_trips(tick in any::<u64>(), stamp in finite_f64(), dt in 1e-6..10.0f64, m in 0..3u8) {
+            let mode = [ClockMode::Lockstep, ClockMode::Realtime, ClockMode::Relay][usize::from(m)];
+            let c = ClockTick { tick, stamp, dt, mode };
+            prop_assert_eq!(decode::<ClockTick>(&encode(&c).unwrap()).unwrap(), c);
+        }
+
+        #[test]
+        fn every_truncation_of_a_frame_is_rejected(f in frame()) {
+            let bytes = encode(&f).unwrap();
+            for cut in 0..bytes.len() {
+                prop_assert!(decode::<PoseFrame>(&bytes[..cut]).is_err());
+            }
+        }
+    }
+
+    #[test]
+    fn random_bytes_never_panic_and_never_decode_to_invalid_messages() {
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        for _ in 0..20_000 {
+            let len = rng.random_range(0..200usize);
+            let mut bytes: Vec<u8> = (0..len).map(|_| rng.random()).collect();
+            if !bytes.is_empty() && rng.random_bool(0.8) {
+                bytes[0] = PROTOCOL_VERSION;
+            }
+            if let Ok(f) = decode::<PoseFrame>(&bytes) {
+                assert!(f.validate().is_ok());
+            }
+            if let Ok(a) = decode::<AttentionReport>(&bytes) {
+                assert!(a.validate().is_ok());
+            }
+            let _ = decode::<Pose>(&bytes);
+            let _ = decode::<VelocityCommand>(&bytes);
+            let _ = decode::<ClockTick>(&bytes);
+            let _ = decode::<Scenario>(&bytes);
+        }
+    }
+
+    #[test]
+    fn hostile_length_prefix_is_rejected_without_allocating() {
+        // version, tick 0, stamp 0.0, then a varint claiming u64::MAX poses.
+        let mut bytes = vec![PROTOCOL_VERSION, 0];
+        bytes.extend_from_slice(&0f64.to_le_bytes());
+        bytes.push(0xFF);
+        bytes.extend_from_slice(&u64::MAX.to_le_bytes());
+        let err = decode::<PoseFrame>(&bytes).unwrap_err();
+        assert_eq!(err.label(), "decode", "{err}");
+    }
+
+    #[test]
+    fn version_trailing_oversize_and_nan_are_typed_errors() {
+        let c = VelocityCommand {
+            agent: 3,
+            tick: 9,
+            v: 0.1,
+            omega: -0.2,
+        };
+        let mut bytes = encode(&c).unwrap();
+        bytes[0] = PROTOCOL_VERSION + 1;
+        assert!(matches!(
+            decode::<VelocityCommand>(&bytes),
+            Err(CodecError::Version { .. })
+        ));
+        let mut bytes = encode(&c).unwrap();
+        bytes.push(0);
+        assert!(matches!(
+            decode::<VelocityCommand>(&bytes),
+            Err(CodecError::Trailing { extra: 1, .. })
+        ));
+        assert!(matches!(
+            decode::<VelocityCommand>(&[]),
+            Err(CodecError::Empty)
+        ));
+        let big = vec![PROTOCOL_VERSION; MAX_PAYLOAD + 1];
+        assert!(matches!(
+            decode::<VelocityCommand>(&big),
+            Err(CodecError::TooLarge { .. })
+        ));
+
+        // A NaN written by a hostile peer (bypassing `encode`'s validation) is rejected on decode.
+        let nan = VelocityCommand {
+            agent: 3,
+            tick: 9,
+            v: f64::NAN,
+            omega: 0.0,
+        };
+        let mut raw = vec![PROTOCOL_VERSION];
+        raw.extend(bincode::serde::encode_to_vec(nan, config()).unwrap());
+        assert!(matches!(
+            decode::<VelocityCommand>(&raw),
+            Err(CodecError::Invalid { field: "v", .. })
+        ));
+        assert!(encode(&nan).is_err());
+
+        // Unsorted frames are rejected too.
+        let p = Pose {
+            agent: 2,
+            tick: 0,
+            stamp: 0.0,
+            x: 0.0,
+            y: 0.0,
+            theta: 0.0,
+            v: 0.0,
+            omega: 0.0,
+        };
+        let f = PoseFrame {
+            tick: 0,
+            stamp: 0.0,
+            poses: vec![p, Pose { agent: 1, ..p }],
+        };
+        let mut raw = vec![PROTOCOL_VERSION];
+        raw.extend(bincode::serde::encode_to_vec(&f, config()).unwrap());
+        assert!(matches!(
+            decode::<PoseFrame>(&raw),
+            Err(CodecError::Invalid { field: "poses", .. })
+        ));
+    }
+
+    #[test]
+    fn scenario_round_trips_through_the_codec() {
+        let s = Scenario::from_toml_str(crate::scenario::tests::MINIMAL, "minimal.toml").unwrap();
+        assert_eq!(decode::<Scenario>(&encode(&s).unwrap()).unwrap(), s);
+    }
+}

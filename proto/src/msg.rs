@@ -1,0 +1,115 @@
+//! Message types of SPEC §3. All angles in radians, lengths in metres, times in seconds.
+
+use serde::{Deserialize, Serialize};
+
+/// Agent identifier, 0..N−1 in simulation, configured per robot in a fleet.
+pub type AgentId = u32;
+
+/// Raw pose of one agent in the common arena frame, as the world (or a relay) publishes it.
+///
+/// `v` and `omega` are the velocity the agent moves with at this tick: the last command the
+/// world applied (the scenario's initial speed and ω = 0 at tick 0).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Pose {
+    pub agent: AgentId,
+    pub tick: u64,
+    pub stamp: f64,
+    pub x: f64,
+    pub y: f64,
+    pub theta: f64,
+    pub v: f64,
+    pub omega: f64,
+}
+
+/// All raw poses of one tick, sorted by agent id with no duplicates: one message per tick per
+/// subscriber instead of N.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PoseFrame {
+    pub tick: u64,
+    pub stamp: f64,
+    pub poses: Vec<Pose>,
+}
+
+impl PoseFrame {
+    /// The pose of `agent`, if present (binary search: frames are sorted by id).
+    #[must_use]
+    pub fn get(&self, agent: AgentId) -> Option<&Pose> {
+        self.poses
+            .binary_search_by_key(&agent, |p| p.agent)
+            .ok()
+            .map(|i| &self.poses[i])
+    }
+}
+
+/// An agent's velocity command for one tick.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct VelocityCommand {
+    pub agent: AgentId,
+    pub tick: u64,
+    pub v: f64,
+    pub omega: f64,
+}
+
+impl VelocityCommand {
+    /// The stop command.
+    #[must_use]
+    pub fn stop(agent: AgentId, tick: u64) -> Self {
+        Self {
+            agent,
+            tick,
+            v: 0.0,
+            omega: 0.0,
+        }
+    }
+}
+
+/// One directed attention edge: the reporting agent attended to `neighbour` with `weight` ≥ 0.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct AttentionEdge {
+    pub neighbour: AgentId,
+    pub weight: f64,
+}
+
+/// What an STMD-based controller saw and decided this tick.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct StmdReport {
+    /// y₁: the largest |flow| (rad/s) over pixels that see a neighbour; 0 when none does.
+    pub peak_flow: f64,
+    /// y₂: body azimuth (rad) of that peak; 0 when none.
+    pub bearing: f64,
+    /// The STMD's candidate (the neighbour seen at the peak).
+    pub candidate: Option<AgentId>,
+    /// The neighbour tracked after the dwell-time gate (what the controller steers to).
+    pub target: Option<AgentId>,
+    /// True when this tick's decision switched from one tracked target to another.
+    pub switched: bool,
+    /// Dwell-gate tokens left after this tick's decision.
+    pub tokens: f64,
+}
+
+/// What one agent attended to at one tick: the monitor builds its graphs from these alone.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct AttentionReport {
+    pub agent: AgentId,
+    pub tick: u64,
+    pub edges: Vec<AttentionEdge>,
+    pub stmd: Option<StmdReport>,
+}
+
+/// How the world advances time.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ClockMode {
+    Lockstep,
+    Realtime,
+    Relay,
+}
+
+/// The world's clock.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ClockTick {
+    pub tick: u64,
+    pub stamp: f64,
+    pub dt: f64,
+    pub mode: ClockMode,
+}

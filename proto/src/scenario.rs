@@ -1,0 +1,737 @@
+//! Scenario files (TOML): everything a run needs, validated, with errors that name the file, the
+//! line and the field.
+//!
+//! The same [`Scenario`] travels on the wire (the world's `world/scenario` queryable), so it uses
+//! only bincode-friendly serde shapes (plain structs and unit enums).
+
+use std::fmt;
+
+use serde::{Deserialize, Serialize};
+
+/// A whole run: swarm size, initial conditions, controller, dwell gate, rendering, limits, time.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scenario {
+    /// Short name; run directories are `runs/<name>-<seed>/`.
+    pub name: String,
+    #[serde(default)]
+    pub description: String,
+    /// Number of agents N (ids 0..N−1).
+    pub agents: u32,
+    /// Seed of the initial conditions (and of any noise).
+    #[serde(default = "default_seed")]
+    pub seed: u64,
+    /// Step length (s).
+    pub dt: f64,
+    /// Simulated duration (s); the run has round(duration / dt) steps.
+    pub duration: f64,
+    /// Forward speed (m/s): constant for the STMR controllers, initial for every agent.
+    pub speed: f64,
+    #[serde(default)]
+    pub initial: Initial,
+    #[serde(default)]
+    pub controller: Controller,
+    #[serde(default)]
+    pub dwell: Dwell,
+    #[serde(default)]
+    pub render: Render,
+    #[serde(default)]
+    pub limits: Limits,
+}
+
+fn default_seed() -> u64 {
+    1
+}
+
+/// Initial-condition generator.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Initial {
+    pub kind: InitialKind,
+    /// Side L (m) of the square positions are drawn from (kind = "square").
+    pub side: f64,
+    /// Centre of that square (m).
+    pub center_x: f64,
+    pub center_y: f64,
+    /// How headings are drawn (kind = "square").
+    pub headings: Headings,
+    /// The common heading (rad) when `headings = "aligned"`.
+    pub theta: f64,
+    /// Explicit poses, one per agent in id order (kind = "poses").
+    pub poses: Vec<InitialPose>,
+}
+
+impl Default for Initial {
+    fn default() -> Self {
+        Self {
+            kind: InitialKind::Square,
+            side: 3.0,
+            center_x: 0.0,
+            center_y: 0.0,
+            headings: Headings::Uniform,
+            theta: 0.0,
+            poses: Vec::new(),
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum InitialKind {
+    /// Positions uniform in a square of side L, headings per `headings`.
+    Square,
+    /// Explicit list of poses.
+    Poses,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Headings {
+    /// Uniform in (−π, π].
+    Uniform,
+    /// All equal to `initial.theta`.
+    Aligned,
+}
+
+/// One explicit initial pose.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct InitialPose {
+    pub x: f64,
+    pub y: f64,
+    pub theta: f64,
+}
+
+/// Which controller and its gain.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Controller {
+    pub kind: ControllerKind,
+    /// Main gain: K of pursuit (ω = K·γ), K_mc of camouflage (ω = K_mc·λ̇). `None` in a file
+    /// means the kind's default; a resolved scenario always has it.
+    pub gain: Option<f64>,
+}
+
+impl Default for Controller {
+    fn default() -> Self {
+        Self {
+            kind: ControllerKind::StmrPursuit,
+            gain: None,
+        }
+    }
+}
+
+impl Controller {
+    /// The gain in force (the kind's default when none was given).
+    #[must_use]
+    pub fn gain(&self) -> f64 {
+        self.gain.unwrap_or_else(|| self.kind.default_gain())
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ControllerKind {
+    /// ω = K·γ_target (paper Eq. 4).
+    StmrPursuit,
+    /// Motion camouflage: ω = K_mc·λ̇ to the tracked target.
+    StmrCamouflage,
+}
+
+impl ControllerKind {
+    /// Default gain: K = 0.1 (the paper's simulation), K_mc = 2.
+    #[must_use]
+    pub fn default_gain(self) -> f64 {
+        match self {
+            Self::StmrPursuit => 0.1,
+            Self::StmrCamouflage => 2.0,
+        }
+    }
+
+    #[must_use]
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::StmrPursuit => "stmr-pursuit",
+            Self::StmrCamouflage => "stmr-camouflage",
+        }
+    }
+}
+
+/// Average-dwell-time gate (paper Eqs. 7–9).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Dwell {
+    /// `false` switches instantly (the paper's "without dwell time").
+    pub enabled: bool,
+    /// Chatter bound N₀ ≥ 1.
+    pub n0: f64,
+    /// μ(k) ≥ 1, λ > 0 and ε ∈ (0, λ) give N̄_a = ln μ / (λ − ε).
+    pub mu: f64,
+    pub lambda: f64,
+    pub epsilon: f64,
+    /// Explicit N_a (s), overriding the bound (the Turtlebot runs used 1.5 s).
+    pub na: Option<f64>,
+}
+
+impl Default for Dwell {
+    fn default() -> Self {
+        Self {
+            enabled: true,
+            n0: 1.0,
+            mu: 10.0,
+            lambda: 1.0,
+            epsilon: 0.3,
+            na: None,
+        }
+    }
+}
+
+impl Dwell {
+    /// N̄_a = ln μ(k) / (λ − ε) (s).
+    #[must_use]
+    pub fn bound(&self) -> f64 {
+        self.mu.ln() / (self.lambda - self.epsilon)
+    }
+
+    /// The average dwell time N_a in force (s).
+    #[must_use]
+    pub fn average_dwell_time(&self) -> f64 {
+        self.na.unwrap_or_else(|| self.bound())
+    }
+}
+
+/// Panorama rendering and flow model.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Render {
+    pub model: RenderModel,
+    /// P, pixels of the 1-D ring (disc model).
+    pub pixels: u32,
+    /// ρ (m), radius of every neighbour's disc (disc model).
+    pub radius: f64,
+    pub flow: FlowForm,
+}
+
+impl Default for Render {
+    fn default() -> Self {
+        Self {
+            model: RenderModel::Disc,
+            pixels: 360,
+            radius: 0.10,
+            flow: FlowForm::Physical,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum RenderModel {
+    /// Each neighbour is one bearing at its centre; no occlusion (the paper's idealised case).
+    Point,
+    /// Neighbours are discs of radius ρ on a ring of P pixels, nearest wins.
+    Disc,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum FlowForm {
+    /// Angular velocity of the imaged point relative to the body (SPEC §5; default).
+    Physical,
+    /// The paper's Eq. 2 as printed (world bearing, −θ̇_a − μθ̇_b − λ̇), for comparison.
+    Printed,
+}
+
+/// Robot limits; commands are saturated to |v| ≤ v_max, |ω| ≤ ω_max.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Limits {
+    pub v_max: f64,
+    pub omega_max: f64,
+}
+
+impl Default for Limits {
+    /// Turtlebot3 Burger.
+    fn default() -> Self {
+        Self {
+            v_max: 0.22,
+            omega_max: 2.84,
+        }
+    }
+}
+
+/// A scenario that could not be loaded: where and why.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub struct ScenarioError {
+    /// File name (or `--set` when an override is at fault).
+    pub file: String,
+    /// 1-based line in that file, when known.
+    pub line: Option<usize>,
+    /// Dotted field path, when known.
+    pub field: Option<String>,
+    pub message: String,
+}
+
+impl fmt::Display for ScenarioError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{}", self.file)?;
+        if let Some(line) = self.line {
+            write!(f, ":{line}")?;
+        }
+        if let Some(field) = &self.field {
+            write!(f, ": field `{field}`")?;
+        }
+        write!(f, ": {}", self.message)
+    }
+}
+
+/// Largest number of steps a scenario may ask for.
+pub const MAX_TICKS: u64 = 100_000_000;
+/// Largest swarm a scenario may ask for.
+pub const MAX_AGENTS: u32 = 100_000;
+
+impl Scenario {
+    /// Parse and validate a scenario from TOML text; `source` names it in errors.
+    pub fn from_toml_str(text: &str, source: &str) -> Result<Self, ScenarioError> {
+        Self::from_toml_with_overrides(text, source, &[])
+    }
+
+    /// Parse, apply `key=value` overrides (dotted keys, TOML values; bare words are strings),
+    /// resolve defaults and validate.
+    pub fn from_toml_with_overrides(
+        text: &str,
+        source: &str,
+        overrides: &[String],
+    ) -> Result<Self, ScenarioError> {
+        let mut scenario: Self = toml::from_str(text).map_err(|e| toml_error(text, source, &e))?;
+        let mut overridden = Vec::new();
+        if !overrides.is_empty() {
+            let mut table: toml::Table =
+                toml::from_str(text).map_err(|e| toml_error(text, source, &e))?;
+            for o in overrides {
+                overridden.push(apply_override(&mut table, o)?);
+            }
+            scenario = toml::Value::Table(table)
+                .try_into()
+                .map_err(|e: toml::de::Error| ScenarioError {
+                    file: "--set".into(),
+                    line: None,
+                    field: field_in_message(e.message()),
+                    message: e.message().to_owned(),
+                })?;
+        }
+        let checked = scenario.check();
+        scenario.resolve();
+        if let Err((field, message)) = checked {
+            let by_override = overridden
+                .iter()
+                .any(|k| k == field || field.starts_with(&format!("{k}.")));
+            return Err(if by_override {
+                ScenarioError {
+                    file: "--set".into(),
+                    line: None,
+                    field: Some(field.into()),
+                    message,
+                }
+            } else {
+                ScenarioError {
+                    file: source.into(),
+                    line: line_of_field(text, field),
+                    field: Some(field.into()),
+                    message,
+                }
+            });
+        }
+        Ok(scenario)
+    }
+
+    /// Fill every defaulted value so the scenario states everything it runs with.
+    pub fn resolve(&mut self) {
+        if self.controller.gain.is_none() {
+            self.controller.gain = Some(self.controller.kind.default_gain());
+        }
+        if self.dwell.na.is_none() {
+            self.dwell.na = Some(self.dwell.bound());
+        }
+    }
+
+    /// Number of steps: round(duration / dt).
+    #[must_use]
+    pub fn ticks(&self) -> u64 {
+        // Validated: finite, ≥ 0 and at most MAX_TICKS, so the cast is exact.
+        #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
+        let t = (self.duration / self.dt).round() as u64;
+        t
+    }
+
+    /// Semantic validation: `Err((dotted field, reason))`.
+    pub fn check(&self) -> Result<(), (&'static str, String)> {
+        fn positive(field: &'static str, x: f64) -> Result<(), (&'static str, String)> {
+            if x.is_finite() && x > 0.0 {
+                Ok(())
+            } else {
+                Err((field, format!("must be a finite number > 0, got {x}")))
+            }
+        }
+        fn finite(field: &'static str, x: f64) -> Result<(), (&'static str, String)> {
+            if x.is_finite() {
+                Ok(())
+            } else {
+                Err((field, format!("must be finite, got {x}")))
+            }
+        }
+        if self.name.is_empty()
+            || !self
+                .name
+                .bytes()
+                .all(|b| b.is_ascii_alphanumeric() || b == b'-' || b == b'_' || b == b'.')
+        {
+            return Err((
+                "name",
+                format!(
+                    "{:?} must be non-empty and use only [A-Za-z0-9._-]",
+                    self.name
+                ),
+            ));
+        }
+        if self.agents == 0 || self.agents > MAX_AGENTS {
+            return Err((
+                "agents",
+                format!("must be in 1..={MAX_AGENTS}, got {}", self.agents),
+            ));
+        }
+        positive("dt", self.dt)?;
+        if !(self.duration.is_finite() && self.duration >= 0.0) {
+            return Err((
+                "duration",
+                format!("must be a finite number ≥ 0, got {}", self.duration),
+            ));
+        }
+        if self.duration / self.dt > MAX_TICKS as f64 {
+            return Err((
+                "duration",
+                format!("duration / dt exceeds {MAX_TICKS} steps"),
+            ));
+        }
+        positive("limits.v_max", self.limits.v_max)?;
+        positive("limits.omega_max", self.limits.omega_max)?;
+        finite("speed", self.speed)?;
+        if self.speed.abs() > self.limits.v_max {
+            return Err((
+                "speed",
+                format!(
+                    "|{}| exceeds limits.v_max = {}",
+                    self.speed, self.limits.v_max
+                ),
+            ));
+        }
+        let i = &self.initial;
+        finite("initial.center_x", i.center_x)?;
+        finite("initial.center_y", i.center_y)?;
+        finite("initial.theta", i.theta)?;
+        match i.kind {
+            InitialKind::Square => positive("initial.side", i.side)?,
+            InitialKind::Poses => {
+                if i.poses.len() != self.agents as usize {
+                    return Err((
+                        "initial.poses",
+                        format!("has {} poses for {} agents", i.poses.len(), self.agents),
+                    ));
+                }
+                if i.poses
+                    .iter()
+                    .any(|p| !(p.x.is_finite() && p.y.is_finite() && p.theta.is_finite()))
+                {
+                    return Err(("initial.poses", "every x, y, theta must be finite".into()));
+                }
+            }
+        }
+        finite("controller.gain", self.controller.gain())?;
+        let d = &self.dwell;
+        if !(d.n0.is_finite() && d.n0 >= 1.0) {
+            return Err(("dwell.n0", format!("must be ≥ 1, got {}", d.n0)));
+        }
+        if let Some(na) = d.na {
+            positive("dwell.na", na)?;
+        } else {
+            if !(d.mu.is_finite() && d.mu > 1.0) {
+                return Err((
+                    "dwell.mu",
+                    format!("must be > 1 (or give dwell.na), got {}", d.mu),
+                ));
+            }
+            positive("dwell.lambda", d.lambda)?;
+            if !(d.epsilon.is_finite() && d.epsilon > 0.0 && d.epsilon < d.lambda) {
+                return Err((
+                    "dwell.epsilon",
+                    format!("must lie in (0, λ = {}), got {}", d.lambda, d.epsilon),
+                ));
+            }
+        }
+        let r = &self.render;
+        if !(8..=65_536).contains(&r.pixels) {
+            return Err((
+                "render.pixels",
+                format!("must be in 8..=65536, got {}", r.pixels),
+            ));
+        }
+        if r.model == RenderModel::Disc {
+            positive("render.radius", r.radius)?;
+        } else if !(r.radius.is_finite() && r.radius >= 0.0) {
+            return Err((
+                "render.radius",
+                format!("must be finite and ≥ 0, got {}", r.radius),
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// Turn a toml error into one that names file, line and field.
+fn toml_error(text: &str, source: &str, e: &toml::de::Error) -> ScenarioError {
+    let offset = e.span().map(|s| s.start);
+    let line = offset.map(|o| line_of_offset(text, o));
+    let mut field = field_in_message(e.message());
+    if let Some(o) = offset {
+        let (table, key) = table_and_key_at(text, o);
+        field = match (field, key) {
+            // "unknown field `x`" / "missing field `x`": qualify with the table at the error.
+            (Some(f), _) => Some(join(&table, &f)),
+            (None, Some(k)) => Some(join(&table, &k)),
+            (None, None) => (!table.is_empty()).then_some(table),
+        };
+    }
+    let message = e.message().trim().to_owned();
+    ScenarioError {
+        file: source.into(),
+        line,
+        field,
+        message,
+    }
+}
+
+fn join(table: &str, key: &str) -> String {
+    if table.is_empty() || key.starts_with(&format!("{table}.")) {
+        key.to_owned()
+    } else {
+        format!("{table}.{key}")
+    }
+}
+
+/// The `x` of a serde message such as "unknown field `x`, expected …".
+fn field_in_message(msg: &str) -> Option<String> {
+    let start = msg.find("field `")? + "field `".len();
+    let len = msg[start..].find('`')?;
+    Some(msg[start..start + len].to_owned())
+}
+
+fn line_of_offset(text: &str, offset: usize) -> usize {
+    text.as_bytes()[..offset.min(text.len())]
+        .iter()
+        .filter(|&&b| b == b'\n')
+        .count()
+        + 1
+}
+
+/// Header of a `[table]` line, if it is one.
+fn header(line: &str) -> Option<String> {
+    let t = line.trim();
+    let inner = t
+        .strip_prefix("[[")
+        .and_then(|r| r.split("]]").next())
+        .or_else(|| t.strip_prefix('[').and_then(|r| r.split(']').next()))?;
+    Some(inner.trim().to_owned())
+}
+
+/// Key of a `key = value` line, if it is one.
+fn key_of(line: &str) -> Option<String> {
+    let t = line.trim_start();
+    if t.starts_with('#') || t.starts_with('[') {
+        return None;
+    }
+    let (k, _) = t.split_once('=')?;
+    let k = k.trim().trim_matches('"');
+    (!k.is_empty()).then(|| k.to_owned())
+}
+
+/// The table in force and the key defined on the line holding `offset`.
+fn table_and_key_at(text: &str, offset: usize) -> (String, Option<String>) {
+    let target = line_of_offset(text, offset);
+    let mut table = String::new();
+    for (i, line) in text.lines().enumerate() {
+        if let Some(h) = header(line) {
+            table = h;
+        }
+        if i + 1 == target {
+            return (table, key_of(line));
+        }
+    }
+    (table, None)
+}
+
+/// 1-based line where dotted `field` is defined (or its table, or its nearest parent).
+fn line_of_field(text: &str, field: &str) -> Option<usize> {
+    let mut table = String::new();
+    let mut table_line = None;
+    for (i, line) in text.lines().enumerate() {
+        if let Some(h) = header(line) {
+            if h == field {
+                return Some(i + 1);
+            }
+            table = h;
+            if field.starts_with(&format!("{table}.")) && table_line.is_none() {
+                table_line = Some(i + 1);
+            }
+            continue;
+        }
+        if let Some(k) = key_of(line)
+            && join(&table, &k) == field
+        {
+            return Some(i + 1);
+        }
+    }
+    table_line
+}
+
+/// Apply one `a.b.c=value` override to the table; returns the dotted key.
+fn apply_override(table: &mut toml::Table, o: &str) -> Result<String, ScenarioError> {
+    let bad = |message: String| ScenarioError {
+        file: "--set".into(),
+        line: None,
+        field: None,
+        message,
+    };
+    let (key, raw) = o
+        .split_once('=')
+        .ok_or_else(|| bad(format!("{o:?} is not key=value")))?;
+    let key = key.trim();
+    let raw = raw.trim();
+    let path: Vec<&str> = key.split('.').collect();
+    if path.iter().any(|p| p.is_empty()) {
+        return Err(bad(format!("{key:?} is not a dotted key")));
+    }
+    let value = match toml::from_str::<toml::Table>(&format!("v = {raw}")) {
+        Ok(mut t) => t
+            .remove("v")
+            .unwrap_or_else(|| toml::Value::String(raw.to_owned())),
+        Err(_) => toml::Value::String(raw.to_owned()),
+    };
+    let mut cur = table;
+    for (i, part) in path.iter().enumerate() {
+        if i + 1 == path.len() {
+            cur.insert((*part).to_owned(), value);
+            break;
+        }
+        let entry = cur
+            .entry((*part).to_owned())
+            .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+        cur = match entry {
+            toml::Value::Table(t) => t,
+            _ => return Err(bad(format!("{key:?}: `{part}` is not a table"))),
+        };
+    }
+    Ok(key.to_owned())
+}
+
+#[cfg(test)]
+pub(crate) mod tests {
+    use super::*;
+
+    pub(crate) const MINIMAL: &str =
+        "name = \"minimal\"\nagents = 3\ndt = 0.05\nduration = 1.0\nspeed = 0.1\n";
+
+    #[test]
+    fn minimal_file_resolves_defaults() {
+        let s = Scenario::from_toml_str(MINIMAL, "minimal.toml").unwrap();
+        assert_eq!(s.agents, 3);
+        assert_eq!(s.seed, 1);
+        assert_eq!(s.ticks(), 20);
+        assert_eq!(s.controller.gain, Some(0.1));
+        let na = s.dwell.na.unwrap();
+        assert!((na - 10f64.ln() / 0.7).abs() < 1e-15);
+        assert!((na - 3.289).abs() < 1e-3);
+    }
+
+    #[test]
+    fn unknown_key_names_file_line_and_field() {
+        let text = format!("{MINIMAL}\n[dwell]\nenabled = true\nmuu = 3\n");
+        let e = Scenario::from_toml_str(&text, "bad.toml").unwrap_err();
+        assert_eq!(e.file, "bad.toml");
+        assert_eq!(e.line, Some(9), "{e}");
+        assert_eq!(e.field.as_deref(), Some("dwell.muu"), "{e}");
+        assert!(
+            e.to_string().starts_with("bad.toml:9: field `dwell.muu`"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn wrong_type_names_the_field() {
+        let text = MINIMAL.replace("dt = 0.05", "dt = \"fast\"");
+        let e = Scenario::from_toml_str(&text, "bad.toml").unwrap_err();
+        assert_eq!(e.line, Some(3), "{e}");
+        assert_eq!(e.field.as_deref(), Some("dt"), "{e}");
+    }
+
+    #[test]
+    fn invalid_value_names_the_field_and_its_line() {
+        let text = format!("{MINIMAL}[dwell]\nlambda = 1.0\nepsilon = 2.0\n");
+        let e = Scenario::from_toml_str(&text, "bad.toml").unwrap_err();
+        assert_eq!(
+            (e.line, e.field.as_deref()),
+            (Some(8), Some("dwell.epsilon")),
+            "{e}"
+        );
+        let text = MINIMAL.replace("agents = 3", "agents = 0");
+        let e = Scenario::from_toml_str(&text, "bad.toml").unwrap_err();
+        assert_eq!(
+            (e.line, e.field.as_deref()),
+            (Some(2), Some("agents")),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn missing_field_is_named() {
+        let text = MINIMAL.replace("speed = 0.1\n", "");
+        let e = Scenario::from_toml_str(&text, "bad.toml").unwrap_err();
+        assert_eq!(e.field.as_deref(), Some("speed"), "{e}");
+    }
+
+    #[test]
+    fn overrides_apply_and_are_blamed() {
+        let s = Scenario::from_toml_with_overrides(
+            MINIMAL,
+            "m.toml",
+            &[
+                "agents=7".into(),
+                "render.model=point".into(),
+                "dwell.enabled=false".into(),
+            ],
+        )
+        .unwrap();
+        assert_eq!(s.agents, 7);
+        assert_eq!(s.render.model, RenderModel::Point);
+        assert!(!s.dwell.enabled);
+        let e =
+            Scenario::from_toml_with_overrides(MINIMAL, "m.toml", &["dt=-1".into()]).unwrap_err();
+        assert_eq!(
+            (e.file.as_str(), e.field.as_deref()),
+            ("--set", Some("dt")),
+            "{e}"
+        );
+        let e =
+            Scenario::from_toml_with_overrides(MINIMAL, "m.toml", &["nope=1".into()]).unwrap_err();
+        assert_eq!(e.file, "--set", "{e}");
+        assert!(Scenario::from_toml_with_overrides(MINIMAL, "m.toml", &["agents".into()]).is_err());
+    }
+
+    #[test]
+    fn explicit_poses_must_match_agent_count() {
+        let text = format!(
+            "{MINIMAL}[initial]\nkind = \"poses\"\nposes = [{{ x = 0.0, y = 0.0, theta = 0.0 }}]\n"
+        );
+        let e = Scenario::from_toml_str(&text, "p.toml").unwrap_err();
+        assert_eq!(e.field.as_deref(), Some("initial.poses"), "{e}");
+        assert_eq!(e.line, Some(8), "{e}");
+    }
+}
