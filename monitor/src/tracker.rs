@@ -1,0 +1,376 @@
+//! Per-tick monitor state: instantaneous and union graphs, λ₂, attentional work, swarm
+//! metrics and per-agent switching statistics.
+
+use stmr_proto::{AgentId, AttentionReport, Pose};
+
+use crate::graph::{Graph, NodeIndex, from_reports, lambda2};
+use crate::metrics;
+
+/// The monitor's quantities at one tick.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MetricsRow {
+    /// Tick number.
+    pub tick: u64,
+    /// Time of the tick (s).
+    pub t: f64,
+    /// λ₂ of the instantaneous graph G(t) over the live agents.
+    pub lambda2: f64,
+    /// λ₂ of the union graph G∪(t) over the tracker's fixed node set.
+    pub lambda2_union: f64,
+    /// Attentional work W(t) = ∫ λ₂(G∪) dt (trapezoid; 0 at the first tick).
+    pub attentional_work: f64,
+    /// Polarisation of the live agents' headings.
+    pub polarisation: f64,
+    /// Circular mean heading (rad).
+    pub mean_heading: f64,
+    /// Mean squared wrapped deviation from the mean heading (rad²).
+    pub heading_variance: f64,
+    /// 1 − polarisation.
+    pub circular_variance: f64,
+}
+
+/// Switching statistics of one agent.
+#[derive(Debug, Clone, PartialEq)]
+pub struct AgentStats {
+    /// The agent.
+    pub agent: AgentId,
+    /// Number of reports with `stmd.switched == true`.
+    pub switches: u64,
+    /// (t_last − t_first) / switches over the observed ticks; `None` with no switches.
+    pub average_dwell_time: Option<f64>,
+    /// The latest reported STMD target.
+    pub target: Option<AgentId>,
+}
+
+#[derive(Debug, Clone, Copy, Default)]
+struct SwitchState {
+    switches: u64,
+    target: Option<AgentId>,
+}
+
+/// Monitor state fed one tick at a time by [`Tracker::observe`].
+#[derive(Debug, Clone)]
+pub struct Tracker {
+    index: NodeIndex,
+    union: Graph,
+    lambda2_union: f64,
+    work: f64,
+    /// Time of the first and of the latest observed tick.
+    span: Option<(f64, f64)>,
+    dropped: u64,
+    agents: Vec<SwitchState>,
+}
+
+impl Tracker {
+    /// A tracker whose union graph has the fixed node set `agents` (sorted, deduplicated).
+    #[must_use]
+    pub fn new(agents: &[AgentId]) -> Self {
+        let index = NodeIndex::new(agents);
+        let n = index.len();
+        Self {
+            index,
+            union: Graph::new(n),
+            lambda2_union: 0.0,
+            work: 0.0,
+            span: None,
+            dropped: 0,
+            agents: vec![SwitchState::default(); n],
+        }
+    }
+
+    /// One tick: poses of the live agents at tick `tick` (time t) and the attention reports of
+    /// the decisions taken from those poses. Returns that tick's row.
+    ///
+    /// G(t) has the live agents (those with a pose) as nodes; a report edge with an endpoint
+    /// that is not live, or not in the fixed node set, is ignored and counted in
+    /// [`Tracker::dropped_edges`]. Switches and targets are taken from every report whose agent
+    /// is in the fixed node set.
+    pub fn observe(
+        &mut self,
+        tick: u64,
+        t: f64,
+        poses: &[Pose],
+        reports: &[AttentionReport],
+    ) -> MetricsRow {
+        let live_ids: Vec<AgentId> = poses.iter().map(|p| p.agent).collect();
+        let live = NodeIndex::new(&live_ids);
+        let mut dropped_live = 0usize;
+        let g = from_reports(&live, reports, &mut dropped_live);
+        let l2 = lambda2(&g);
+        self.dropped += dropped_live as u64;
+
+        // Union: max of every G(t) over the fixed node set, edge by edge (G(t) is the max of
+        // its directed edges, so this equals the element-wise max of the graphs).
+        let mut changed = false;
+        for r in reports {
+            let a = self.index.get(r.agent);
+            let a_live = live.get(r.agent).is_some();
+            if let (Some(a), Some(s)) = (a, r.stmd) {
+                let st = &mut self.agents[a];
+                st.switches += u64::from(s.switched);
+                st.target = s.target;
+            }
+            for e in &r.edges {
+                if !a_live || live.get(e.neighbour).is_none() {
+                    continue; // counted by from_reports
+                }
+                match (a, self.index.get(e.neighbour)) {
+                    (Some(i), Some(j)) => changed |= self.union.raise(i, j, e.weight),
+                    _ => self.dropped += 1,
+                }
+            }
+        }
+        let prev = self.lambda2_union;
+        if changed {
+            self.lambda2_union = lambda2(&self.union);
+        }
+
+        match &mut self.span {
+            None => self.span = Some((t, t)),
+            Some((_, last)) => {
+                self.work += (t - *last) * (prev + self.lambda2_union) / 2.0;
+                *last = t;
+            }
+        }
+
+        let headings: Vec<f64> = poses.iter().map(|p| p.theta).collect();
+        let polarisation = metrics::polarisation(&headings);
+        MetricsRow {
+            tick,
+            t,
+            lambda2: l2,
+            lambda2_union: self.lambda2_union,
+            attentional_work: self.work,
+            polarisation,
+            mean_heading: metrics::mean_heading(&headings),
+            heading_variance: metrics::heading_variance(&headings),
+            circular_variance: 1.0 - polarisation,
+        }
+    }
+
+    /// Switching statistics of every agent of the fixed node set, in id order.
+    #[must_use]
+    pub fn agent_stats(&self) -> Vec<AgentStats> {
+        let elapsed = self.span.map_or(0.0, |(first, last)| last - first);
+        self.index
+            .ids()
+            .iter()
+            .zip(&self.agents)
+            .map(|(&agent, st)| AgentStats {
+                agent,
+                switches: st.switches,
+                average_dwell_time: metrics::average_dwell_time(elapsed, st.switches),
+                target: st.target,
+            })
+            .collect()
+    }
+
+    /// The union graph G∪ over the fixed node set (node k is the k-th smallest id).
+    #[must_use]
+    pub fn union_graph(&self) -> &Graph {
+        &self.union
+    }
+
+    /// Total number of directed report edges ignored so far (an endpoint not live at its tick,
+    /// or not in the fixed node set).
+    #[must_use]
+    pub fn dropped_edges(&self) -> u64 {
+        self.dropped
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{RngExt, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+    use stmr_proto::{AttentionEdge, StmdReport};
+
+    fn pose(agent: AgentId, tick: u64, theta: f64) -> Pose {
+        Pose {
+            agent,
+            tick,
+            stamp: 0.0,
+            x: 0.0,
+            y: 0.0,
+            theta,
+            v: 0.0,
+            omega: 0.0,
+        }
+    }
+
+    fn edge_report(agent: AgentId, tick: u64, neighbour: AgentId, weight: f64) -> AttentionReport {
+        AttentionReport {
+            agent,
+            tick,
+            edges: vec![AttentionEdge { neighbour, weight }],
+            stmd: None,
+        }
+    }
+
+    #[test]
+    fn union_monotone_and_work_is_trapezoid() {
+        const N: u32 = 12;
+        let ids: Vec<AgentId> = (0..N).collect();
+        let mut rng = ChaCha8Rng::seed_from_u64(0x5eed);
+        let mut tr = Tracker::new(&ids);
+        let mut rows = Vec::new();
+        let mut t = 0.0;
+        let mut all_live_ticks = 0;
+        let mut expect_dropped = 0u64;
+        for tick in 0..300u64 {
+            t += rng.random_range(0.01..0.2);
+            let all_live = rng.random_range(0..3) > 0;
+            let live: Vec<AgentId> = ids
+                .iter()
+                .copied()
+                .filter(|_| all_live || rng.random_range(0..4) > 0)
+                .collect();
+            let poses: Vec<Pose> = live
+                .iter()
+                .map(|&a| pose(a, tick, rng.random_range(-3.0..3.0)))
+                .collect();
+            let reports: Vec<AttentionReport> = live
+                .iter()
+                .map(|&a| {
+                    let mut nb = rng.random_range(0..N - 1);
+                    if nb >= a {
+                        nb += 1;
+                    }
+                    if !live.contains(&nb) {
+                        expect_dropped += 1;
+                    }
+                    edge_report(a, tick, nb, rng.random_range(0.0..1.0f64).powi(4))
+                })
+                .collect();
+            let row = tr.observe(tick, t, &poses, &reports);
+            if let Some(prev) = rows.last() {
+                let prev: &MetricsRow = prev;
+                assert!(row.lambda2_union >= prev.lambda2_union, "tick {tick}");
+            }
+            if all_live {
+                all_live_ticks += 1;
+                assert!(
+                    row.lambda2_union >= row.lambda2 - 1e-9,
+                    "tick {tick}: {} < {}",
+                    row.lambda2_union,
+                    row.lambda2
+                );
+            }
+            assert_eq!(row.lambda2_union, lambda2(tr.union_graph()));
+            rows.push(row);
+        }
+        assert!(all_live_ticks > 100);
+        assert!(rows.last().is_some_and(|r| r.lambda2_union > 0.0));
+        assert_eq!(tr.dropped_edges(), expect_dropped);
+
+        // Independent trapezoid sum over the returned rows.
+        assert_eq!(rows[0].attentional_work, 0.0);
+        let mut w = 0.0;
+        for k in 1..rows.len() {
+            let (a, b) = (&rows[k - 1], &rows[k]);
+            w += (b.t - a.t) * (a.lambda2_union + b.lambda2_union) / 2.0;
+            assert!((rows[k].attentional_work - w).abs() <= 1e-9 * w.max(1.0));
+        }
+    }
+
+    #[test]
+    fn rows_carry_heading_metrics_and_union_ignores_outsiders() {
+        let mut tr = Tracker::new(&[1, 2, 3]);
+        let poses = [pose(1, 0, 0.5), pose(2, 0, 0.5), pose(9, 0, 0.5)];
+        let reports = [edge_report(1, 0, 2, 1.0), edge_report(9, 0, 1, 1.0)];
+        let row = tr.observe(0, 0.0, &poses, &reports);
+        // G(t): live {1, 2, 9}, edges 1–2 and 9–1: a path, λ₂ = 1.
+        assert!((row.lambda2 - 1.0).abs() < 1e-9);
+        // G∪ over {1, 2, 3}: only 1–2, node 3 isolated.
+        assert_eq!(row.lambda2_union, 0.0);
+        assert_eq!(tr.dropped_edges(), 1);
+        assert!((row.polarisation - 1.0).abs() < 1e-12);
+        assert!((row.mean_heading - 0.5).abs() < 1e-12);
+        assert!(row.heading_variance < 1e-20);
+        assert!(row.circular_variance.abs() < 1e-12);
+    }
+
+    #[test]
+    fn switch_counts_and_dwell_time() {
+        let stmd = |target: Option<AgentId>, switched: bool| {
+            Some(StmdReport {
+                peak_flow: 0.0,
+                bearing: 0.0,
+                candidate: target,
+                target,
+                switched,
+                tokens: 0.0,
+            })
+        };
+        let rep = |agent: AgentId, tick: u64, s: Option<StmdReport>| AttentionReport {
+            agent,
+            tick,
+            edges: vec![],
+            stmd: s,
+        };
+        let mut tr = Tracker::new(&[3, 1, 2]);
+        let poses = [pose(1, 0, 0.0), pose(2, 0, 0.0), pose(3, 0, 0.0)];
+        // (t, reports): agent 1 switches at t = 1 and t = 3; agent 2 never (last target 3);
+        // agent 3 switches once at t = 2 then reports no STMD (target unchanged).
+        let seq: Vec<(f64, Vec<AttentionReport>)> = vec![
+            (
+                0.5,
+                vec![
+                    rep(1, 0, stmd(Some(2), false)),
+                    rep(2, 0, stmd(None, false)),
+                ],
+            ),
+            (
+                1.0,
+                vec![
+                    rep(1, 1, stmd(Some(3), true)),
+                    rep(2, 1, stmd(Some(1), false)),
+                ],
+            ),
+            (
+                2.0,
+                vec![
+                    rep(3, 2, stmd(Some(1), true)),
+                    rep(2, 2, stmd(Some(3), false)),
+                ],
+            ),
+            (
+                3.0,
+                vec![
+                    rep(1, 3, stmd(Some(2), true)),
+                    rep(3, 3, None),
+                    rep(7, 3, stmd(Some(1), true)),
+                ],
+            ),
+            (4.5, vec![rep(1, 4, stmd(Some(2), false))]),
+        ];
+        for (k, (t, reports)) in seq.iter().enumerate() {
+            tr.observe(k as u64, *t, &poses, reports);
+        }
+        let elapsed = 4.5 - 0.5;
+        assert_eq!(
+            tr.agent_stats(),
+            vec![
+                AgentStats {
+                    agent: 1,
+                    switches: 2,
+                    average_dwell_time: Some(elapsed / 2.0),
+                    target: Some(2)
+                },
+                AgentStats {
+                    agent: 2,
+                    switches: 0,
+                    average_dwell_time: None,
+                    target: Some(3)
+                },
+                AgentStats {
+                    agent: 3,
+                    switches: 1,
+                    average_dwell_time: Some(elapsed),
+                    target: Some(1)
+                },
+            ]
+        );
+    }
+}
