@@ -1,1 +1,80 @@
-fn main() {}
+//! Agent-steps per second: one agent-step is one [`Agent::decide`] call (render + STMD +
+//! control) for one agent. Each case builds N agents and one random frame and measures a round
+//! in which every agent decides once on that frame; `Throughput::Elements(N)` makes criterion
+//! report agent-steps/s.
+//!
+//! Run with `cargo bench -p stmr-agent --bench agent_step`.
+#![allow(clippy::unwrap_used, clippy::expect_used)] // test code: a failed unwrap is a failed test
+
+use std::f64::consts::PI;
+use std::hint::black_box;
+use std::time::Duration;
+
+use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use stmr_agent::Agent;
+use stmr_proto::{AgentId, Pose, PoseFrame, Scenario};
+
+const DT: f64 = 0.05;
+const SPEED: f64 = 0.1;
+
+fn scenario(model: &str, n: u32) -> Scenario {
+    let text = format!(
+        "name = \"bench\"\nagents = {n}\ndt = {DT}\nduration = 1.0\nspeed = {SPEED}\n\
+         [render]\nmodel = \"{model}\"\npixels = 360\nradius = 0.1\n"
+    );
+    Scenario::from_toml_str(&text, "agent_step bench").unwrap_or_else(|e| panic!("bench scenario is invalid: {e}"))
+}
+
+/// Positions uniform in a square of side √N·0.7 m (the paper's density: 20 agents in ~3 m),
+/// headings uniform, v = 0.1, ω uniform in ±0.3.
+fn random_frame(n: u32, seed: u64) -> PoseFrame {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let half = f64::from(n).sqrt() * 0.7 / 2.0;
+    let poses = (0..n)
+        .map(|agent: AgentId| Pose {
+            agent,
+            tick: 0,
+            stamp: 0.0,
+            x: rng.random_range(-half..half),
+            y: rng.random_range(-half..half),
+            theta: rng.random_range(-PI..PI),
+            v: SPEED,
+            omega: rng.random_range(-0.3..0.3),
+        })
+        .collect();
+    PoseFrame { tick: 0, stamp: 0.0, poses }
+}
+
+fn agent_step(c: &mut Criterion) {
+    let mut group = c.benchmark_group("agent_step");
+    group.sample_size(20).warm_up_time(Duration::from_millis(500)).measurement_time(Duration::from_secs(2));
+    for model in ["point", "disc"] {
+        for n in [20_u32, 50, 200] {
+            let scenario = scenario(model, n);
+            let mut agents: Vec<Agent> = (0..n).map(|id| Agent::new(id, &scenario)).collect();
+            let mut frame = random_frame(n, 0x5747_4d52 + u64::from(n));
+            let mut tick = 0_u64;
+            group.throughput(Throughput::Elements(u64::from(n)));
+            group.bench_function(BenchmarkId::new(model, n), |b| {
+                b.iter(|| {
+                    // Every round needs a newer tick, or `decide` reports a stale frame.
+                    tick += 1;
+                    frame.tick = tick;
+                    #[allow(clippy::cast_precision_loss)]
+                    let stamp = tick as f64 * DT;
+                    frame.stamp = stamp;
+                    for agent in &mut agents {
+                        let decision = agent.decide(black_box(&frame)).unwrap_or_else(|e| panic!("decide failed: {e}"));
+                        black_box(decision);
+                    }
+                });
+            });
+        }
+    }
+    group.finish();
+}
+
+criterion_group!(benches, agent_step);
+criterion_main!(benches);

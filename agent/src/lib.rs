@@ -7,7 +7,9 @@ pub mod dwell;
 pub mod perception;
 
 use stmr_proto::scenario::{ControllerKind, FlowForm, Limits};
-use stmr_proto::{AgentId, AttentionEdge, AttentionReport, PoseFrame, Scenario, StmdReport, VelocityCommand, wrap_angle};
+use stmr_proto::{
+    AgentId, AttentionEdge, AttentionReport, PoseFrame, Scenario, StmdReport, VelocityCommand, wrap_angle,
+};
 
 use control::TargetView;
 use dwell::DwellGate;

@@ -146,7 +146,7 @@ impl Panorama {
         for p in others.iter().filter(|p| p.agent != id) {
             let (dx, dy) = (p.x - me.x, p.y - me.y);
             let range = dx.hypot(dy);
-            if !(range >= MIN_RANGE) {
+            if range.is_nan() || range < MIN_RANGE {
                 continue;
             }
             let target = Body::from(p);
@@ -173,7 +173,7 @@ impl Panorama {
             }
             let (cx, cy) = (b.x - me.x, b.y - me.y);
             let d = cx.hypot(cy);
-            if !(d >= MIN_RANGE) {
+            if d.is_nan() || d < MIN_RANGE {
                 continue;
             }
             let psi = wrap_angle(cy.atan2(cx) - me.theta);

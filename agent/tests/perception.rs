@@ -1,6 +1,7 @@
 //! Perception checked against independent truth: finite differences of the imaged point's
 //! bearing, closed forms for pure rotation and translation, and the point model as the ρ → 0
 //! limit of the disc model.
+#![allow(clippy::unwrap_used, clippy::expect_used)] // test code: a failed unwrap is a failed test
 
 use std::f64::consts::{FRAC_PI_2, PI, TAU};
 
@@ -32,7 +33,14 @@ fn random_scene(rng: &mut ChaCha8Rng, n: u32, gap: f64) -> Vec<Pose> {
         let (x, y) = (rng.random_range(-3.0..3.0), rng.random_range(-3.0..3.0));
         if poses.iter().all(|p| (p.x - x).hypot(p.y - y) > gap) {
             let id = poses.len() as u32;
-            poses.push(pose(id, x, y, rng.random_range(-PI..PI), rng.random_range(-0.22..0.22), rng.random_range(-2.0..2.0)));
+            poses.push(pose(
+                id,
+                x,
+                y,
+                rng.random_range(-PI..PI),
+                rng.random_range(-0.22..0.22),
+                rng.random_range(-2.0..2.0),
+            ));
         }
     }
     poses
@@ -63,8 +71,9 @@ fn flow_matches_a_central_difference_of_the_imaged_points_bearing() {
         assert!(!pano.samples().is_empty());
         for s in pano.samples() {
             let target = &scene[s.neighbour as usize];
-            let fd = wrap_angle(bearing_after(&scene[0], target, s.qx, s.qy, h) - bearing_after(&scene[0], target, s.qx, s.qy, -h))
-                / (2.0 * h);
+            let fd = wrap_angle(
+                bearing_after(&scene[0], target, s.qx, s.qy, h) - bearing_after(&scene[0], target, s.qx, s.qy, -h),
+            ) / (2.0 * h);
             assert!((fd - s.flow).abs() <= 1e-6, "case {case} {model:?}: flow {} vs finite difference {fd}", s.flow);
             checked += 1;
         }

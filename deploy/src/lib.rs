@@ -1,1 +1,6 @@
-//! stub
+//! The `stmr` launcher's library: built-in scenarios, the in-process simulator (`stmr sim`) and
+//! run directories. The binary in `main.rs` only parses arguments and prints.
+
+pub mod run;
+pub mod scenarios;
+pub mod sim;

@@ -56,10 +56,7 @@ impl Graph {
     /// The empty (edgeless) graph on `n` nodes.
     #[must_use]
     pub fn new(n: usize) -> Self {
-        Self {
-            n,
-            w: vec![0.0; n * n],
-        }
+        Self { n, w: vec![0.0; n * n] }
     }
 
     /// Number of nodes.
@@ -117,13 +114,7 @@ impl Graph {
     pub fn laplacian(&self) -> DMatrix<f64> {
         let n = self.n;
         let deg: Vec<f64> = (0..n).map(|i| self.degree(i)).collect();
-        DMatrix::from_fn(
-            n,
-            n,
-            |i, j| {
-                if i == j { deg[i] } else { -self.w[i * n + j] }
-            },
-        )
+        DMatrix::from_fn(n, n, |i, j| if i == j { deg[i] } else { -self.w[i * n + j] })
     }
 
     /// True when every node is reachable from node 0 over positive-weight edges
@@ -164,12 +155,7 @@ pub fn lambda2(g: &Graph) -> f64 {
     if g.n() <= 1 || !g.is_connected() {
         return 0.0;
     }
-    let mut ev: Vec<f64> = g
-        .laplacian()
-        .symmetric_eigenvalues()
-        .iter()
-        .copied()
-        .collect();
+    let mut ev: Vec<f64> = g.laplacian().symmetric_eigenvalues().iter().copied().collect();
     ev.sort_unstable_by(f64::total_cmp);
     ev[1].max(0.0)
 }
@@ -315,10 +301,7 @@ mod tests {
         AttentionReport {
             agent,
             tick: 0,
-            edges: edges
-                .iter()
-                .map(|&(neighbour, weight)| AttentionEdge { neighbour, weight })
-                .collect(),
+            edges: edges.iter().map(|&(neighbour, weight)| AttentionEdge { neighbour, weight }).collect(),
             stmd: None,
         }
     }

@@ -7,9 +7,7 @@ fn mean_vector(h: &[f64]) -> (f64, f64) {
     if h.is_empty() {
         return (0.0, 0.0);
     }
-    let (c, s) = h
-        .iter()
-        .fold((0.0, 0.0), |(c, s), &t| (c + t.cos(), s + t.sin()));
+    let (c, s) = h.iter().fold((0.0, 0.0), |(c, s), &t| (c + t.cos(), s + t.sin()));
     let n = h.len() as f64;
     (c / n, s / n)
 }
@@ -57,16 +55,7 @@ mod tests {
 
     #[test]
     fn equal_headings() {
-        for &h in &[
-            0.0,
-            1.0,
-            -2.5,
-            PI,
-            -PI,
-            PI - 1e-9,
-            -PI + 1e-9,
-            3.0 * PI - 0.1,
-        ] {
+        for &h in &[0.0, 1.0, -2.5, PI, -PI, PI - 1e-9, -PI + 1e-9, 3.0 * PI - 0.1] {
             let hs = vec![h; 7];
             assert!((polarisation(&hs) - 1.0).abs() < 1e-12, "{h}");
             let m = mean_heading(&hs);
@@ -81,9 +70,7 @@ mod tests {
     fn evenly_spread() {
         for n in 2..=50 {
             for off in [0.0, 0.3, -2.0] {
-                let hs: Vec<f64> = (0..n)
-                    .map(|k| wrap_angle(off + 2.0 * PI * k as f64 / n as f64))
-                    .collect();
+                let hs: Vec<f64> = (0..n).map(|k| wrap_angle(off + 2.0 * PI * k as f64 / n as f64)).collect();
                 assert!(polarisation(&hs) < 1e-12, "n {n}");
                 assert!((circular_variance(&hs) - 1.0).abs() < 1e-12);
             }
@@ -94,12 +81,7 @@ mod tests {
     fn variance_of_symmetric_pairs() {
         for &m in &[0.0, 1.2, PI, -PI + 0.05, PI - 0.05] {
             for &a in &[0.0, 0.1, 0.5, 1.0, 1.5] {
-                let hs = [
-                    wrap_angle(m + a),
-                    wrap_angle(m - a),
-                    wrap_angle(m + a),
-                    wrap_angle(m - a),
-                ];
+                let hs = [wrap_angle(m + a), wrap_angle(m - a), wrap_angle(m + a), wrap_angle(m - a)];
                 assert!((heading_variance(&hs) - a * a).abs() < 1e-12, "m {m} a {a}");
                 let p = a.cos(); // |mean of (cos, sin)| of ±a around m
                 assert!((polarisation(&hs) - p).abs() < 1e-12);

@@ -85,13 +85,7 @@ impl Tracker {
     /// that is not live, or not in the fixed node set, is ignored and counted in
     /// [`Tracker::dropped_edges`]. Switches and targets are taken from every report whose agent
     /// is in the fixed node set.
-    pub fn observe(
-        &mut self,
-        tick: u64,
-        t: f64,
-        poses: &[Pose],
-        reports: &[AttentionReport],
-    ) -> MetricsRow {
+    pub fn observe(&mut self, tick: u64, t: f64, poses: &[Pose], reports: &[AttentionReport]) -> MetricsRow {
         let live_ids: Vec<AgentId> = poses.iter().map(|p| p.agent).collect();
         let live = NodeIndex::new(&live_ids);
         let mut dropped_live = 0usize;
@@ -187,25 +181,11 @@ mod tests {
     use stmr_proto::{AttentionEdge, StmdReport};
 
     fn pose(agent: AgentId, tick: u64, theta: f64) -> Pose {
-        Pose {
-            agent,
-            tick,
-            stamp: 0.0,
-            x: 0.0,
-            y: 0.0,
-            theta,
-            v: 0.0,
-            omega: 0.0,
-        }
+        Pose { agent, tick, stamp: 0.0, x: 0.0, y: 0.0, theta, v: 0.0, omega: 0.0 }
     }
 
     fn edge_report(agent: AgentId, tick: u64, neighbour: AgentId, weight: f64) -> AttentionReport {
-        AttentionReport {
-            agent,
-            tick,
-            edges: vec![AttentionEdge { neighbour, weight }],
-            stmd: None,
-        }
+        AttentionReport { agent, tick, edges: vec![AttentionEdge { neighbour, weight }], stmd: None }
     }
 
     #[test]
@@ -221,15 +201,8 @@ mod tests {
         for tick in 0..300u64 {
             t += rng.random_range(0.01..0.2);
             let all_live = rng.random_range(0..3) > 0;
-            let live: Vec<AgentId> = ids
-                .iter()
-                .copied()
-                .filter(|_| all_live || rng.random_range(0..4) > 0)
-                .collect();
-            let poses: Vec<Pose> = live
-                .iter()
-                .map(|&a| pose(a, tick, rng.random_range(-3.0..3.0)))
-                .collect();
+            let live: Vec<AgentId> = ids.iter().copied().filter(|_| all_live || rng.random_range(0..4) > 0).collect();
+            let poses: Vec<Pose> = live.iter().map(|&a| pose(a, tick, rng.random_range(-3.0..3.0))).collect();
             let reports: Vec<AttentionReport> = live
                 .iter()
                 .map(|&a| {
@@ -294,55 +267,19 @@ mod tests {
     #[test]
     fn switch_counts_and_dwell_time() {
         let stmd = |target: Option<AgentId>, switched: bool| {
-            Some(StmdReport {
-                peak_flow: 0.0,
-                bearing: 0.0,
-                candidate: target,
-                target,
-                switched,
-                tokens: 0.0,
-            })
+            Some(StmdReport { peak_flow: 0.0, bearing: 0.0, candidate: target, target, switched, tokens: 0.0 })
         };
-        let rep = |agent: AgentId, tick: u64, s: Option<StmdReport>| AttentionReport {
-            agent,
-            tick,
-            edges: vec![],
-            stmd: s,
-        };
+        let rep =
+            |agent: AgentId, tick: u64, s: Option<StmdReport>| AttentionReport { agent, tick, edges: vec![], stmd: s };
         let mut tr = Tracker::new(&[3, 1, 2]);
         let poses = [pose(1, 0, 0.0), pose(2, 0, 0.0), pose(3, 0, 0.0)];
         // (t, reports): agent 1 switches at t = 1 and t = 3; agent 2 never (last target 3);
         // agent 3 switches once at t = 2 then reports no STMD (target unchanged).
         let seq: Vec<(f64, Vec<AttentionReport>)> = vec![
-            (
-                0.5,
-                vec![
-                    rep(1, 0, stmd(Some(2), false)),
-                    rep(2, 0, stmd(None, false)),
-                ],
-            ),
-            (
-                1.0,
-                vec![
-                    rep(1, 1, stmd(Some(3), true)),
-                    rep(2, 1, stmd(Some(1), false)),
-                ],
-            ),
-            (
-                2.0,
-                vec![
-                    rep(3, 2, stmd(Some(1), true)),
-                    rep(2, 2, stmd(Some(3), false)),
-                ],
-            ),
-            (
-                3.0,
-                vec![
-                    rep(1, 3, stmd(Some(2), true)),
-                    rep(3, 3, None),
-                    rep(7, 3, stmd(Some(1), true)),
-                ],
-            ),
+            (0.5, vec![rep(1, 0, stmd(Some(2), false)), rep(2, 0, stmd(None, false))]),
+            (1.0, vec![rep(1, 1, stmd(Some(3), true)), rep(2, 1, stmd(Some(1), false))]),
+            (2.0, vec![rep(3, 2, stmd(Some(1), true)), rep(2, 2, stmd(Some(3), false))]),
+            (3.0, vec![rep(1, 3, stmd(Some(2), true)), rep(3, 3, None), rep(7, 3, stmd(Some(1), true))]),
             (4.5, vec![rep(1, 4, stmd(Some(2), false))]),
         ];
         for (k, (t, reports)) in seq.iter().enumerate() {
@@ -352,24 +289,9 @@ mod tests {
         assert_eq!(
             tr.agent_stats(),
             vec![
-                AgentStats {
-                    agent: 1,
-                    switches: 2,
-                    average_dwell_time: Some(elapsed / 2.0),
-                    target: Some(2)
-                },
-                AgentStats {
-                    agent: 2,
-                    switches: 0,
-                    average_dwell_time: None,
-                    target: Some(3)
-                },
-                AgentStats {
-                    agent: 3,
-                    switches: 1,
-                    average_dwell_time: Some(elapsed),
-                    target: Some(1)
-                },
+                AgentStats { agent: 1, switches: 2, average_dwell_time: Some(elapsed / 2.0), target: Some(2) },
+                AgentStats { agent: 2, switches: 0, average_dwell_time: None, target: Some(3) },
+                AgentStats { agent: 3, switches: 1, average_dwell_time: Some(elapsed), target: Some(1) },
             ]
         );
     }

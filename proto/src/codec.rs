@@ -38,11 +38,7 @@ pub enum CodecError {
     #[error("{kind}: {extra} trailing bytes after the message")]
     Trailing { kind: &'static str, extra: usize },
     #[error("{kind}: invalid field `{field}`: {reason}")]
-    Invalid {
-        kind: &'static str,
-        field: &'static str,
-        reason: String,
-    },
+    Invalid { kind: &'static str, field: &'static str, reason: String },
     #[error("{kind}: encode failed: {reason}")]
     Encode { kind: &'static str, reason: String },
 }
@@ -72,20 +68,13 @@ pub struct Invalid {
 
 impl Invalid {
     fn new(field: &'static str, reason: impl Into<String>) -> Self {
-        Self {
-            field,
-            reason: reason.into(),
-        }
+        Self { field, reason: reason.into() }
     }
 }
 
 /// Check that `x` is finite.
 pub fn finite(field: &'static str, x: f64) -> Result<(), Invalid> {
-    if x.is_finite() {
-        Ok(())
-    } else {
-        Err(Invalid::new(field, format!("{x} is not finite")))
-    }
+    if x.is_finite() { Ok(()) } else { Err(Invalid::new(field, format!("{x} is not finite"))) }
 }
 
 /// A type that travels on the wire.
@@ -98,23 +87,12 @@ pub trait Message: Serialize + DeserializeOwned {
 
 /// Encode a message: version byte + bincode.
 pub fn encode<M: Message>(msg: &M) -> Result<Vec<u8>, CodecError> {
-    msg.validate().map_err(|e| CodecError::Invalid {
-        kind: M::KIND,
-        field: e.field,
-        reason: e.reason,
-    })?;
+    msg.validate().map_err(|e| CodecError::Invalid { kind: M::KIND, field: e.field, reason: e.reason })?;
     let mut out = vec![PROTOCOL_VERSION];
-    bincode::serde::encode_into_std_write(msg, &mut out, config()).map_err(|e| {
-        CodecError::Encode {
-            kind: M::KIND,
-            reason: e.to_string(),
-        }
-    })?;
+    bincode::serde::encode_into_std_write(msg, &mut out, config())
+        .map_err(|e| CodecError::Encode { kind: M::KIND, reason: e.to_string() })?;
     if out.len() > MAX_PAYLOAD {
-        return Err(CodecError::TooLarge {
-            len: out.len(),
-            max: MAX_PAYLOAD,
-        });
+        return Err(CodecError::TooLarge { len: out.len(), max: MAX_PAYLOAD });
     }
     Ok(out)
 }
@@ -123,33 +101,17 @@ pub fn encode<M: Message>(msg: &M) -> Result<Vec<u8>, CodecError> {
 pub fn decode<M: Message>(bytes: &[u8]) -> Result<M, CodecError> {
     let (&version, body) = bytes.split_first().ok_or(CodecError::Empty)?;
     if bytes.len() > MAX_PAYLOAD {
-        return Err(CodecError::TooLarge {
-            len: bytes.len(),
-            max: MAX_PAYLOAD,
-        });
+        return Err(CodecError::TooLarge { len: bytes.len(), max: MAX_PAYLOAD });
     }
     if version != PROTOCOL_VERSION {
-        return Err(CodecError::Version {
-            found: version,
-            expected: PROTOCOL_VERSION,
-        });
+        return Err(CodecError::Version { found: version, expected: PROTOCOL_VERSION });
     }
-    let (msg, used): (M, usize) =
-        bincode::serde::decode_from_slice(body, config()).map_err(|e| CodecError::Decode {
-            kind: M::KIND,
-            reason: e.to_string(),
-        })?;
+    let (msg, used): (M, usize) = bincode::serde::decode_from_slice(body, config())
+        .map_err(|e| CodecError::Decode { kind: M::KIND, reason: e.to_string() })?;
     if used != body.len() {
-        return Err(CodecError::Trailing {
-            kind: M::KIND,
-            extra: body.len() - used,
-        });
+        return Err(CodecError::Trailing { kind: M::KIND, extra: body.len() - used });
     }
-    msg.validate().map_err(|e| CodecError::Invalid {
-        kind: M::KIND,
-        field: e.field,
-        reason: e.reason,
-    })?;
+    msg.validate().map_err(|e| CodecError::Invalid { kind: M::KIND, field: e.field, reason: e.reason })?;
     Ok(msg)
 }
 
@@ -177,10 +139,7 @@ impl Message for PoseFrame {
             validate_pose(p)?;
         }
         if self.poses.windows(2).any(|w| w[0].agent >= w[1].agent) {
-            return Err(Invalid::new(
-                "poses",
-                "not sorted by agent id, or a duplicate id",
-            ));
+            return Err(Invalid::new("poses", "not sorted by agent id, or a duplicate id"));
         }
         Ok(())
     }
@@ -200,16 +159,10 @@ impl Message for AttentionReport {
         for e in &self.edges {
             finite("edges.weight", e.weight)?;
             if e.weight < 0.0 {
-                return Err(Invalid::new(
-                    "edges.weight",
-                    format!("{} is negative", e.weight),
-                ));
+                return Err(Invalid::new("edges.weight", format!("{} is negative", e.weight)));
             }
             if e.neighbour == self.agent {
-                return Err(Invalid::new(
-                    "edges.neighbour",
-                    "an agent cannot attend to itself",
-                ));
+                return Err(Invalid::new("edges.neighbour", "an agent cannot attend to itself"));
             }
         }
         if let Some(s) = &self.stmd {
@@ -236,8 +189,7 @@ impl Message for ClockTick {
 impl Message for Scenario {
     const KIND: &'static str = "scenario";
     fn validate(&self) -> Result<(), Invalid> {
-        self.check()
-            .map_err(|(field, reason)| Invalid { field, reason })
+        self.check().map_err(|(field, reason)| Invalid { field, reason })
     }
 }
 
@@ -254,44 +206,20 @@ mod tests {
     }
 
     fn pose() -> impl Strategy<Value = Pose> {
-        (
-            any::<u32>(),
-            any::<u64>(),
-            finite_f64(),
-            finite_f64(),
-            finite_f64(),
-            finite_f64(),
-            finite_f64(),
-            finite_f64(),
-        )
-            .prop_map(|(agent, tick, stamp, x, y, theta, v, omega)| Pose {
-                agent,
-                tick,
-                stamp,
-                x,
-                y,
-                theta,
-                v,
-                omega,
-            })
+        (any::<u32>(), any::<u64>(), finite_f64(), finite_f64(), finite_f64(), finite_f64(), finite_f64(), finite_f64())
+            .prop_map(|(agent, tick, stamp, x, y, theta, v, omega)| Pose { agent, tick, stamp, x, y, theta, v, omega })
     }
 
     fn frame() -> impl Strategy<Value = PoseFrame> {
-        (
-            any::<u64>(),
-            finite_f64(),
-            prop::collection::vec(pose(), 0..40),
-        )
-            .prop_map(|(tick, stamp, mut poses)| {
-                poses.sort_by_key(|p| p.agent);
-                poses.dedup_by_key(|p| p.agent);
-                PoseFrame { tick, stamp, poses }
-            })
+        (any::<u64>(), finite_f64(), prop::collection::vec(pose(), 0..40)).prop_map(|(tick, stamp, mut poses)| {
+            poses.sort_by_key(|p| p.agent);
+            poses.dedup_by_key(|p| p.agent);
+            PoseFrame { tick, stamp, poses }
+        })
     }
 
     fn attention() -> impl Strategy<Value = AttentionReport> {
-        let edge = (any::<u32>(), 0.0..1e6f64)
-            .prop_map(|(neighbour, weight)| AttentionEdge { neighbour, weight });
+        let edge = (any::<u32>(), 0.0..1e6f64).prop_map(|(neighbour, weight)| AttentionEdge { neighbour, weight });
         let stmd = prop::option::of(
             (
                 finite_f64(),
@@ -301,32 +229,21 @@ mod tests {
                 any::<bool>(),
                 0.0..10.0f64,
             )
-                .prop_map(
-                    |(peak_flow, bearing, candidate, target, switched, tokens)| StmdReport {
-                        peak_flow,
-                        bearing,
-                        candidate,
-                        target,
-                        switched,
-                        tokens,
-                    },
-                ),
+                .prop_map(|(peak_flow, bearing, candidate, target, switched, tokens)| StmdReport {
+                    peak_flow,
+                    bearing,
+                    candidate,
+                    target,
+                    switched,
+                    tokens,
+                }),
         );
-        (
-            any::<u32>(),
-            any::<u64>(),
-            prop::collection::vec(edge, 0..30),
-            stmd,
-        )
-            .prop_map(|(agent, tick, mut edges, stmd)| {
+        (any::<u32>(), any::<u64>(), prop::collection::vec(edge, 0..30), stmd).prop_map(
+            |(agent, tick, mut edges, stmd)| {
                 edges.retain(|e| e.neighbour != agent);
-                AttentionReport {
-                    agent,
-                    tick,
-                    edges,
-                    stmd,
-                }
-            })
+                AttentionReport { agent, tick, edges, stmd }
+            },
+        )
     }
 
     proptest! {
@@ -402,71 +319,30 @@ mod tests {
 
     #[test]
     fn version_trailing_oversize_and_nan_are_typed_errors() {
-        let c = VelocityCommand {
-            agent: 3,
-            tick: 9,
-            v: 0.1,
-            omega: -0.2,
-        };
+        let c = VelocityCommand { agent: 3, tick: 9, v: 0.1, omega: -0.2 };
         let mut bytes = encode(&c).unwrap();
         bytes[0] = PROTOCOL_VERSION + 1;
-        assert!(matches!(
-            decode::<VelocityCommand>(&bytes),
-            Err(CodecError::Version { .. })
-        ));
+        assert!(matches!(decode::<VelocityCommand>(&bytes), Err(CodecError::Version { .. })));
         let mut bytes = encode(&c).unwrap();
         bytes.push(0);
-        assert!(matches!(
-            decode::<VelocityCommand>(&bytes),
-            Err(CodecError::Trailing { extra: 1, .. })
-        ));
-        assert!(matches!(
-            decode::<VelocityCommand>(&[]),
-            Err(CodecError::Empty)
-        ));
+        assert!(matches!(decode::<VelocityCommand>(&bytes), Err(CodecError::Trailing { extra: 1, .. })));
+        assert!(matches!(decode::<VelocityCommand>(&[]), Err(CodecError::Empty)));
         let big = vec![PROTOCOL_VERSION; MAX_PAYLOAD + 1];
-        assert!(matches!(
-            decode::<VelocityCommand>(&big),
-            Err(CodecError::TooLarge { .. })
-        ));
+        assert!(matches!(decode::<VelocityCommand>(&big), Err(CodecError::TooLarge { .. })));
 
         // A NaN written by a hostile peer (bypassing `encode`'s validation) is rejected on decode.
-        let nan = VelocityCommand {
-            agent: 3,
-            tick: 9,
-            v: f64::NAN,
-            omega: 0.0,
-        };
+        let nan = VelocityCommand { agent: 3, tick: 9, v: f64::NAN, omega: 0.0 };
         let mut raw = vec![PROTOCOL_VERSION];
         raw.extend(bincode::serde::encode_to_vec(nan, config()).unwrap());
-        assert!(matches!(
-            decode::<VelocityCommand>(&raw),
-            Err(CodecError::Invalid { field: "v", .. })
-        ));
+        assert!(matches!(decode::<VelocityCommand>(&raw), Err(CodecError::Invalid { field: "v", .. })));
         assert!(encode(&nan).is_err());
 
         // Unsorted frames are rejected too.
-        let p = Pose {
-            agent: 2,
-            tick: 0,
-            stamp: 0.0,
-            x: 0.0,
-            y: 0.0,
-            theta: 0.0,
-            v: 0.0,
-            omega: 0.0,
-        };
-        let f = PoseFrame {
-            tick: 0,
-            stamp: 0.0,
-            poses: vec![p, Pose { agent: 1, ..p }],
-        };
+        let p = Pose { agent: 2, tick: 0, stamp: 0.0, x: 0.0, y: 0.0, theta: 0.0, v: 0.0, omega: 0.0 };
+        let f = PoseFrame { tick: 0, stamp: 0.0, poses: vec![p, Pose { agent: 1, ..p }] };
         let mut raw = vec![PROTOCOL_VERSION];
         raw.extend(bincode::serde::encode_to_vec(&f, config()).unwrap());
-        assert!(matches!(
-            decode::<PoseFrame>(&raw),
-            Err(CodecError::Invalid { field: "poses", .. })
-        ));
+        assert!(matches!(decode::<PoseFrame>(&raw), Err(CodecError::Invalid { field: "poses", .. })));
     }
 
     #[test]

@@ -57,14 +57,8 @@ impl Swarm {
     pub fn new(name: &str) -> Result<Self, KeyError> {
         let ok = !name.is_empty()
             && name.len() <= 64
-            && name
-                .bytes()
-                .all(|b| b.is_ascii_alphanumeric() || b == b'-' || b == b'_');
-        if ok {
-            Ok(Self(name.to_owned()))
-        } else {
-            Err(KeyError::BadSwarm(name.to_owned()))
-        }
+            && name.bytes().all(|b| b.is_ascii_alphanumeric() || b == b'-' || b == b'_');
+        if ok { Ok(Self(name.to_owned())) } else { Err(KeyError::BadSwarm(name.to_owned())) }
     }
 
     #[must_use]
@@ -130,8 +124,7 @@ impl fmt::Display for Key {
 
 fn parse_id(s: &str, whole: &str) -> Result<AgentId, KeyError> {
     // Canonical decimal only: no sign, no leading zeros (except "0"), so parse∘build is identity.
-    let canonical =
-        !s.is_empty() && s.bytes().all(|b| b.is_ascii_digit()) && (s == "0" || !s.starts_with('0'));
+    let canonical = !s.is_empty() && s.bytes().all(|b| b.is_ascii_digit()) && (s == "0" || !s.starts_with('0'));
     if !canonical {
         return Err(KeyError::BadId(whole.to_owned()));
     }
@@ -140,12 +133,8 @@ fn parse_id(s: &str, whole: &str) -> Result<AgentId, KeyError> {
 
 /// Parse a full key expression into its swarm and key.
 pub fn parse(full: &str) -> Result<(Swarm, Key), KeyError> {
-    let rest = full
-        .strip_prefix("stmr/")
-        .ok_or_else(|| KeyError::NotStmr(full.to_owned()))?;
-    let (swarm, tail) = rest
-        .split_once('/')
-        .ok_or_else(|| KeyError::NotStmr(full.to_owned()))?;
+    let rest = full.strip_prefix("stmr/").ok_or_else(|| KeyError::NotStmr(full.to_owned()))?;
+    let (swarm, tail) = rest.split_once('/').ok_or_else(|| KeyError::NotStmr(full.to_owned()))?;
     let swarm = Swarm::new(swarm).map_err(|_| KeyError::NotStmr(full.to_owned()))?;
     let parts: Vec<&str> = tail.split('/').collect();
     let key = match parts.as_slice() {

@@ -35,10 +35,7 @@ mod tests {
             let a = f64::from(i) * 0.0137;
             let w = wrap_angle(a);
             assert!(w > -PI && w <= PI, "{a} -> {w}");
-            assert!(
-                ((a - w) / (2.0 * PI)).fract().abs() < 1e-9
-                    || ((a - w) / (2.0 * PI)).fract().abs() > 1.0 - 1e-9
-            );
+            assert!(((a - w) / (2.0 * PI)).fract().abs() < 1e-9 || ((a - w) / (2.0 * PI)).fract().abs() > 1.0 - 1e-9);
             assert!((a.sin() - w.sin()).abs() < 1e-9 && (a.cos() - w.cos()).abs() < 1e-9);
         }
         assert_eq!(wrap_angle(-PI), PI);

@@ -34,10 +34,7 @@ impl PoseFrame {
     /// The pose of `agent`, if present (binary search: frames are sorted by id).
     #[must_use]
     pub fn get(&self, agent: AgentId) -> Option<&Pose> {
-        self.poses
-            .binary_search_by_key(&agent, |p| p.agent)
-            .ok()
-            .map(|i| &self.poses[i])
+        self.poses.binary_search_by_key(&agent, |p| p.agent).ok().map(|i| &self.poses[i])
     }
 }
 
@@ -54,12 +51,7 @@ impl VelocityCommand {
     /// The stop command.
     #[must_use]
     pub fn stop(agent: AgentId, tick: u64) -> Self {
-        Self {
-            agent,
-            tick,
-            v: 0.0,
-            omega: 0.0,
-        }
+        Self { agent, tick, v: 0.0, omega: 0.0 }
     }
 }
 

@@ -114,10 +114,7 @@ pub struct Controller {
 
 impl Default for Controller {
     fn default() -> Self {
-        Self {
-            kind: ControllerKind::StmrPursuit,
-            gain: None,
-        }
+        Self { kind: ControllerKind::StmrPursuit, gain: None }
     }
 }
 
@@ -175,14 +172,7 @@ pub struct Dwell {
 
 impl Default for Dwell {
     fn default() -> Self {
-        Self {
-            enabled: true,
-            n0: 1.0,
-            mu: 10.0,
-            lambda: 1.0,
-            epsilon: 0.3,
-            na: None,
-        }
+        Self { enabled: true, n0: 1.0, mu: 10.0, lambda: 1.0, epsilon: 0.3, na: None }
     }
 }
 
@@ -214,12 +204,7 @@ pub struct Render {
 
 impl Default for Render {
     fn default() -> Self {
-        Self {
-            model: RenderModel::Disc,
-            pixels: 360,
-            radius: 0.10,
-            flow: FlowForm::Physical,
-        }
+        Self { model: RenderModel::Disc, pixels: 360, radius: 0.10, flow: FlowForm::Physical }
     }
 }
 
@@ -252,10 +237,7 @@ pub struct Limits {
 impl Default for Limits {
     /// Turtlebot3 Burger.
     fn default() -> Self {
-        Self {
-            v_max: 0.22,
-            omega_max: 2.84,
-        }
+        Self { v_max: 0.22, omega_max: 2.84 }
     }
 }
 
@@ -297,41 +279,27 @@ impl Scenario {
 
     /// Parse, apply `key=value` overrides (dotted keys, TOML values; bare words are strings),
     /// resolve defaults and validate.
-    pub fn from_toml_with_overrides(
-        text: &str,
-        source: &str,
-        overrides: &[String],
-    ) -> Result<Self, ScenarioError> {
+    pub fn from_toml_with_overrides(text: &str, source: &str, overrides: &[String]) -> Result<Self, ScenarioError> {
         let mut scenario: Self = toml::from_str(text).map_err(|e| toml_error(text, source, &e))?;
         let mut overridden = Vec::new();
         if !overrides.is_empty() {
-            let mut table: toml::Table =
-                toml::from_str(text).map_err(|e| toml_error(text, source, &e))?;
+            let mut table: toml::Table = toml::from_str(text).map_err(|e| toml_error(text, source, &e))?;
             for o in overrides {
                 overridden.push(apply_override(&mut table, o)?);
             }
-            scenario = toml::Value::Table(table)
-                .try_into()
-                .map_err(|e: toml::de::Error| ScenarioError {
-                    file: "--set".into(),
-                    line: None,
-                    field: field_in_message(e.message()),
-                    message: e.message().to_owned(),
-                })?;
+            scenario = toml::Value::Table(table).try_into().map_err(|e: toml::de::Error| ScenarioError {
+                file: "--set".into(),
+                line: None,
+                field: field_in_message(e.message()),
+                message: e.message().to_owned(),
+            })?;
         }
         let checked = scenario.check();
         scenario.resolve();
         if let Err((field, message)) = checked {
-            let by_override = overridden
-                .iter()
-                .any(|k| k == field || field.starts_with(&format!("{k}.")));
+            let by_override = overridden.iter().any(|k| k == field || field.starts_with(&format!("{k}.")));
             return Err(if by_override {
-                ScenarioError {
-                    file: "--set".into(),
-                    line: None,
-                    field: Some(field.into()),
-                    message,
-                }
+                ScenarioError { file: "--set".into(), line: None, field: Some(field.into()), message }
             } else {
                 ScenarioError {
                     file: source.into(),
@@ -373,56 +341,28 @@ impl Scenario {
             }
         }
         fn finite(field: &'static str, x: f64) -> Result<(), (&'static str, String)> {
-            if x.is_finite() {
-                Ok(())
-            } else {
-                Err((field, format!("must be finite, got {x}")))
-            }
+            if x.is_finite() { Ok(()) } else { Err((field, format!("must be finite, got {x}"))) }
         }
         if self.name.is_empty()
-            || !self
-                .name
-                .bytes()
-                .all(|b| b.is_ascii_alphanumeric() || b == b'-' || b == b'_' || b == b'.')
+            || !self.name.bytes().all(|b| b.is_ascii_alphanumeric() || b == b'-' || b == b'_' || b == b'.')
         {
-            return Err((
-                "name",
-                format!(
-                    "{:?} must be non-empty and use only [A-Za-z0-9._-]",
-                    self.name
-                ),
-            ));
+            return Err(("name", format!("{:?} must be non-empty and use only [A-Za-z0-9._-]", self.name)));
         }
         if self.agents == 0 || self.agents > MAX_AGENTS {
-            return Err((
-                "agents",
-                format!("must be in 1..={MAX_AGENTS}, got {}", self.agents),
-            ));
+            return Err(("agents", format!("must be in 1..={MAX_AGENTS}, got {}", self.agents)));
         }
         positive("dt", self.dt)?;
         if !(self.duration.is_finite() && self.duration >= 0.0) {
-            return Err((
-                "duration",
-                format!("must be a finite number ≥ 0, got {}", self.duration),
-            ));
+            return Err(("duration", format!("must be a finite number ≥ 0, got {}", self.duration)));
         }
         if self.duration / self.dt > MAX_TICKS as f64 {
-            return Err((
-                "duration",
-                format!("duration / dt exceeds {MAX_TICKS} steps"),
-            ));
+            return Err(("duration", format!("duration / dt exceeds {MAX_TICKS} steps")));
         }
         positive("limits.v_max", self.limits.v_max)?;
         positive("limits.omega_max", self.limits.omega_max)?;
         finite("speed", self.speed)?;
         if self.speed.abs() > self.limits.v_max {
-            return Err((
-                "speed",
-                format!(
-                    "|{}| exceeds limits.v_max = {}",
-                    self.speed, self.limits.v_max
-                ),
-            ));
+            return Err(("speed", format!("|{}| exceeds limits.v_max = {}", self.speed, self.limits.v_max)));
         }
         let i = &self.initial;
         finite("initial.center_x", i.center_x)?;
@@ -432,15 +372,9 @@ impl Scenario {
             InitialKind::Square => positive("initial.side", i.side)?,
             InitialKind::Poses => {
                 if i.poses.len() != self.agents as usize {
-                    return Err((
-                        "initial.poses",
-                        format!("has {} poses for {} agents", i.poses.len(), self.agents),
-                    ));
+                    return Err(("initial.poses", format!("has {} poses for {} agents", i.poses.len(), self.agents)));
                 }
-                if i.poses
-                    .iter()
-                    .any(|p| !(p.x.is_finite() && p.y.is_finite() && p.theta.is_finite()))
-                {
+                if i.poses.iter().any(|p| !(p.x.is_finite() && p.y.is_finite() && p.theta.is_finite())) {
                     return Err(("initial.poses", "every x, y, theta must be finite".into()));
                 }
             }
@@ -454,33 +388,21 @@ impl Scenario {
             positive("dwell.na", na)?;
         } else {
             if !(d.mu.is_finite() && d.mu > 1.0) {
-                return Err((
-                    "dwell.mu",
-                    format!("must be > 1 (or give dwell.na), got {}", d.mu),
-                ));
+                return Err(("dwell.mu", format!("must be > 1 (or give dwell.na), got {}", d.mu)));
             }
             positive("dwell.lambda", d.lambda)?;
             if !(d.epsilon.is_finite() && d.epsilon > 0.0 && d.epsilon < d.lambda) {
-                return Err((
-                    "dwell.epsilon",
-                    format!("must lie in (0, λ = {}), got {}", d.lambda, d.epsilon),
-                ));
+                return Err(("dwell.epsilon", format!("must lie in (0, λ = {}), got {}", d.lambda, d.epsilon)));
             }
         }
         let r = &self.render;
         if !(8..=65_536).contains(&r.pixels) {
-            return Err((
-                "render.pixels",
-                format!("must be in 8..=65536, got {}", r.pixels),
-            ));
+            return Err(("render.pixels", format!("must be in 8..=65536, got {}", r.pixels)));
         }
         if r.model == RenderModel::Disc {
             positive("render.radius", r.radius)?;
         } else if !(r.radius.is_finite() && r.radius >= 0.0) {
-            return Err((
-                "render.radius",
-                format!("must be finite and ≥ 0, got {}", r.radius),
-            ));
+            return Err(("render.radius", format!("must be finite and ≥ 0, got {}", r.radius)));
         }
         Ok(())
     }
@@ -501,20 +423,11 @@ fn toml_error(text: &str, source: &str, e: &toml::de::Error) -> ScenarioError {
         };
     }
     let message = e.message().trim().to_owned();
-    ScenarioError {
-        file: source.into(),
-        line,
-        field,
-        message,
-    }
+    ScenarioError { file: source.into(), line, field, message }
 }
 
 fn join(table: &str, key: &str) -> String {
-    if table.is_empty() || key.starts_with(&format!("{table}.")) {
-        key.to_owned()
-    } else {
-        format!("{table}.{key}")
-    }
+    if table.is_empty() || key.starts_with(&format!("{table}.")) { key.to_owned() } else { format!("{table}.{key}") }
 }
 
 /// The `x` of a serde message such as "unknown field `x`, expected …".
@@ -525,11 +438,7 @@ fn field_in_message(msg: &str) -> Option<String> {
 }
 
 fn line_of_offset(text: &str, offset: usize) -> usize {
-    text.as_bytes()[..offset.min(text.len())]
-        .iter()
-        .filter(|&&b| b == b'\n')
-        .count()
-        + 1
+    text.as_bytes()[..offset.min(text.len())].iter().filter(|&&b| b == b'\n').count() + 1
 }
 
 /// Header of a `[table]` line, if it is one.
@@ -594,15 +503,8 @@ fn line_of_field(text: &str, field: &str) -> Option<usize> {
 
 /// Apply one `a.b.c=value` override to the table; returns the dotted key.
 fn apply_override(table: &mut toml::Table, o: &str) -> Result<String, ScenarioError> {
-    let bad = |message: String| ScenarioError {
-        file: "--set".into(),
-        line: None,
-        field: None,
-        message,
-    };
-    let (key, raw) = o
-        .split_once('=')
-        .ok_or_else(|| bad(format!("{o:?} is not key=value")))?;
+    let bad = |message: String| ScenarioError { file: "--set".into(), line: None, field: None, message };
+    let (key, raw) = o.split_once('=').ok_or_else(|| bad(format!("{o:?} is not key=value")))?;
     let key = key.trim();
     let raw = raw.trim();
     let path: Vec<&str> = key.split('.').collect();
@@ -610,9 +512,7 @@ fn apply_override(table: &mut toml::Table, o: &str) -> Result<String, ScenarioEr
         return Err(bad(format!("{key:?} is not a dotted key")));
     }
     let value = match toml::from_str::<toml::Table>(&format!("v = {raw}")) {
-        Ok(mut t) => t
-            .remove("v")
-            .unwrap_or_else(|| toml::Value::String(raw.to_owned())),
+        Ok(mut t) => t.remove("v").unwrap_or_else(|| toml::Value::String(raw.to_owned())),
         Err(_) => toml::Value::String(raw.to_owned()),
     };
     let mut cur = table;
@@ -621,9 +521,7 @@ fn apply_override(table: &mut toml::Table, o: &str) -> Result<String, ScenarioEr
             cur.insert((*part).to_owned(), value);
             break;
         }
-        let entry = cur
-            .entry((*part).to_owned())
-            .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+        let entry = cur.entry((*part).to_owned()).or_insert_with(|| toml::Value::Table(toml::Table::new()));
         cur = match entry {
             toml::Value::Table(t) => t,
             _ => return Err(bad(format!("{key:?}: `{part}` is not a table"))),
@@ -636,8 +534,7 @@ fn apply_override(table: &mut toml::Table, o: &str) -> Result<String, ScenarioEr
 pub(crate) mod tests {
     use super::*;
 
-    pub(crate) const MINIMAL: &str =
-        "name = \"minimal\"\nagents = 3\ndt = 0.05\nduration = 1.0\nspeed = 0.1\n";
+    pub(crate) const MINIMAL: &str = "name = \"minimal\"\nagents = 3\ndt = 0.05\nduration = 1.0\nspeed = 0.1\n";
 
     #[test]
     fn minimal_file_resolves_defaults() {
@@ -658,10 +555,7 @@ pub(crate) mod tests {
         assert_eq!(e.file, "bad.toml");
         assert_eq!(e.line, Some(9), "{e}");
         assert_eq!(e.field.as_deref(), Some("dwell.muu"), "{e}");
-        assert!(
-            e.to_string().starts_with("bad.toml:9: field `dwell.muu`"),
-            "{e}"
-        );
+        assert!(e.to_string().starts_with("bad.toml:9: field `dwell.muu`"), "{e}");
     }
 
     #[test]
@@ -676,18 +570,10 @@ pub(crate) mod tests {
     fn invalid_value_names_the_field_and_its_line() {
         let text = format!("{MINIMAL}[dwell]\nlambda = 1.0\nepsilon = 2.0\n");
         let e = Scenario::from_toml_str(&text, "bad.toml").unwrap_err();
-        assert_eq!(
-            (e.line, e.field.as_deref()),
-            (Some(8), Some("dwell.epsilon")),
-            "{e}"
-        );
+        assert_eq!((e.line, e.field.as_deref()), (Some(8), Some("dwell.epsilon")), "{e}");
         let text = MINIMAL.replace("agents = 3", "agents = 0");
         let e = Scenario::from_toml_str(&text, "bad.toml").unwrap_err();
-        assert_eq!(
-            (e.line, e.field.as_deref()),
-            (Some(2), Some("agents")),
-            "{e}"
-        );
+        assert_eq!((e.line, e.field.as_deref()), (Some(2), Some("agents")), "{e}");
     }
 
     #[test]
@@ -702,34 +588,22 @@ pub(crate) mod tests {
         let s = Scenario::from_toml_with_overrides(
             MINIMAL,
             "m.toml",
-            &[
-                "agents=7".into(),
-                "render.model=point".into(),
-                "dwell.enabled=false".into(),
-            ],
+            &["agents=7".into(), "render.model=point".into(), "dwell.enabled=false".into()],
         )
         .unwrap();
         assert_eq!(s.agents, 7);
         assert_eq!(s.render.model, RenderModel::Point);
         assert!(!s.dwell.enabled);
-        let e =
-            Scenario::from_toml_with_overrides(MINIMAL, "m.toml", &["dt=-1".into()]).unwrap_err();
-        assert_eq!(
-            (e.file.as_str(), e.field.as_deref()),
-            ("--set", Some("dt")),
-            "{e}"
-        );
-        let e =
-            Scenario::from_toml_with_overrides(MINIMAL, "m.toml", &["nope=1".into()]).unwrap_err();
+        let e = Scenario::from_toml_with_overrides(MINIMAL, "m.toml", &["dt=-1".into()]).unwrap_err();
+        assert_eq!((e.file.as_str(), e.field.as_deref()), ("--set", Some("dt")), "{e}");
+        let e = Scenario::from_toml_with_overrides(MINIMAL, "m.toml", &["nope=1".into()]).unwrap_err();
         assert_eq!(e.file, "--set", "{e}");
         assert!(Scenario::from_toml_with_overrides(MINIMAL, "m.toml", &["agents".into()]).is_err());
     }
 
     #[test]
     fn explicit_poses_must_match_agent_count() {
-        let text = format!(
-            "{MINIMAL}[initial]\nkind = \"poses\"\nposes = [{{ x = 0.0, y = 0.0, theta = 0.0 }}]\n"
-        );
+        let text = format!("{MINIMAL}[initial]\nkind = \"poses\"\nposes = [{{ x = 0.0, y = 0.0, theta = 0.0 }}]\n");
         let e = Scenario::from_toml_str(&text, "p.toml").unwrap_err();
         assert_eq!(e.field.as_deref(), Some("initial.poses"), "{e}");
         assert_eq!(e.line, Some(8), "{e}");

@@ -1,0 +1,73 @@
+//! Seeded initial conditions (tick 0): uniform in a square with uniform or aligned headings, or
+//! an explicit list. Every agent starts at the scenario's speed with ω = 0.
+
+use std::f64::consts::PI;
+
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use stmr_proto::scenario::{Headings, InitialKind};
+use stmr_proto::{Pose, Scenario, wrap_angle};
+
+/// Tick-0 poses of agents 0..N−1, in id order. The same scenario and seed always give the same
+/// poses (ChaCha8, drawn agent by agent: x, y, then θ).
+#[must_use]
+pub fn initial_poses(scenario: &Scenario, seed: u64) -> Vec<Pose> {
+    let i = &scenario.initial;
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    (0..scenario.agents)
+        .map(|agent| {
+            let (x, y, theta) = match i.kind {
+                InitialKind::Square => {
+                    let h = 0.5 * i.side;
+                    let x = i.center_x + rng.random_range(-h..h);
+                    let y = i.center_y + rng.random_range(-h..h);
+                    let theta = match i.headings {
+                        Headings::Uniform => wrap_angle(rng.random_range(-PI..PI)),
+                        Headings::Aligned => wrap_angle(i.theta),
+                    };
+                    (x, y, theta)
+                }
+                InitialKind::Poses => {
+                    let p = i.poses[agent as usize];
+                    (p.x, p.y, wrap_angle(p.theta))
+                }
+            };
+            Pose { agent, tick: 0, stamp: 0.0, x, y, theta, v: scenario.speed, omega: 0.0 }
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn scenario(extra: &str) -> Scenario {
+        let text = format!("name = \"i\"\nagents = 400\ndt = 0.05\nduration = 1.0\nspeed = 0.1\n{extra}");
+        Scenario::from_toml_str(&text, "i.toml").unwrap()
+    }
+
+    #[test]
+    fn square_is_seeded_bounded_and_spread() {
+        let s = scenario("[initial]\nside = 3.0\ncenter_x = 10.0\n");
+        let a = initial_poses(&s, 1);
+        assert_eq!(a, initial_poses(&s, 1));
+        assert_ne!(a, initial_poses(&s, 2));
+        assert!(a.iter().all(|p| (p.x - 10.0).abs() <= 1.5 && p.y.abs() <= 1.5 && p.theta > -PI && p.theta <= PI));
+        let mean_x = a.iter().map(|p| p.x).sum::<f64>() / 400.0;
+        assert!((mean_x - 10.0).abs() < 0.15, "{mean_x}");
+        let left = a.iter().filter(|p| p.theta.cos() < 0.0).count();
+        assert!((150..250).contains(&left), "{left}");
+        assert!(a.iter().enumerate().all(|(i, p)| p.agent == i as u32 && p.v == 0.1 && p.omega == 0.0));
+    }
+
+    #[test]
+    fn aligned_and_explicit() {
+        let s = scenario("[initial]\nheadings = \"aligned\"\ntheta = 4.0\n");
+        assert!(initial_poses(&s, 9).iter().all(|p| p.theta == wrap_angle(4.0)));
+        let text = "name = \"e\"\nagents = 2\ndt = 0.05\nduration = 1.0\nspeed = 0.0\n[initial]\nkind = \"poses\"\nposes = [{ x = 1.0, y = 2.0, theta = 0.5 }, { x = -1.0, y = 0.0, theta = 7.0 }]\n";
+        let s = Scenario::from_toml_str(text, "e.toml").unwrap();
+        let p = initial_poses(&s, 0);
+        assert_eq!((p[0].x, p[0].y, p[0].theta), (1.0, 2.0, 0.5));
+        assert_eq!(p[1].theta, wrap_angle(7.0));
+    }
+}
