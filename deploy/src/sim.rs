@@ -1,12 +1,11 @@
-//! The in-process simulator: the world, N agents and the monitor's tracker stepped in one
-//! process with exactly the library code the separate processes run (SPEC §5 step order).
+//! The in-process simulator: the world and N agents stepped in one process with exactly the
+//! library code the separate processes run (SPEC §5 step order).
 
 use stmr_agent::{Agent, AgentError};
-use stmr_monitor::{MetricsRow, Tracker};
 use stmr_proto::{AgentId, AttentionReport, PoseFrame, Scenario, VelocityCommand};
 use stmr_world::World;
 
-/// One tick of a run: the tick-k poses, the decisions taken from them, and the metrics.
+/// One tick of a run: the tick-k poses and the decisions taken from them.
 #[derive(Debug)]
 pub struct TickView<'a> {
     pub frame: &'a PoseFrame,
@@ -14,7 +13,6 @@ pub struct TickView<'a> {
     /// Commands and attention reports of the decisions, in id order 0..N−1.
     pub commands: &'a [VelocityCommand],
     pub reports: &'a [AttentionReport],
-    pub metrics: &'a MetricsRow,
 }
 
 impl TickView<'_> {
@@ -31,7 +29,6 @@ pub struct Simulation {
     ticks: u64,
     world: World,
     agents: Vec<Agent>,
-    tracker: Tracker,
     commands: Vec<VelocityCommand>,
     reports: Vec<AttentionReport>,
 }
@@ -40,15 +37,13 @@ impl Simulation {
     /// Tick 0 of `scenario` (initial conditions from `scenario.seed`).
     #[must_use]
     pub fn new(scenario: &Scenario) -> Self {
-        let world = World::new(scenario, scenario.seed);
-        let ids: Vec<AgentId> = (0..scenario.agents).collect();
+        let n = scenario.agents as usize;
         Self {
             ticks: scenario.ticks(),
-            world,
-            agents: ids.iter().map(|&id| Agent::new(id, scenario)).collect(),
-            tracker: Tracker::new(&ids),
-            commands: Vec::with_capacity(ids.len()),
-            reports: Vec::with_capacity(ids.len()),
+            world: World::new(scenario, scenario.seed),
+            agents: (0..scenario.agents).map(|id| Agent::new(id, scenario)).collect(),
+            commands: Vec::with_capacity(n),
+            reports: Vec::with_capacity(n),
         }
     }
 
@@ -58,14 +53,8 @@ impl Simulation {
         self.ticks
     }
 
-    #[must_use]
-    pub fn tracker(&self) -> &Tracker {
-        &self.tracker
-    }
-
     /// Run every tick, calling `observe` once per tick (0..=ticks) before the world moves on.
-    /// Returns the last tick's metrics.
-    pub fn run<E>(&mut self, mut observe: impl FnMut(&TickView<'_>) -> Result<(), E>) -> Result<MetricsRow, E>
+    pub fn run<E>(&mut self, mut observe: impl FnMut(&TickView<'_>) -> Result<(), E>) -> Result<(), E>
     where
         E: From<AgentError>,
     {
@@ -80,10 +69,9 @@ impl Simulation {
                 self.reports.push(d.attention);
             }
             let t = self.world.time_of(tick);
-            let metrics = self.tracker.observe(tick, t, &frame.poses, &self.reports);
-            observe(&TickView { frame, t, commands: &self.commands, reports: &self.reports, metrics: &metrics })?;
+            observe(&TickView { frame, t, commands: &self.commands, reports: &self.reports })?;
             if tick >= self.ticks {
-                return Ok(metrics);
+                return Ok(());
             }
             let commands = &self.commands;
             self.world.step(|id| commands.get(id as usize).copied());

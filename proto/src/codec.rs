@@ -269,9 +269,9 @@ mod tests {
         }
 
         #[test]
-        fn clock_round_trips(tick in any::<u64>(), stamp in finite_f64(), dt in 1e-6..10.0f64, m in 0..3u8) {
+        fn clock_round_trips(tick in any::<u64>(), stamp in finite_f64(), dt in 1e-6..10.0f64, m in 0..3u8, ticks in prop::option::of(any::<u64>()), finished in any::<bool>()) {
             let mode = [ClockMode::Lockstep, ClockMode::Realtime, ClockMode::Relay][usize::from(m)];
-            let c = ClockTick { tick, stamp, dt, mode };
+            let c = ClockTick { tick, stamp, dt, mode, ticks, finished };
             prop_assert_eq!(decode::<ClockTick>(&encode(&c).unwrap()).unwrap(), c);
         }
 

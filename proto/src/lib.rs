@@ -4,8 +4,11 @@
 //! in-process simulator and the tests all share these definitions.
 
 pub mod codec;
+pub mod drops;
 pub mod keys;
 pub mod msg;
+#[cfg(feature = "zenoh")]
+pub mod net;
 pub mod scenario;
 
 pub use codec::{CodecError, Message, decode, encode};

@@ -97,11 +97,16 @@ pub enum ClockMode {
     Relay,
 }
 
-/// The world's clock.
+/// The world's clock: published before every tick's frame, and once more with
+/// `finished = true` (same tick) when the run is over.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct ClockTick {
     pub tick: u64,
     pub stamp: f64,
     pub dt: f64,
     pub mode: ClockMode,
+    /// Number of steps of the run (ticks 0..=ticks), when known.
+    pub ticks: Option<u64>,
+    /// True on the last message of a run.
+    pub finished: bool,
 }

@@ -4,6 +4,8 @@
 pub mod initial;
 pub mod kinematics;
 pub mod record;
+#[cfg(feature = "rundir")]
+pub mod rundir;
 
 use stmr_proto::scenario::Limits;
 use stmr_proto::{AgentId, Pose, PoseFrame, Scenario, VelocityCommand};

@@ -1,0 +1,147 @@
+//! `stmr-agent`: one STMR agent as its own process. It subscribes to raw pose frames only,
+//! runs [`stmr_agent::Agent::decide`] (the code `stmr sim` runs), and publishes its command and
+//! its attention report. On SIGINT/SIGTERM it publishes a stop command and leaves.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Duration;
+
+use anyhow::{Context, anyhow};
+use clap::Parser;
+use stmr_agent::{Agent, AgentError};
+use stmr_proto::drops::Drops;
+use stmr_proto::keys::Key;
+use stmr_proto::net::{Mode, ZenohArgs, fetch_scenario, init_logging, payload, shutdown_signal};
+use stmr_proto::{PoseFrame, Scenario, VelocityCommand, decode, encode};
+use tracing::{info, warn};
+use zenoh::handlers::RingChannel;
+use zenoh::qos::CongestionControl;
+
+#[derive(Debug, Parser)]
+#[command(name = "stmr-agent", version, about = "One STMR agent process")]
+struct Args {
+    /// This agent's id (0..N−1).
+    #[arg(long)]
+    id: u32,
+    #[command(flatten)]
+    zenoh: ZenohArgs,
+    /// Scenario file; without it the scenario is fetched from the world's `world/scenario`.
+    #[arg(long)]
+    scenario: Option<PathBuf>,
+    /// Override a scenario value of `--scenario` (KEY=VALUE).
+    #[arg(long = "set", value_name = "KEY=VALUE", requires = "scenario")]
+    set: Vec<String>,
+    /// How long to wait for the world's scenario (s).
+    #[arg(long, default_value_t = 60.0)]
+    scenario_timeout: f64,
+    /// Stop when standard input closes (set by `stmr up`, which holds the other end).
+    #[arg(long, hide = true)]
+    parent_watch: bool,
+}
+
+#[tokio::main(flavor = "multi_thread", worker_threads = 1)]
+async fn main() -> ExitCode {
+    init_logging();
+    let args = Args::parse();
+    match run(args).await {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("stmr-agent: error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+async fn load_scenario(args: &Args, session: &zenoh::Session) -> anyhow::Result<Scenario> {
+    if let Some(path) = &args.scenario {
+        let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+        return Ok(Scenario::from_toml_with_overrides(&text, &path.display().to_string(), &args.set)?);
+    }
+    let swarm = args.zenoh.swarm()?;
+    fetch_scenario(session, &swarm, Duration::from_secs_f64(args.scenario_timeout)).await.map_err(|e| anyhow!(e))
+}
+
+async fn run(args: Args) -> anyhow::Result<()> {
+    let id = args.id;
+    let swarm = args.zenoh.swarm()?;
+    let session =
+        zenoh::open(args.zenoh.config(Mode::Client)?).await.map_err(|e| anyhow!("opening zenoh session: {e}"))?;
+    let token = session
+        .liveliness()
+        .declare_token(swarm.key(Key::AliveAgent(id)))
+        .await
+        .map_err(|e| anyhow!("liveliness: {e}"))?;
+    let shutdown = shutdown_signal(args.parent_watch);
+    tokio::pin!(shutdown);
+    let scenario = tokio::select! {
+        s = load_scenario(&args, &session) => s?,
+        () = &mut shutdown => return Ok(()),
+    };
+    if id >= scenario.agents {
+        anyhow::bail!("agent id {id} is outside the scenario's 0..{}", scenario.agents);
+    }
+    let mut agent = Agent::new(id, &scenario);
+    let block = CongestionControl::Block;
+    let cmd_pub = session
+        .declare_publisher(swarm.key(Key::Cmd(id)))
+        .congestion_control(block)
+        .await
+        .map_err(|e| anyhow!("{e}"))?;
+    let att_pub = session
+        .declare_publisher(swarm.key(Key::Attention(id)))
+        .congestion_control(block)
+        .await
+        .map_err(|e| anyhow!("{e}"))?;
+    // A slow agent drops old frames instead of stalling Zenoh's network thread.
+    let frames = session
+        .declare_subscriber(swarm.key(Key::Frame))
+        .with(RingChannel::new(4))
+        .await
+        .map_err(|e| anyhow!("subscribing to frames: {e}"))?;
+    info!(agent = id, scenario = %scenario.name, "agent ready");
+    let mut drops = Drops::default();
+    let mut last_tick = None;
+    loop {
+        let sample = tokio::select! {
+            () = &mut shutdown => break,
+            s = frames.recv_async() => match s {
+                Ok(s) => s,
+                Err(_) => break,
+            },
+        };
+        let frame = match decode::<PoseFrame>(&payload(&sample)) {
+            Ok(f) => f,
+            Err(e) => {
+                if drops.count("frame", e.label()) {
+                    warn!(agent = id, error = %e, total = drops.total(), "dropped a frame");
+                }
+                continue;
+            }
+        };
+        let decision = match agent.decide(&frame) {
+            Ok(d) => d,
+            Err(e) => {
+                let why = match e {
+                    AgentError::MissingSelf { .. } => "missing-self",
+                    AgentError::Stale { .. } => "stale",
+                };
+                if drops.count("frame", why) {
+                    warn!(agent = id, error = %e, "ignored a frame");
+                }
+                continue;
+            }
+        };
+        last_tick = Some(frame.tick);
+        // Attention first: the world has both when it sees the command.
+        att_pub.put(encode(&decision.attention)?).await.map_err(|e| anyhow!("publishing attention: {e}"))?;
+        cmd_pub.put(encode(&decision.command)?).await.map_err(|e| anyhow!("publishing command: {e}"))?;
+    }
+    let stop = VelocityCommand::stop(id, last_tick.map_or(0, |t| t + 1));
+    if let Err(e) = cmd_pub.put(encode(&stop)?).await {
+        warn!(agent = id, error = %e, "could not publish the stop command");
+    }
+    info!(agent = id, drops = drops.total(), "agent leaving");
+    drop(token);
+    session.close().await.map_err(|e| anyhow!("closing session: {e}"))?;
+    Ok(())
+}

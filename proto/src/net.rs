@@ -1,0 +1,227 @@
+//! Zenoh session helpers shared by every binary (feature `zenoh`): one set of command-line
+//! arguments turned into a `zenoh::Config` the same way everywhere.
+//!
+//! Defaults follow SPEC §3: multicast scouting off, explicit endpoints, clients that retry their
+//! connection (so a process may start before its router, and survives a router restart).
+
+use std::path::PathBuf;
+
+use crate::keys::{KeyError, Swarm};
+
+/// Default router endpoint on this machine.
+pub const DEFAULT_ENDPOINT: &str = "tcp/127.0.0.1:7447";
+
+/// Zenoh session role.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Mode {
+    Client,
+    Peer,
+    Router,
+}
+
+impl Mode {
+    fn as_str(self) -> &'static str {
+        match self {
+            Self::Client => "client",
+            Self::Peer => "peer",
+            Self::Router => "router",
+        }
+    }
+}
+
+/// Zenoh arguments of every STMR binary.
+#[derive(Debug, Clone, clap::Args)]
+pub struct ZenohArgs {
+    /// Endpoint(s) to connect to, e.g. `tcp/10.0.0.1:7447` [default: tcp/127.0.0.1:7447 for clients].
+    #[arg(long, value_name = "ENDPOINT")]
+    pub connect: Vec<String>,
+    /// Endpoint(s) to listen on (routers and peers).
+    #[arg(long, value_name = "ENDPOINT")]
+    pub listen: Vec<String>,
+    /// Session mode.
+    #[arg(long, value_enum)]
+    pub mode: Option<Mode>,
+    /// Swarm name: every key lives under `stmr/<swarm>/`.
+    #[arg(long, default_value = crate::keys::DEFAULT_SWARM)]
+    pub swarm: String,
+    /// A Zenoh JSON5 configuration file, applied first (TLS, access control, …).
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+}
+
+/// Why a configuration could not be built.
+#[derive(Debug, thiserror::Error)]
+pub enum NetError {
+    #[error("zenoh configuration {file}: {reason}")]
+    ConfigFile { file: String, reason: String },
+    #[error("zenoh configuration key `{key}`: {reason}")]
+    ConfigKey { key: String, reason: String },
+    #[error(transparent)]
+    Swarm(#[from] KeyError),
+}
+
+fn set(config: &mut zenoh::Config, key: &str, json5: &str) -> Result<(), NetError> {
+    config.insert_json5(key, json5).map_err(|e| NetError::ConfigKey { key: key.to_owned(), reason: e.to_string() })
+}
+
+fn endpoints(list: &[String]) -> String {
+    let quoted: Vec<String> = list.iter().map(|e| format!("{e:?}")).collect();
+    format!("[{}]", quoted.join(","))
+}
+
+impl ZenohArgs {
+    /// Arguments for a client of the router at `endpoint` in `swarm`.
+    #[must_use]
+    pub fn client(endpoint: &str, swarm: &str) -> Self {
+        Self {
+            connect: vec![endpoint.to_owned()],
+            listen: Vec::new(),
+            mode: Some(Mode::Client),
+            swarm: swarm.to_owned(),
+            config: None,
+        }
+    }
+
+    /// The validated swarm name.
+    pub fn swarm(&self) -> Result<Swarm, NetError> {
+        Ok(Swarm::new(&self.swarm)?)
+    }
+
+    /// The Zenoh configuration; `default_mode` applies when `--mode` is not given.
+    pub fn config(&self, default_mode: Mode) -> Result<zenoh::Config, NetError> {
+        let mut config = match &self.config {
+            Some(path) => zenoh::Config::from_file(path)
+                .map_err(|e| NetError::ConfigFile { file: path.display().to_string(), reason: e.to_string() })?,
+            None => zenoh::Config::default(),
+        };
+        let mode = self.mode.unwrap_or(default_mode);
+        set(&mut config, "mode", &format!("{:?}", mode.as_str()))?;
+        set(&mut config, "scouting/multicast/enabled", "false")?;
+        set(&mut config, "scouting/delay", "0")?;
+        let connect = if self.connect.is_empty() && mode == Mode::Client {
+            vec![DEFAULT_ENDPOINT.to_owned()]
+        } else {
+            self.connect.clone()
+        };
+        if !connect.is_empty() {
+            set(&mut config, "connect/endpoints", &endpoints(&connect))?;
+        }
+        if !self.listen.is_empty() {
+            set(&mut config, "listen/endpoints", &endpoints(&self.listen))?;
+        }
+        if mode == Mode::Client {
+            // Wait for the router up to 30 s at start; retry quickly after a router restart.
+            set(&mut config, "connect/timeout_ms", "30000")?;
+            set(&mut config, "connect/retry/period_init_ms", "50")?;
+            set(&mut config, "connect/retry/period_max_ms", "500")?;
+        }
+        Ok(config)
+    }
+}
+
+/// Configuration of an embedded router listening on `listen` (loopback by default).
+pub fn router_config(listen: &[String]) -> Result<zenoh::Config, NetError> {
+    let args = ZenohArgs {
+        connect: Vec::new(),
+        listen: listen.to_vec(),
+        mode: Some(Mode::Router),
+        swarm: crate::keys::DEFAULT_SWARM.to_owned(),
+        config: None,
+    };
+    args.config(Mode::Router)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn client_defaults_are_explicit_and_scouting_is_off() {
+        let c = ZenohArgs::client("tcp/127.0.0.1:17447", "a").config(Mode::Client).unwrap();
+        let json = format!("{c}");
+        assert!(json.contains("17447"), "{json}");
+        assert!(ZenohArgs::client("tcp/127.0.0.1:1", "bad/name").swarm().is_err());
+        assert!(router_config(&["tcp/127.0.0.1:17448".into()]).is_ok());
+    }
+}
+
+/// Resolves when the process should stop: SIGINT, SIGTERM, or — with `parent_watch` — end of
+/// standard input. A launcher keeps a pipe to each child's stdin, so children stop when the
+/// launcher exits, however it exits (even `kill -9`).
+pub async fn shutdown_signal(parent_watch: bool) {
+    use tokio::io::AsyncReadExt;
+    let stdin_closed = async move {
+        if !parent_watch {
+            return std::future::pending::<()>().await;
+        }
+        let mut stdin = tokio::io::stdin();
+        let mut buf = [0u8; 64];
+        while let Ok(n) = stdin.read(&mut buf).await {
+            if n == 0 {
+                break;
+            }
+        }
+    };
+    let terminate = async {
+        match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
+            Ok(mut s) => {
+                s.recv().await;
+            }
+            Err(_) => std::future::pending::<()>().await,
+        }
+    };
+    tokio::select! {
+        _ = tokio::signal::ctrl_c() => {}
+        () = terminate => {}
+        () = stdin_closed => {}
+    }
+}
+
+/// Payload bytes of a sample, copied only when Zenoh split them.
+#[must_use]
+pub fn payload(sample: &zenoh::sample::Sample) -> std::borrow::Cow<'_, [u8]> {
+    sample.payload().to_bytes()
+}
+
+/// Log to stderr, filtered by `RUST_LOG` (default: `info` for STMR, `warn` for everything else).
+pub fn init_logging() {
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| {
+        tracing_subscriber::EnvFilter::new(
+            "warn,stmr=info,stmr_agent=info,stmr_world=info,stmr_monitor=info,stmr_deploy=info",
+        )
+    });
+    let _ =
+        tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).with_target(false).try_init();
+}
+
+/// Fetch the run's scenario from the world's `world/scenario` queryable, retrying until
+/// `timeout` (the world may start after its agents).
+pub async fn fetch_scenario(
+    session: &zenoh::Session,
+    swarm: &Swarm,
+    timeout: std::time::Duration,
+) -> Result<crate::Scenario, String> {
+    let key = swarm.key(crate::keys::Key::Scenario);
+    let deadline = tokio::time::Instant::now() + timeout;
+    let mut last_error = String::from("no world answered");
+    while tokio::time::Instant::now() < deadline {
+        match session.get(&key).timeout(std::time::Duration::from_millis(500)).await {
+            Ok(replies) => {
+                while let Ok(reply) = replies.recv_async().await {
+                    match reply.result() {
+                        Ok(sample) => match crate::decode::<crate::Scenario>(&payload(sample)) {
+                            Ok(s) => return Ok(s),
+                            Err(e) => last_error = format!("bad scenario reply: {e}"),
+                        },
+                        Err(e) => {
+                            last_error = format!("error reply: {}", String::from_utf8_lossy(&e.payload().to_bytes()))
+                        }
+                    }
+                }
+            }
+            Err(e) => last_error = e.to_string(),
+        }
+        tokio::time::sleep(std::time::Duration::from_millis(100)).await;
+    }
+    Err(format!("no scenario from {key} within {timeout:?}: {last_error}"))
+}

@@ -1,0 +1,227 @@
+//! Run directories (feature `rundir`): `trajectories.csv`, `metrics.csv` and `summary.json`,
+//! written the same way by `stmr sim` and by the `stmr-world` process, so that a lockstep run of
+//! separate processes and an in-process run give byte-identical files.
+//!
+//! The metrics come from the monitor library's `Tracker`, fed the world's authoritative record
+//! of every tick (poses and attention reports). Only this optional module links the monitor; the
+//! world's model code depends on `stmr-proto` alone.
+
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::{Path, PathBuf};
+
+use serde::Serialize;
+use stmr_monitor::record::MetricsWriter;
+use stmr_monitor::{MetricsRow, Tracker};
+use stmr_proto::{AgentId, AttentionReport, ClockMode, PoseFrame, Scenario};
+
+use crate::record::TrajectoryWriter;
+
+/// Why a run directory could not be written.
+#[derive(Debug, thiserror::Error)]
+pub enum RunDirError {
+    #[error("{path}: {source}")]
+    Io { path: PathBuf, source: std::io::Error },
+    #[error("summary.json: {0}")]
+    Json(#[from] serde_json::Error),
+}
+
+fn io(path: &Path) -> impl Fn(std::io::Error) -> RunDirError + '_ {
+    move |source| RunDirError::Io { path: path.to_owned(), source }
+}
+
+/// The swarm metrics at one tick, as written to `summary.json`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Metrics {
+    pub tick: u64,
+    pub t: f64,
+    pub lambda2: f64,
+    pub lambda2_union: f64,
+    pub attentional_work: f64,
+    pub polarisation: f64,
+    pub mean_heading: f64,
+    pub heading_variance: f64,
+    pub circular_variance: f64,
+}
+
+impl From<&MetricsRow> for Metrics {
+    fn from(r: &MetricsRow) -> Self {
+        Self {
+            tick: r.tick,
+            t: r.t,
+            lambda2: r.lambda2,
+            lambda2_union: r.lambda2_union,
+            attentional_work: r.attentional_work,
+            polarisation: r.polarisation,
+            mean_heading: r.mean_heading,
+            heading_variance: r.heading_variance,
+            circular_variance: r.circular_variance,
+        }
+    }
+}
+
+/// Per-agent switching statistics.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct AgentSummary {
+    pub agent: AgentId,
+    pub switches: u64,
+    /// (t − t₀) / N_σ (s); null with no switch.
+    pub average_dwell_time: Option<f64>,
+    pub final_target: Option<AgentId>,
+}
+
+/// Something that happened to an agent during a distributed run.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Event {
+    pub tick: u64,
+    pub agent: AgentId,
+    /// `lost` (liveliness gone or deadline missed: the agent is stopped), `joined`, `rejoined`,
+    /// `watchdog` (real time: its command went stale and it was stopped), `left`.
+    pub kind: String,
+    pub detail: String,
+}
+
+/// Pose-to-command latency statistics (real time), in milliseconds.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Latency {
+    pub samples: u64,
+    pub p50_ms: f64,
+    pub p99_ms: f64,
+    pub max_ms: f64,
+    /// Agent-ticks whose command had not arrived when the world integrated that tick.
+    pub missed_ticks: u64,
+    /// Ticks the world's own loop started later than one period.
+    pub late_world_ticks: u64,
+}
+
+/// What a distributed run adds to the summary.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct RuntimeSummary {
+    pub mode: ClockMode,
+    pub events: Vec<Event>,
+    /// Dropped inbound samples by `key/reason`.
+    pub drops: BTreeMap<String, u64>,
+    pub dropped_total: u64,
+    pub latency: Option<Latency>,
+}
+
+/// `summary.json`.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Summary {
+    /// The scenario as run, every default resolved.
+    pub scenario: Scenario,
+    pub seed: u64,
+    pub n: u32,
+    /// Steps taken; ticks 0..=ticks are recorded.
+    pub ticks: u64,
+    pub dt: f64,
+    /// N_a the dwell gate enforced (s).
+    pub average_dwell_time_bound: f64,
+    pub total_switches: u64,
+    pub agents: Vec<AgentSummary>,
+    pub final_metrics: Metrics,
+    pub wall_seconds: f64,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub runtime: Option<RuntimeSummary>,
+}
+
+/// Streams one run into its directory.
+#[derive(Debug)]
+pub struct Recorder {
+    dir: PathBuf,
+    tpath: PathBuf,
+    mpath: PathBuf,
+    traj: TrajectoryWriter<BufWriter<File>>,
+    metrics: MetricsWriter<BufWriter<File>>,
+    tracker: Tracker,
+    last: Option<MetricsRow>,
+}
+
+impl Recorder {
+    /// Create `dir` and start its CSV files for agents 0..n−1.
+    pub fn create(dir: &Path, n: u32) -> Result<Self, RunDirError> {
+        std::fs::create_dir_all(dir).map_err(io(dir))?;
+        let tpath = dir.join("trajectories.csv");
+        let mpath = dir.join("metrics.csv");
+        let traj =
+            TrajectoryWriter::new(BufWriter::new(File::create(&tpath).map_err(io(&tpath))?)).map_err(io(&tpath))?;
+        let metrics =
+            MetricsWriter::new(BufWriter::new(File::create(&mpath).map_err(io(&mpath))?)).map_err(io(&mpath))?;
+        let ids: Vec<AgentId> = (0..n).collect();
+        Ok(Self { dir: dir.to_owned(), tpath, mpath, traj, metrics, tracker: Tracker::new(&ids), last: None })
+    }
+
+    /// Record tick `frame.tick` at time `t` with the attention reports of the decisions taken
+    /// from it (any order, any subset: an agent that did not report has no target that tick).
+    pub fn record(
+        &mut self,
+        frame: &PoseFrame,
+        t: f64,
+        reports: &[AttentionReport],
+    ) -> Result<MetricsRow, RunDirError> {
+        let target = |id: AgentId| reports.iter().find(|r| r.agent == id).and_then(|r| r.stmd.and_then(|s| s.target));
+        self.traj.write_tick(frame, t, target).map_err(io(&self.tpath))?;
+        let row = self.tracker.observe(frame.tick, t, &frame.poses, reports);
+        self.metrics.write_row(&row).map_err(io(&self.mpath))?;
+        self.last = Some(row);
+        Ok(row)
+    }
+
+    /// The monitor state so far.
+    #[must_use]
+    pub fn tracker(&self) -> &Tracker {
+        &self.tracker
+    }
+
+    /// Flush the CSV files and write `summary.json`.
+    pub fn finish(
+        self,
+        scenario: &Scenario,
+        wall_seconds: f64,
+        runtime: Option<RuntimeSummary>,
+    ) -> Result<Summary, RunDirError> {
+        self.traj.finish().map_err(io(&self.tpath))?;
+        self.metrics.finish().map_err(io(&self.mpath))?;
+        let agents: Vec<AgentSummary> = self
+            .tracker
+            .agent_stats()
+            .into_iter()
+            .map(|a| AgentSummary {
+                agent: a.agent,
+                switches: a.switches,
+                average_dwell_time: a.average_dwell_time,
+                final_target: a.target,
+            })
+            .collect();
+        let final_metrics = self.last.as_ref().map(Metrics::from).unwrap_or(Metrics {
+            tick: 0,
+            t: 0.0,
+            lambda2: 0.0,
+            lambda2_union: 0.0,
+            attentional_work: 0.0,
+            polarisation: 0.0,
+            mean_heading: 0.0,
+            heading_variance: 0.0,
+            circular_variance: 0.0,
+        });
+        let summary = Summary {
+            scenario: scenario.clone(),
+            seed: scenario.seed,
+            n: scenario.agents,
+            ticks: self.last.map_or(0, |r| r.tick),
+            dt: scenario.dt,
+            average_dwell_time_bound: scenario.dwell.average_dwell_time(),
+            total_switches: agents.iter().map(|a| a.switches).sum(),
+            agents,
+            final_metrics,
+            wall_seconds,
+            runtime,
+        };
+        let spath = self.dir.join("summary.json");
+        let mut text = serde_json::to_string_pretty(&summary)?;
+        text.push('\n');
+        std::fs::write(&spath, text).map_err(io(&spath))?;
+        Ok(summary)
+    }
+}
