@@ -66,11 +66,6 @@ async fn run(args: Args) -> anyhow::Result<()> {
     let swarm = args.zenoh.swarm()?;
     let session =
         zenoh::open(args.zenoh.config(Mode::Client)?).await.map_err(|e| anyhow!("opening zenoh session: {e}"))?;
-    let token = session
-        .liveliness()
-        .declare_token(swarm.key(Key::AliveAgent(id)))
-        .await
-        .map_err(|e| anyhow!("liveliness: {e}"))?;
     let shutdown = shutdown_signal(args.parent_watch);
     tokio::pin!(shutdown);
     let scenario = tokio::select! {
@@ -98,6 +93,13 @@ async fn run(args: Args) -> anyhow::Result<()> {
         .with(RingChannel::new(4))
         .await
         .map_err(|e| anyhow!("subscribing to frames: {e}"))?;
+    // Presence is announced only once the agent can hear frames: the world starts (or waits for
+    // it) as soon as the token appears, and the declarations reach the router in this order.
+    let token = session
+        .liveliness()
+        .declare_token(swarm.key(Key::AliveAgent(id)))
+        .await
+        .map_err(|e| anyhow!("liveliness: {e}"))?;
     info!(agent = id, scenario = %scenario.name, "agent ready");
     let mut drops = Drops::default();
     let mut last_tick = None;

@@ -4,3 +4,4 @@
 pub mod run;
 pub mod scenarios;
 pub mod sim;
+pub mod up;

@@ -1,4 +1,5 @@
-//! `stmr`: run an STMR swarm in one process (`stmr sim`).
+//! `stmr`: run an STMR swarm in one process (`stmr sim`) or as one process per agent over
+//! Zenoh (`stmr up`), or host a router for agents on other machines (`stmr router`).
 
 use std::io::IsTerminal;
 use std::path::PathBuf;
@@ -6,8 +7,10 @@ use std::path::PathBuf;
 use anyhow::Context;
 use clap::{Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
-use stmr_deploy::run::{Summary, default_dir, simulate_to_dir};
+use serde_json::Value;
+use stmr_deploy::run::{default_dir, simulate_to_dir};
 use stmr_deploy::scenarios;
+use stmr_deploy::up::{UpOptions, router, up};
 
 #[derive(Debug, Parser)]
 #[command(name = "stmr", version, about = "Small-target motion reactive (STMR) robot swarm")]
@@ -20,6 +23,10 @@ struct Cli {
 enum Command {
     /// Run the whole swarm in this process and write a run directory.
     Sim(SimArgs),
+    /// Run the swarm as separate processes over Zenoh: router, world, monitor, N agents.
+    Up(UpArgs),
+    /// Host a Zenoh router for agents, worlds and monitors on other machines.
+    Router(RouterArgs),
     /// List the built-in scenarios.
     Scenarios,
 }
@@ -42,10 +49,56 @@ struct SimArgs {
     json: bool,
 }
 
+#[derive(Debug, clap::Args)]
+struct UpArgs {
+    /// Scenario file, or the name of a built-in scenario; default: `default`.
+    scenario: Option<String>,
+    /// Number of agents (overrides the scenario's).
+    #[arg(long)]
+    agents: Option<u32>,
+    /// Seed of the initial conditions.
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Simulated duration in seconds (overrides the scenario's).
+    #[arg(long)]
+    seconds: Option<f64>,
+    /// Real-time world instead of lockstep.
+    #[arg(long)]
+    realtime: bool,
+    /// Run directory [default: runs/<scenario>-<seed>/].
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Override a scenario value (KEY=VALUE).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    set: Vec<String>,
+    /// Swarm name (several swarms can share a router).
+    #[arg(long, default_value = "default")]
+    swarm: String,
+    /// Router port on 127.0.0.1 [default: a free one].
+    #[arg(long)]
+    port: Option<u16>,
+    /// Start no monitor process.
+    #[arg(long)]
+    no_monitor: bool,
+    /// Print the summary as JSON instead of a table.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Debug, clap::Args)]
+struct RouterArgs {
+    /// Endpoint(s) to listen on.
+    #[arg(long, default_value = "tcp/0.0.0.0:7447")]
+    listen: Vec<String>,
+}
+
 fn main() -> std::process::ExitCode {
+    stmr_proto::net::init_logging();
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Sim(args) => sim(&args),
+        Command::Up(args) => tokio_main(up_cmd(args)),
+        Command::Router(args) => tokio_main(router(&args.listen, stmr_proto::net::shutdown_signal(false))),
         Command::Scenarios => {
             for (name, text) in scenarios::BUILTIN {
                 let description =
@@ -64,21 +117,75 @@ fn main() -> std::process::ExitCode {
     }
 }
 
+fn tokio_main(f: impl std::future::Future<Output = anyhow::Result<()>>) -> anyhow::Result<()> {
+    tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build()?.block_on(f)
+}
+
+fn progress_bar(len: u64, message: String) -> ProgressBar {
+    if !std::io::stderr().is_terminal() {
+        return ProgressBar::hidden();
+    }
+    let bar = ProgressBar::new(len);
+    bar.set_style(
+        ProgressStyle::with_template("{spinner} {msg} [{bar:40}] {pos}/{len} ticks ({per_sec}, eta {eta})")
+            .unwrap_or_else(|_| ProgressStyle::default_bar())
+            .progress_chars("=> "),
+    );
+    bar.set_message(message);
+    bar
+}
+
+async fn up_cmd(args: UpArgs) -> anyhow::Result<()> {
+    let mut overrides = args.set.clone();
+    if let Some(n) = args.agents {
+        overrides.push(format!("agents={n}"));
+    }
+    if let Some(t) = args.seconds {
+        overrides.push(format!("duration={t:?}"));
+    }
+    let scenario = scenarios::load(args.scenario.as_deref(), &overrides, args.seed)?;
+    let out = args.out.clone().unwrap_or_else(|| default_dir(&scenario));
+    let exe = std::env::current_exe().context("locating the stmr binary")?;
+    let bin_dir = exe.parent().map(PathBuf::from).unwrap_or_default();
+    let bar = progress_bar(
+        scenario.ticks() + 1,
+        format!("{} seed {}: {} agent processes", scenario.name, scenario.seed, scenario.agents),
+    );
+    let opts = UpOptions {
+        scenario,
+        out: out.clone(),
+        realtime: args.realtime,
+        swarm: args.swarm.clone(),
+        port: args.port,
+        bin_dir,
+        no_monitor: args.no_monitor,
+    };
+    let outcome = up(&opts, stmr_proto::net::shutdown_signal(false), |tick, _| bar.set_position(tick + 1)).await?;
+    bar.finish_and_clear();
+    if let Ok(text) = std::fs::read_to_string(&outcome.summary)
+        && let Ok(summary) = serde_json::from_str::<Value>(&text)
+    {
+        if args.json {
+            println!("{}", serde_json::to_string_pretty(&summary)?);
+        } else {
+            print_table(&summary, &out);
+        }
+    }
+    if outcome.failed.is_empty() {
+        Ok(())
+    } else {
+        let list: Vec<String> = outcome.failed.iter().take(3).map(|(n, s)| format!("{n}: {s}")).collect();
+        let more = outcome.failed.len().saturating_sub(3);
+        let more =
+            if more > 0 { format!("\n… and {more} more (see {}/logs/)", out.display()) } else { String::new() };
+        anyhow::bail!("{} process(es) failed:\n{}{more}", outcome.failed.len(), list.join("\n"))
+    }
+}
+
 fn sim(args: &SimArgs) -> anyhow::Result<()> {
     let scenario = scenarios::load(args.scenario.as_deref(), &args.set, args.seed)?;
     let dir = args.out.clone().unwrap_or_else(|| default_dir(&scenario));
-    let bar = if std::io::stderr().is_terminal() {
-        let bar = ProgressBar::new(scenario.ticks() + 1);
-        bar.set_style(
-            ProgressStyle::with_template("{spinner} {msg} [{bar:40}] {pos}/{len} ticks ({per_sec}, eta {eta})")
-                .unwrap_or_else(|_| ProgressStyle::default_bar())
-                .progress_chars("=> "),
-        );
-        bar.set_message(format!("{} seed {}", scenario.name, scenario.seed));
-        bar
-    } else {
-        ProgressBar::hidden()
-    };
+    let bar = progress_bar(scenario.ticks() + 1, format!("{} seed {}", scenario.name, scenario.seed));
     let summary = simulate_to_dir(&scenario, &dir, |tick| {
         if tick % 20 == 0 {
             bar.set_position(tick + 1);
@@ -86,6 +193,7 @@ fn sim(args: &SimArgs) -> anyhow::Result<()> {
     })
     .with_context(|| format!("running {}", scenario.name))?;
     bar.finish_and_clear();
+    let summary = serde_json::to_value(&summary)?;
     if args.json {
         println!("{}", serde_json::to_string_pretty(&summary)?);
     } else {
@@ -94,41 +202,62 @@ fn sim(args: &SimArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn print_table(s: &Summary, dir: &std::path::Path) {
-    let m = &s.final_metrics;
-    let sim_seconds = s.ticks as f64 * s.dt;
-    let dwell: Vec<f64> = s.agents.iter().filter_map(|a| a.average_dwell_time).collect();
-    let min_dwell = dwell.iter().copied().fold(f64::INFINITY, f64::min);
-    let max_switches = s.agents.iter().map(|a| a.switches).max().unwrap_or(0);
-    println!("run        {} (seed {}), {} agents, {} ticks of {} s", s.scenario.name, s.seed, s.n, s.ticks, s.dt);
+fn print_table(s: &Value, dir: &std::path::Path) {
+    let f = |v: &Value| v.as_f64().unwrap_or(f64::NAN);
+    let m = &s["final_metrics"];
+    let sc = &s["scenario"];
+    let (ticks, dt) = (s["ticks"].as_u64().unwrap_or(0), f(&s["dt"]));
+    let sim_seconds = ticks as f64 * dt;
+    let wall = f(&s["wall_seconds"]);
+    let agents = s["agents"].as_array().cloned().unwrap_or_default();
+    let min_dwell = agents.iter().filter_map(|a| a["average_dwell_time"].as_f64()).fold(f64::INFINITY, f64::min);
+    let max_switches = agents.iter().filter_map(|a| a["switches"].as_u64()).max().unwrap_or(0);
+    let mode = s["runtime"]["mode"].as_str().unwrap_or("in-process");
     println!(
-        "controller {} (gain {}), render {:?}",
-        s.scenario.controller.kind.name(),
-        s.scenario.controller.gain(),
-        s.scenario.render.model
+        "run        {} (seed {}), {} agents, {ticks} ticks of {dt} s, {mode}",
+        sc["name"].as_str().unwrap_or("?"),
+        s["seed"],
+        s["n"]
     );
     println!(
-        "wall       {:.3} s for {sim_seconds} s simulated ({:.0}x real time)",
-        s.wall_seconds,
-        sim_seconds / s.wall_seconds.max(1e-9)
+        "controller {} (gain {}), render {}",
+        sc["controller"]["kind"].as_str().unwrap_or("?"),
+        sc["controller"]["gain"],
+        sc["render"]["model"].as_str().unwrap_or("?")
     );
+    println!("wall       {wall:.3} s for {sim_seconds} s simulated ({:.0}x real time)", sim_seconds / wall.max(1e-9));
     println!();
     println!("{:<28} {:>12}", "final metric", "value");
-    println!("{:<28} {:>12.6}", "lambda2(G)", m.lambda2);
-    println!("{:<28} {:>12.6}", "lambda2(G union)", m.lambda2_union);
-    println!("{:<28} {:>12.6}", "attentional work", m.attentional_work);
-    println!("{:<28} {:>12.6}", "polarisation", m.polarisation);
-    println!("{:<28} {:>12.6}", "mean heading (rad)", m.mean_heading);
-    println!("{:<28} {:>12.6}", "heading variance (rad^2)", m.heading_variance);
-    println!("{:<28} {:>12.6}", "circular variance", m.circular_variance);
-    println!("{:<28} {:>12}", "switches (total / max)", format!("{} / {max_switches}", s.total_switches));
-    if s.scenario.dwell.enabled {
-        println!("{:<28} {:>12.3}", "dwell bound Na (s)", s.average_dwell_time_bound);
+    for (label, key) in [
+        ("lambda2(G)", "lambda2"),
+        ("lambda2(G union)", "lambda2_union"),
+        ("attentional work", "attentional_work"),
+        ("polarisation", "polarisation"),
+        ("mean heading (rad)", "mean_heading"),
+        ("heading variance (rad^2)", "heading_variance"),
+        ("circular variance", "circular_variance"),
+    ] {
+        println!("{label:<28} {:>12.6}", f(&m[key]));
+    }
+    println!("{:<28} {:>12}", "switches (total / max)", format!("{} / {max_switches}", s["total_switches"]));
+    if sc["dwell"]["enabled"].as_bool().unwrap_or(false) {
+        println!("{:<28} {:>12.3}", "dwell bound Na (s)", f(&s["average_dwell_time_bound"]));
     } else {
         println!("{:<28} {:>12}", "dwell bound Na (s)", "off");
     }
     if min_dwell.is_finite() {
         println!("{:<28} {:>12.3}", "min average dwell (s)", min_dwell);
+    }
+    let rt = &s["runtime"];
+    if rt.is_object() {
+        let events = rt["events"].as_array().map_or(0, Vec::len);
+        println!("{:<28} {:>12}", "agent events", events);
+        println!("{:<28} {:>12}", "dropped inbound samples", rt["dropped_total"]);
+        if let Some(l) = rt["latency"].as_object() {
+            println!("{:<28} {:>12.3}", "pose-to-command p50 (ms)", l["p50_ms"].as_f64().unwrap_or(f64::NAN));
+            println!("{:<28} {:>12.3}", "pose-to-command p99 (ms)", l["p99_ms"].as_f64().unwrap_or(f64::NAN));
+            println!("{:<28} {:>12}", "missed agent-ticks", l["missed_ticks"]);
+        }
     }
     println!();
     println!("wrote {}/{{trajectories.csv,metrics.csv,summary.json}}", dir.display());

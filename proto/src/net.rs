@@ -112,8 +112,7 @@ impl ZenohArgs {
         if mode == Mode::Client {
             // Wait for the router up to 30 s at start; retry quickly after a router restart.
             set(&mut config, "connect/timeout_ms", "30000")?;
-            set(&mut config, "connect/retry/period_init_ms", "50")?;
-            set(&mut config, "connect/retry/period_max_ms", "500")?;
+            set(&mut config, "connect/retry", "{ period_init_ms: 50, period_max_ms: 500, period_increase_factor: 2 }")?;
         }
         Ok(config)
     }
@@ -131,35 +130,29 @@ pub fn router_config(listen: &[String]) -> Result<zenoh::Config, NetError> {
     args.config(Mode::Router)
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn client_defaults_are_explicit_and_scouting_is_off() {
-        let c = ZenohArgs::client("tcp/127.0.0.1:17447", "a").config(Mode::Client).unwrap();
-        let json = format!("{c}");
-        assert!(json.contains("17447"), "{json}");
-        assert!(ZenohArgs::client("tcp/127.0.0.1:1", "bad/name").swarm().is_err());
-        assert!(router_config(&["tcp/127.0.0.1:17448".into()]).is_ok());
-    }
-}
-
 /// Resolves when the process should stop: SIGINT, SIGTERM, or — with `parent_watch` — end of
 /// standard input. A launcher keeps a pipe to each child's stdin, so children stop when the
 /// launcher exits, however it exits (even `kill -9`).
 pub async fn shutdown_signal(parent_watch: bool) {
-    use tokio::io::AsyncReadExt;
     let stdin_closed = async move {
         if !parent_watch {
             return std::future::pending::<()>().await;
         }
-        let mut stdin = tokio::io::stdin();
-        let mut buf = [0u8; 64];
-        while let Ok(n) = stdin.read(&mut buf).await {
-            if n == 0 {
-                break;
+        // A detached OS thread, not tokio's stdin: tokio reads stdin on its blocking pool, and a
+        // runtime does not shut down while such a read is pending.
+        let (tx, rx) = tokio::sync::oneshot::channel::<()>();
+        let spawned = std::thread::Builder::new().name("stdin-watch".into()).spawn(move || {
+            use std::io::Read;
+            let mut buf = [0u8; 64];
+            let mut stdin = std::io::stdin();
+            while matches!(stdin.read(&mut buf), Ok(n) if n > 0) {}
+            let _ = tx.send(());
+        });
+        match spawned {
+            Ok(_) => {
+                let _ = rx.await;
             }
+            Err(_) => std::future::pending::<()>().await,
         }
     };
     let terminate = async {
@@ -224,4 +217,18 @@ pub async fn fetch_scenario(
         tokio::time::sleep(std::time::Duration::from_millis(100)).await;
     }
     Err(format!("no scenario from {key} within {timeout:?}: {last_error}"))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn client_defaults_are_explicit_and_scouting_is_off() {
+        let c = ZenohArgs::client("tcp/127.0.0.1:17447", "a").config(Mode::Client).unwrap();
+        let json = format!("{c}");
+        assert!(json.contains("17447"), "{json}");
+        assert!(ZenohArgs::client("tcp/127.0.0.1:1", "bad/name").swarm().is_err());
+        assert!(router_config(&["tcp/127.0.0.1:17448".into()]).is_ok());
+    }
 }

@@ -1,0 +1,237 @@
+//! `stmr up`: an embedded Zenoh router on a free loopback port, then the world, the monitor and
+//! N agents as child processes. No child outlives the launcher: each child's stdin is a pipe held
+//! here (children started with `--parent-watch` stop when it closes, even after `kill -9` of the
+//! launcher), and whatever is still running at the end is killed.
+
+use std::path::{Path, PathBuf};
+use std::process::{ExitStatus, Stdio};
+use std::time::Duration;
+
+use anyhow::{Context, anyhow};
+use stmr_proto::keys::{Key, Swarm};
+use stmr_proto::net::{payload, router_config};
+use stmr_proto::{ClockTick, Scenario, decode};
+use tokio::process::{Child, Command};
+use tracing::{info, warn};
+
+/// What `stmr up` runs.
+#[derive(Debug, Clone)]
+pub struct UpOptions {
+    pub scenario: Scenario,
+    pub out: PathBuf,
+    pub realtime: bool,
+    pub swarm: String,
+    /// Router port; `None` picks a free one.
+    pub port: Option<u16>,
+    /// Where `stmr-world`, `stmr-agent` and `stmr-monitor` are.
+    pub bin_dir: PathBuf,
+    /// Start no monitor.
+    pub no_monitor: bool,
+}
+
+/// How the run ended.
+#[derive(Debug)]
+pub struct UpOutcome {
+    pub summary: PathBuf,
+    /// Children that exited unsuccessfully: (name, status).
+    pub failed: Vec<(String, String)>,
+}
+
+/// A free TCP port on 127.0.0.1 (the OS picks it; there is a small window before the router
+/// binds it, so callers retry on conflict).
+pub fn free_port() -> std::io::Result<u16> {
+    Ok(std::net::TcpListener::bind("127.0.0.1:0")?.local_addr()?.port())
+}
+
+/// Open an embedded router on `port` (or on a free port, retrying on conflicts).
+pub async fn open_router(port: Option<u16>) -> anyhow::Result<(zenoh::Session, u16)> {
+    let mut last = String::new();
+    for _ in 0..5 {
+        let p = match port {
+            Some(p) => p,
+            None => free_port().context("picking a free port")?,
+        };
+        let config = router_config(&[format!("tcp/127.0.0.1:{p}")])?;
+        match zenoh::open(config).await {
+            Ok(s) => return Ok((s, p)),
+            Err(e) => {
+                last = e.to_string();
+                if port.is_some() {
+                    break;
+                }
+            }
+        }
+    }
+    Err(anyhow!("could not open the router: {last}"))
+}
+
+struct Proc {
+    name: String,
+    child: Child,
+    /// Held apart from `child`: tokio's `Child::wait` closes a stdin it still owns.
+    stdin: Option<tokio::process::ChildStdin>,
+    log: PathBuf,
+}
+
+fn binary(dir: &Path, name: &str) -> anyhow::Result<PathBuf> {
+    let p = dir.join(format!("{name}{}", std::env::consts::EXE_SUFFIX));
+    if p.is_file() {
+        Ok(p)
+    } else {
+        Err(anyhow!("{} not found: build every binary first (`cargo build --release`)", p.display()))
+    }
+}
+
+fn spawn(name: &str, exe: &Path, args: &[String], logs: &Path) -> anyhow::Result<Proc> {
+    let log = logs.join(format!("{name}.log"));
+    let file = std::fs::File::create(&log).with_context(|| log.display().to_string())?;
+    let err = file.try_clone().with_context(|| log.display().to_string())?;
+    let mut child = Command::new(exe)
+        .args(args)
+        .arg("--parent-watch")
+        .stdin(Stdio::piped())
+        .stdout(file)
+        .stderr(err)
+        .kill_on_drop(true)
+        .spawn()
+        .with_context(|| format!("starting {}", exe.display()))?;
+    let stdin = child.stdin.take();
+    Ok(Proc { name: name.to_owned(), child, stdin, log })
+}
+
+/// Close the child's stdin (its signal to stop), wait up to `grace`, then kill it.
+async fn stop(p: &mut Proc, grace: Duration) -> Option<ExitStatus> {
+    drop(p.stdin.take());
+    match tokio::time::timeout(grace, p.child.wait()).await {
+        Ok(Ok(s)) => Some(s),
+        _ => {
+            warn!(child = %p.name, "did not stop in time; killing it");
+            let _ = p.child.kill().await;
+            None
+        }
+    }
+}
+
+fn tail(path: &Path, lines: usize) -> String {
+    let text = std::fs::read_to_string(path).unwrap_or_default();
+    let all: Vec<&str> = text.lines().collect();
+    all[all.len().saturating_sub(lines)..].join("\n")
+}
+
+/// Run the swarm; `progress(tick, ticks)` is called for every clock tick the router sees.
+pub async fn up(
+    opts: &UpOptions,
+    shutdown: impl std::future::Future<Output = ()>,
+    mut progress: impl FnMut(u64, u64),
+) -> anyhow::Result<UpOutcome> {
+    tokio::pin!(shutdown);
+    let swarm = Swarm::new(&opts.swarm)?;
+    let logs = opts.out.join("logs");
+    std::fs::create_dir_all(&logs).with_context(|| logs.display().to_string())?;
+    let scenario_path = opts.out.join("scenario.toml");
+    let text = toml::to_string(&opts.scenario).context("serialising the scenario")?;
+    std::fs::write(&scenario_path, text).with_context(|| scenario_path.display().to_string())?;
+
+    let (router, port) = open_router(opts.port).await?;
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    info!(%endpoint, "router up");
+    let common = vec!["--connect".to_owned(), endpoint.clone(), "--swarm".to_owned(), opts.swarm.clone()];
+    let clock = router
+        .declare_subscriber(swarm.key(Key::Clock))
+        .with(zenoh::handlers::RingChannel::new(64))
+        .await
+        .map_err(|e| anyhow!("{e}"))?;
+
+    let mut world_args = common.clone();
+    world_args.extend([
+        "--scenario".to_owned(),
+        scenario_path.display().to_string(),
+        "--out".to_owned(),
+        opts.out.display().to_string(),
+    ]);
+    if opts.realtime {
+        world_args.push("--realtime".to_owned());
+    }
+    if !opts.no_monitor {
+        world_args.push("--wait-monitor".to_owned());
+    }
+    let mut world = spawn("world", &binary(&opts.bin_dir, "stmr-world")?, &world_args, &logs)?;
+    let mut monitor = if opts.no_monitor {
+        None
+    } else {
+        let mut a = common.clone();
+        a.extend([
+            "--exit-when-done".to_owned(),
+            "--out".to_owned(),
+            opts.out.join("live-metrics.csv").display().to_string(),
+        ]);
+        Some(spawn("monitor", &binary(&opts.bin_dir, "stmr-monitor")?, &a, &logs)?)
+    };
+    let agent_exe = binary(&opts.bin_dir, "stmr-agent")?;
+    let mut agents = Vec::new();
+    for id in 0..opts.scenario.agents {
+        let mut a = common.clone();
+        a.extend(["--id".to_owned(), id.to_string()]);
+        agents.push(spawn(&format!("agent-{id}"), &agent_exe, &a, &logs)?);
+    }
+
+    let mut failed = Vec::new();
+    let mut interrupted = false;
+    let world_status = loop {
+        tokio::select! {
+            s = world.child.wait() => break s.ok(),
+            () = &mut shutdown => { interrupted = true; break stop(&mut world, Duration::from_secs(3)).await; }
+            c = clock.recv_async() => {
+                if let Ok(s) = c
+                    && let Ok(t) = decode::<ClockTick>(&payload(&s))
+                {
+                    progress(t.tick, t.ticks.unwrap_or(0));
+                }
+            }
+        }
+    };
+    match world_status {
+        Some(s) if s.success() => {}
+        other => failed.push(("world".to_owned(), status_text(other, &world.log))),
+    }
+    if let Some(m) = monitor.as_mut() {
+        // The monitor exits by itself on the world's `finished` clock.
+        let grace = if interrupted { Duration::from_secs(1) } else { Duration::from_secs(10) };
+        let status = match tokio::time::timeout(grace, m.child.wait()).await {
+            Ok(Ok(s)) => Some(s),
+            _ => stop(m, Duration::from_secs(2)).await,
+        };
+        if !status.is_some_and(|s| s.success()) {
+            failed.push(("monitor".to_owned(), status_text(status, &m.log)));
+        }
+    }
+    // Every agent gets its stop signal at once, then they are awaited together.
+    for a in &mut agents {
+        drop(a.stdin.take());
+    }
+    for a in &mut agents {
+        let status = stop(a, Duration::from_secs(5)).await;
+        if !status.is_some_and(|s| s.success()) {
+            failed.push((a.name.clone(), status_text(status, &a.log)));
+        }
+    }
+    drop(clock);
+    router.close().await.map_err(|e| anyhow!("closing the router: {e}"))?;
+    if interrupted {
+        failed.push(("stmr up".to_owned(), "interrupted".to_owned()));
+    }
+    Ok(UpOutcome { summary: opts.out.join("summary.json"), failed })
+}
+
+fn status_text(status: Option<ExitStatus>, log: &Path) -> String {
+    let s = status.map_or_else(|| "killed (did not stop)".to_owned(), |s| s.to_string());
+    format!("{s}; last lines of {}:\n{}", log.display(), tail(log, 5))
+}
+
+/// `stmr router`: the embedded router alone, until interrupted.
+pub async fn router(listen: &[String], shutdown: impl std::future::Future<Output = ()>) -> anyhow::Result<()> {
+    let session = zenoh::open(router_config(listen)?).await.map_err(|e| anyhow!("opening the router: {e}"))?;
+    println!("stmr router listening on {}", listen.join(", "));
+    shutdown.await;
+    session.close().await.map_err(|e| anyhow!("closing the router: {e}"))
+}

@@ -1,0 +1,163 @@
+//! The world's Zenoh side: everything that arrives (commands, attention reports, presence) is
+//! decoded in short non-blocking callbacks and handed to the run loop through one channel;
+//! anything malformed is counted and dropped there.
+
+use std::sync::{Arc, Mutex, PoisonError};
+use std::time::Instant;
+
+use stmr_proto::drops::Drops;
+use stmr_proto::keys::{self, Key, Swarm};
+use stmr_proto::net::payload;
+use stmr_proto::{AgentId, AttentionReport, Message, Scenario, VelocityCommand, decode, encode};
+use tokio::sync::mpsc::UnboundedSender;
+use tracing::warn;
+use zenoh::sample::{Sample, SampleKind};
+use zenoh::{Session, Wait};
+
+/// Something the run loop must handle.
+#[derive(Debug)]
+pub enum Inbound {
+    Cmd { cmd: VelocityCommand, at: Instant },
+    Attention(AttentionReport),
+    Agent { agent: AgentId, up: bool },
+    Monitor { up: bool },
+}
+
+/// Shared drop counters (callbacks run on Zenoh's threads).
+#[derive(Debug, Clone, Default)]
+pub struct SharedDrops(Arc<Mutex<Drops>>);
+
+impl SharedDrops {
+    pub fn count(&self, what: &str, why: &str, detail: &dyn std::fmt::Display) {
+        let mut d = self.0.lock().unwrap_or_else(PoisonError::into_inner);
+        if d.count(what, why) {
+            warn!(what, why, %detail, total = d.total(), "dropped inbound sample (further drops of this kind are counted, logged at most every 5 s)");
+        }
+    }
+
+    pub fn snapshot(&self) -> Drops {
+        self.0.lock().unwrap_or_else(PoisonError::into_inner).clone()
+    }
+}
+
+/// Decode an agent-keyed sample (`cmd/<id>`, `attention/<id>`): the key must parse, the id must
+/// be one of the scenario's, and the message must name the same agent as its key.
+fn keyed<M: Message>(
+    sample: &Sample,
+    n: u32,
+    family: fn(Key) -> Option<AgentId>,
+    agent_of: fn(&M) -> AgentId,
+) -> Result<M, (&'static str, String)> {
+    let key = sample.key_expr().as_str();
+    let (_, k) = keys::parse(key).map_err(|e| ("key", e.to_string()))?;
+    let id = family(k).ok_or_else(|| ("key", key.to_owned()))?;
+    if id >= n {
+        return Err(("unknown-agent", key.to_owned()));
+    }
+    let msg: M = decode(&payload(sample)).map_err(|e| (e.label(), format!("{key}: {e}")))?;
+    if agent_of(&msg) != id {
+        return Err(("id-mismatch", format!("{key} carries agent {}", agent_of(&msg))));
+    }
+    Ok(msg)
+}
+
+/// Subscriptions, liveliness and the scenario queryable of one run. Dropping it undeclares
+/// everything.
+#[derive(Debug)]
+pub struct Inputs {
+    _cmd: zenoh::pubsub::Subscriber<()>,
+    _attention: zenoh::pubsub::Subscriber<()>,
+    _agents: zenoh::pubsub::Subscriber<()>,
+    _monitor: zenoh::pubsub::Subscriber<()>,
+    _scenario: zenoh::query::Queryable<()>,
+}
+
+pub async fn declare(
+    session: &Session,
+    swarm: &Swarm,
+    scenario: &Scenario,
+    tx: &UnboundedSender<Inbound>,
+    drops: &SharedDrops,
+) -> anyhow::Result<Inputs> {
+    let n = scenario.agents;
+    let err = |e: zenoh::Error| anyhow::anyhow!("zenoh: {e}");
+
+    let (t, d) = (tx.clone(), drops.clone());
+    let cmd = session
+        .declare_subscriber(swarm.wildcard(Key::Cmd(0)))
+        .callback(move |s| {
+            let at = Instant::now();
+            match keyed::<VelocityCommand>(&s, n, |k| if let Key::Cmd(i) = k { Some(i) } else { None }, |m| m.agent) {
+                Ok(cmd) => {
+                    let _ = t.send(Inbound::Cmd { cmd, at });
+                }
+                Err((why, detail)) => d.count("cmd", why, &detail),
+            }
+        })
+        .await
+        .map_err(err)?;
+
+    let (t, d) = (tx.clone(), drops.clone());
+    let attention = session
+        .declare_subscriber(swarm.wildcard(Key::Attention(0)))
+        .callback(move |s| {
+            match keyed::<AttentionReport>(
+                &s,
+                n,
+                |k| if let Key::Attention(i) = k { Some(i) } else { None },
+                |m| m.agent,
+            ) {
+                Ok(a) if a.edges.iter().any(|e| e.neighbour >= n) => {
+                    d.count("attention", "unknown-neighbour", &format!("agent {}", a.agent));
+                }
+                Ok(a) => {
+                    let _ = t.send(Inbound::Attention(a));
+                }
+                Err((why, detail)) => d.count("attention", why, &detail),
+            }
+        })
+        .await
+        .map_err(err)?;
+
+    let (t, d) = (tx.clone(), drops.clone());
+    let agents = session
+        .liveliness()
+        .declare_subscriber(swarm.wildcard(Key::AliveAgent(0)))
+        .history(true)
+        .callback(move |s| {
+            let key = s.key_expr().as_str();
+            match keys::parse(key) {
+                Ok((_, Key::AliveAgent(agent))) if agent < n => {
+                    let _ = t.send(Inbound::Agent { agent, up: s.kind() == SampleKind::Put });
+                }
+                _ => d.count("alive", "unknown-agent", &key),
+            }
+        })
+        .await
+        .map_err(err)?;
+
+    let t = tx.clone();
+    let monitor = session
+        .liveliness()
+        .declare_subscriber(swarm.key(Key::AliveMonitor))
+        .history(true)
+        .callback(move |s| {
+            let _ = t.send(Inbound::Monitor { up: s.kind() == SampleKind::Put });
+        })
+        .await
+        .map_err(err)?;
+
+    let bytes = encode(scenario)?;
+    let key = swarm.key(Key::Scenario);
+    let scenario_q = session
+        .declare_queryable(&key)
+        .callback(move |q| {
+            if let Err(e) = q.reply(q.key_expr().clone(), bytes.clone()).wait() {
+                warn!(error = %e, "could not answer a scenario query");
+            }
+        })
+        .await
+        .map_err(err)?;
+
+    Ok(Inputs { _cmd: cmd, _attention: attention, _agents: agents, _monitor: monitor, _scenario: scenario_q })
+}
