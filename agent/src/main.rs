@@ -9,12 +9,11 @@ use std::time::Duration;
 use anyhow::{Context, anyhow};
 use clap::Parser;
 use stmr_agent::{Agent, AgentError};
-use stmr_proto::drops::Drops;
+use stmr_proto::drops::SharedDrops;
 use stmr_proto::keys::Key;
 use stmr_proto::net::{Mode, ZenohArgs, fetch_scenario, init_logging, payload, shutdown_signal};
 use stmr_proto::{PoseFrame, Scenario, VelocityCommand, decode, encode};
 use tracing::{info, warn};
-use zenoh::handlers::RingChannel;
 use zenoh::qos::CongestionControl;
 
 #[derive(Debug, Parser)]
@@ -87,10 +86,23 @@ async fn run(args: Args) -> anyhow::Result<()> {
         .congestion_control(block)
         .await
         .map_err(|e| anyhow!("{e}"))?;
-    // A slow agent drops old frames instead of stalling Zenoh's network thread.
+    // Frames are decoded in Zenoh's callback and only valid ones kept, newest only: garbage can
+    // never push a real frame out, and a slow agent skips stale frames instead of queueing them.
+    let drops = SharedDrops::default();
+    let (frame_tx, mut frame_rx) = tokio::sync::watch::channel::<Option<PoseFrame>>(None);
+    let d = drops.clone();
     let frames = session
         .declare_subscriber(swarm.key(Key::Frame))
-        .with(RingChannel::new(4))
+        .callback(move |s| match decode::<PoseFrame>(&payload(&s)) {
+            Ok(f) => {
+                frame_tx.send_replace(Some(f));
+            }
+            Err(e) => {
+                if d.count("frame", e.label()) {
+                    warn!(agent = id, error = %e, "dropped a frame (further drops counted, logged at most every 5 s)");
+                }
+            }
+        })
         .await
         .map_err(|e| anyhow!("subscribing to frames: {e}"))?;
     // Presence is announced only once the agent can hear frames: the world starts (or waits for
@@ -101,25 +113,13 @@ async fn run(args: Args) -> anyhow::Result<()> {
         .await
         .map_err(|e| anyhow!("liveliness: {e}"))?;
     info!(agent = id, scenario = %scenario.name, "agent ready");
-    let mut drops = Drops::default();
     let mut last_tick = None;
     loop {
-        let sample = tokio::select! {
+        tokio::select! {
             () = &mut shutdown => break,
-            s = frames.recv_async() => match s {
-                Ok(s) => s,
-                Err(_) => break,
-            },
-        };
-        let frame = match decode::<PoseFrame>(&payload(&sample)) {
-            Ok(f) => f,
-            Err(e) => {
-                if drops.count("frame", e.label()) {
-                    warn!(agent = id, error = %e, total = drops.total(), "dropped a frame");
-                }
-                continue;
-            }
-        };
+            changed = frame_rx.changed() => if changed.is_err() { break },
+        }
+        let Some(frame) = frame_rx.borrow_and_update().clone() else { continue };
         let decision = match agent.decide(&frame) {
             Ok(d) => d,
             Err(e) => {
@@ -142,7 +142,8 @@ async fn run(args: Args) -> anyhow::Result<()> {
     if let Err(e) = cmd_pub.put(encode(&stop)?).await {
         warn!(agent = id, error = %e, "could not publish the stop command");
     }
-    info!(agent = id, drops = drops.total(), "agent leaving");
+    drop(frames);
+    info!(agent = id, drops = drops.snapshot().total(), "agent leaving");
     drop(token);
     session.close().await.map_err(|e| anyhow!("closing session: {e}"))?;
     Ok(())

@@ -75,8 +75,11 @@ struct UpArgs {
     #[arg(long, default_value = "default")]
     swarm: String,
     /// Router port on 127.0.0.1 [default: a free one].
-    #[arg(long)]
+    #[arg(long, conflicts_with = "connect")]
     port: Option<u16>,
+    /// Use an existing router (e.g. `stmr router`) instead of embedding one.
+    #[arg(long, value_name = "ENDPOINT")]
+    connect: Option<String>,
     /// Start no monitor process.
     #[arg(long)]
     no_monitor: bool,
@@ -157,6 +160,7 @@ async fn up_cmd(args: UpArgs) -> anyhow::Result<()> {
         realtime: args.realtime,
         swarm: args.swarm.clone(),
         port: args.port,
+        connect: args.connect.clone(),
         bin_dir,
         no_monitor: args.no_monitor,
     };
@@ -250,8 +254,9 @@ fn print_table(s: &Value, dir: &std::path::Path) {
     }
     let rt = &s["runtime"];
     if rt.is_object() {
-        let events = rt["events"].as_array().map_or(0, Vec::len);
-        println!("{:<28} {:>12}", "agent events", events);
+        let events = rt["events"].as_array().cloned().unwrap_or_default();
+        let count = |kind: &str| events.iter().filter(|e| e["kind"] == kind).count();
+        println!("{:<28} {:>12}", "agents lost / rejoined", format!("{} / {}", count("lost"), count("rejoined")));
         println!("{:<28} {:>12}", "dropped inbound samples", rt["dropped_total"]);
         if let Some(l) = rt["latency"].as_object() {
             println!("{:<28} {:>12.3}", "pose-to-command p50 (ms)", l["p50_ms"].as_f64().unwrap_or(f64::NAN));

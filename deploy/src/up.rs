@@ -12,7 +12,7 @@ use stmr_proto::keys::{Key, Swarm};
 use stmr_proto::net::{payload, router_config};
 use stmr_proto::{ClockTick, Scenario, decode};
 use tokio::process::{Child, Command};
-use tracing::{info, warn};
+use tracing::{debug, warn};
 
 /// What `stmr up` runs.
 #[derive(Debug, Clone)]
@@ -23,6 +23,8 @@ pub struct UpOptions {
     pub swarm: String,
     /// Router port; `None` picks a free one.
     pub port: Option<u16>,
+    /// Use this external router instead of embedding one.
+    pub connect: Option<String>,
     /// Where `stmr-world`, `stmr-agent` and `stmr-monitor` are.
     pub bin_dir: PathBuf,
     /// Start no monitor.
@@ -132,9 +134,17 @@ pub async fn up(
     let text = toml::to_string(&opts.scenario).context("serialising the scenario")?;
     std::fs::write(&scenario_path, text).with_context(|| scenario_path.display().to_string())?;
 
-    let (router, port) = open_router(opts.port).await?;
-    let endpoint = format!("tcp/127.0.0.1:{port}");
-    info!(%endpoint, "router up");
+    let (router, endpoint) = match &opts.connect {
+        Some(e) => {
+            let config = stmr_proto::net::ZenohArgs::client(e, &opts.swarm).config(stmr_proto::net::Mode::Client)?;
+            (zenoh::open(config).await.map_err(|err| anyhow!("connecting to {e}: {err}"))?, e.clone())
+        }
+        None => {
+            let (session, port) = open_router(opts.port).await?;
+            (session, format!("tcp/127.0.0.1:{port}"))
+        }
+    };
+    debug!(%endpoint, "router up");
     let common = vec!["--connect".to_owned(), endpoint.clone(), "--swarm".to_owned(), opts.swarm.clone()];
     let clock = router
         .declare_subscriber(swarm.key(Key::Clock))

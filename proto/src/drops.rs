@@ -52,6 +52,24 @@ impl Drops {
     }
 }
 
+/// [`Drops`] shared between threads (Zenoh callbacks count, the run loop reports).
+#[derive(Debug, Clone, Default)]
+pub struct SharedDrops(std::sync::Arc<std::sync::Mutex<Drops>>);
+
+impl SharedDrops {
+    /// Count one drop; true when the caller should log it now.
+    pub fn count(&self, what: &str, why: &str) -> bool {
+        // A poisoned lock only means another thread panicked mid-count: the counts are still usable.
+        self.0.lock().unwrap_or_else(std::sync::PoisonError::into_inner).count(what, why)
+    }
+
+    /// A copy of the counters.
+    #[must_use]
+    pub fn snapshot(&self) -> Drops {
+        self.0.lock().unwrap_or_else(std::sync::PoisonError::into_inner).clone()
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

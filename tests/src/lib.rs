@@ -1,16 +1,19 @@
-//! Helpers for the end-to-end tests in `tests/`: locating the workspace's real binaries.
+//! Helpers for the end-to-end tests in `tests/`: the workspace's real binaries, child processes
+//! that are always reaped, and process discovery through `/proc`.
 //!
-//! `cargo test --workspace` builds every binary before it runs any test (the `stmr-deploy`
-//! package has integration tests, which makes cargo build its `stmr` binary).
+//! `cargo test --workspace` builds every binary before it runs any test (each binary's package
+//! has integration tests, which makes cargo build it).
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)] // test support: failures are test failures
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, ExitStatus, Stdio};
+use std::time::{Duration, Instant};
 
 /// Path of a workspace binary, next to the running test executable (`target/<profile>/`).
 ///
 /// # Panics
 /// When the binary has not been built (run `cargo test --workspace`, or `cargo build` first).
 #[must_use]
-#[allow(clippy::expect_used, clippy::panic)] // test support: a missing binary is a test failure
 pub fn bin(name: &str) -> PathBuf {
     let exe = std::env::current_exe().expect("test executable path");
     // target/<profile>/deps/<test> → target/<profile>/<name>
@@ -22,4 +25,143 @@ pub fn bin(name: &str) -> PathBuf {
         path.display()
     );
     path
+}
+
+/// A child process that is killed and reaped when dropped, even when the test panics.
+#[derive(Debug)]
+pub struct Reaped(pub Child);
+
+impl Reaped {
+    /// Start `bin(name)` with `args`, output to `log` (or discarded).
+    pub fn spawn(name: &str, args: &[&str], log: Option<&Path>) -> Self {
+        let mut cmd = Command::new(bin(name));
+        cmd.args(args).stdin(Stdio::null());
+        match log {
+            Some(p) => {
+                let f = std::fs::File::create(p).unwrap();
+                cmd.stdout(f.try_clone().unwrap()).stderr(f);
+            }
+            None => {
+                cmd.stdout(Stdio::null()).stderr(Stdio::null());
+            }
+        }
+        Self(cmd.spawn().unwrap_or_else(|e| panic!("starting {name}: {e}")))
+    }
+
+    #[must_use]
+    pub fn pid(&self) -> u32 {
+        self.0.id()
+    }
+
+    /// Wait up to `timeout` for the process to exit.
+    pub fn wait_for(&mut self, timeout: Duration) -> Option<ExitStatus> {
+        let end = Instant::now() + timeout;
+        loop {
+            if let Some(s) = self.0.try_wait().unwrap() {
+                return Some(s);
+            }
+            if Instant::now() > end {
+                return None;
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+
+    /// Send a signal by name (`TERM`, `KILL`, …) with the system's `kill`.
+    pub fn signal(&self, sig: &str) {
+        signal(self.pid(), sig);
+    }
+}
+
+impl Drop for Reaped {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+/// Send `sig` to `pid`.
+pub fn signal(pid: u32, sig: &str) {
+    let ok = Command::new("kill").arg(format!("-{sig}")).arg(pid.to_string()).status().unwrap().success();
+    assert!(ok, "kill -{sig} {pid} failed");
+}
+
+/// Whether `pid` is a running (not zombie) process.
+#[must_use]
+pub fn running(pid: u32) -> bool {
+    match std::fs::read_to_string(format!("/proc/{pid}/stat")) {
+        // The state follows the parenthesised command name.
+        Ok(stat) => {
+            stat.rsplit(')').next().and_then(|r| r.split_whitespace().next()).is_some_and(|s| s != "Z" && s != "X")
+        }
+        Err(_) => false,
+    }
+}
+
+/// Children of `pid` with their command lines.
+#[must_use]
+pub fn children(pid: u32) -> Vec<(u32, String)> {
+    let mut out = Vec::new();
+    for entry in std::fs::read_dir("/proc").unwrap().flatten() {
+        let Some(child) = entry.file_name().to_str().and_then(|n| n.parse::<u32>().ok()) else { continue };
+        let Ok(stat) = std::fs::read_to_string(format!("/proc/{child}/stat")) else { continue };
+        let ppid =
+            stat.rsplit(')').next().and_then(|r| r.split_whitespace().nth(1)).and_then(|p| p.parse::<u32>().ok());
+        if ppid == Some(pid) && running(child) {
+            let cmdline = std::fs::read(format!("/proc/{child}/cmdline")).unwrap_or_default();
+            let cmdline = String::from_utf8_lossy(&cmdline).replace('\0', " ");
+            out.push((child, cmdline));
+        }
+    }
+    out.sort();
+    out
+}
+
+/// Poll `f` every 20 ms until it returns true or `timeout` passes; returns the last result.
+pub fn wait_until(timeout: Duration, mut f: impl FnMut() -> bool) -> bool {
+    let end = Instant::now() + timeout;
+    loop {
+        if f() {
+            return true;
+        }
+        if Instant::now() > end {
+            return false;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+/// A free TCP port on 127.0.0.1.
+#[must_use]
+pub fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
+}
+
+/// Run `stmr sim` into `out` with `args` and panic on failure.
+pub fn sim(args: &[&str], out: &Path) {
+    let o = Command::new(bin("stmr")).arg("sim").args(args).arg("--out").arg(out).output().unwrap();
+    assert!(o.status.success(), "stmr sim {args:?} failed: {}", String::from_utf8_lossy(&o.stderr));
+}
+
+/// Assert two run directories have byte-identical trajectories and metrics.
+pub fn assert_same_run(a: &Path, b: &Path) {
+    for file in ["trajectories.csv", "metrics.csv"] {
+        let (x, y) = (std::fs::read(a.join(file)).unwrap(), std::fs::read(b.join(file)).unwrap());
+        assert!(x.len() > 100, "{} is nearly empty", a.join(file).display());
+        if x != y {
+            let line = x.split(|&c| c == b'\n').zip(y.split(|&c| c == b'\n')).position(|(p, q)| p != q);
+            panic!(
+                "{file} differs between {} and {} (first at line {:?})",
+                a.display(),
+                b.display(),
+                line.map(|l| l + 1)
+            );
+        }
+    }
+}
+
+/// The JSON of `dir/summary.json`.
+#[must_use]
+pub fn summary(dir: &Path) -> serde_json::Value {
+    serde_json::from_slice(&std::fs::read(dir.join("summary.json")).unwrap()).unwrap()
 }

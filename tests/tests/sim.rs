@@ -9,6 +9,7 @@ use std::process::Command;
 use stmr_tests::bin;
 
 fn sim(args: &[&str], out: &Path) -> std::process::Output {
+    // Kept apart from `stmr_tests::sim`: these tests read the command's stdout.
     let o = Command::new(bin("stmr")).arg("sim").args(args).arg("--out").arg(out).output().unwrap();
     assert!(o.status.success(), "stmr sim {args:?} failed: {}", String::from_utf8_lossy(&o.stderr));
     o

@@ -17,7 +17,7 @@ use anyhow::{Context, anyhow};
 use clap::Parser;
 use stmr_monitor::record::MetricsWriter;
 use stmr_monitor::{MetricsRow, Tracker};
-use stmr_proto::drops::Drops;
+use stmr_proto::drops::SharedDrops;
 use stmr_proto::keys::{self, Key};
 use stmr_proto::net::{Mode, ZenohArgs, fetch_scenario, init_logging, payload, shutdown_signal};
 use stmr_proto::{AgentId, AttentionReport, ClockTick, PoseFrame, decode};
@@ -57,6 +57,57 @@ async fn main() -> ExitCode {
     }
 }
 
+/// A decoded sample.
+#[derive(Debug)]
+enum Item {
+    Frame(PoseFrame),
+    Attention(AttentionReport),
+    Finished(u64),
+}
+
+/// Decode a sample of the swarm by its key; garbage is counted here, on Zenoh's thread, so it
+/// never occupies the queue in front of real data.
+fn decode_item(s: &zenoh::sample::Sample, drops: &SharedDrops) -> Option<Item> {
+    let bytes = payload(s);
+    let what = |what: &str, e: &dyn std::fmt::Display, why: &str| {
+        if drops.count(what, why) {
+            warn!(what, why, error = %e, "dropped a sample (further drops counted, logged at most every 5 s)");
+        }
+    };
+    match keys::parse(s.key_expr().as_str()) {
+        Ok((_, Key::Frame)) => match decode::<PoseFrame>(&bytes) {
+            Ok(f) => Some(Item::Frame(f)),
+            Err(e) => {
+                what("frame", &e, e.label());
+                None
+            }
+        },
+        Ok((_, Key::Attention(id))) => match decode::<AttentionReport>(&bytes) {
+            Ok(a) if a.agent == id => Some(Item::Attention(a)),
+            Ok(a) => {
+                what("attention", &a.agent, "id-mismatch");
+                None
+            }
+            Err(e) => {
+                what("attention", &e, e.label());
+                None
+            }
+        },
+        Ok((_, Key::Clock)) => match decode::<ClockTick>(&bytes) {
+            Ok(c) => c.finished.then_some(Item::Finished(c.tick)),
+            Err(e) => {
+                what("clock", &e, e.label());
+                None
+            }
+        },
+        Ok(_) => None,
+        Err(e) => {
+            what("key", &e, "unknown");
+            None
+        }
+    }
+}
+
 #[derive(Debug, Default)]
 struct Pending {
     frame: Option<PoseFrame>,
@@ -76,7 +127,21 @@ async fn run(args: Args) -> anyhow::Result<()> {
     };
     let ids: Vec<AgentId> = (0..scenario.agents).collect();
     let mut tracker = Tracker::new(&ids);
-    let data = session.declare_subscriber(swarm.all()).with(RingChannel::new(4096)).await.map_err(err)?;
+    let drops = SharedDrops::default();
+    let (tx, mut rx) = tokio::sync::mpsc::channel::<Item>(65_536);
+    let d = drops.clone();
+    let _data = session
+        .declare_subscriber(swarm.all())
+        .callback(move |s| {
+            if let Some(item) = decode_item(&s, &d)
+                && tx.try_send(item).is_err()
+                && d.count("queue", "full")
+            {
+                warn!("monitor queue full: dropping samples");
+            }
+        })
+        .await
+        .map_err(err)?;
     let alive = session
         .liveliness()
         .declare_subscriber(swarm.wildcard(Key::AliveAgent(0)))
@@ -87,7 +152,6 @@ async fn run(args: Args) -> anyhow::Result<()> {
     let _token = session.liveliness().declare_token(swarm.key(Key::AliveMonitor)).await.map_err(err)?;
     info!(swarm = %swarm, agents = scenario.agents, "monitor ready");
 
-    let mut drops = Drops::default();
     let mut pending: BTreeMap<u64, Pending> = BTreeMap::new();
     let mut rows: Vec<MetricsRow> = Vec::new();
     let mut live = std::collections::BTreeSet::new();
@@ -102,32 +166,20 @@ async fn run(args: Args) -> anyhow::Result<()> {
                     if s.kind() == SampleKind::Put { live.insert(a); } else { live.remove(&a); }
                 }
             }
-            s = data.recv_async() => {
-                let Ok(s) = s else { break };
-                let bytes = payload(&s);
-                let key = keys::parse(s.key_expr().as_str());
+            item = rx.recv() => {
+                let Some(item) = item else { break };
                 let mut complete_before = None;
-                match key {
-                    Ok((_, Key::Frame)) => match decode::<PoseFrame>(&bytes) {
-                        Ok(f) => {
-                            let tick = f.tick;
-                            complete_before = Some(tick);
-                            pending.entry(tick).or_default().frame = Some(f);
-                        }
-                        Err(e) => { if drops.count("frame", e.label()) { warn!(error = %e, "dropped a frame"); } }
-                    },
-                    Ok((_, Key::Attention(id))) => match decode::<AttentionReport>(&bytes) {
-                        Ok(a) if a.agent == id => pending.entry(a.tick).or_default().reports.push(a),
-                        Ok(_) => { drops.count("attention", "id-mismatch"); }
-                        Err(e) => { if drops.count("attention", e.label()) { warn!(error = %e, "dropped an attention report"); } }
-                    },
-                    Ok((_, Key::Clock)) => match decode::<ClockTick>(&bytes) {
-                        Ok(c) if c.finished => { complete_before = Some(c.tick + 1); done = args.exit_when_done; }
-                        Ok(_) => {}
-                        Err(e) => { if drops.count("clock", e.label()) { warn!(error = %e, "dropped a clock tick"); } }
-                    },
-                    Ok(_) => {}
-                    Err(e) => { if drops.count("key", "unknown") { warn!(error = %e, "sample on an unknown key"); } }
+                match item {
+                    Item::Frame(f) => {
+                        let tick = f.tick;
+                        complete_before = Some(tick);
+                        pending.entry(tick).or_default().frame = Some(f);
+                    }
+                    Item::Attention(a) => pending.entry(a.tick).or_default().reports.push(a),
+                    Item::Finished(tick) => {
+                        complete_before = Some(tick + 1);
+                        done = args.exit_when_done;
+                    }
                 }
                 if let Some(limit) = complete_before {
                     while let Some(entry) = pending.first_entry() {
@@ -143,7 +195,9 @@ async fn run(args: Args) -> anyhow::Result<()> {
                                     rows.push(tracker.observe(tick, f.stamp, &f.poses, &reports));
                                 }
                             }
-                            None => { drops.count("tick", "no-frame"); }
+                            None => {
+                                drops.count("tick", "no-frame");
+                            }
                         }
                     }
                 }
@@ -152,7 +206,7 @@ async fn run(args: Args) -> anyhow::Result<()> {
                     if let Some(r) = rows.last() {
                         println!(
                             "tick {:>6}  t {:>8.2} s  live {:>4}  lambda2 {:>8.4}  lambda2_union {:>8.4}  work {:>10.3}  polarisation {:.3}  drops {}",
-                            r.tick, r.t, live.len(), r.lambda2, r.lambda2_union, r.attentional_work, r.polarisation, drops.total()
+                            r.tick, r.t, live.len(), r.lambda2, r.lambda2_union, r.attentional_work, r.polarisation, drops.snapshot().total()
                         );
                     }
                 }
@@ -168,7 +222,7 @@ async fn run(args: Args) -> anyhow::Result<()> {
             r.lambda2_union,
             r.attentional_work,
             r.polarisation,
-            drops.total()
+            drops.snapshot().total()
         );
     }
     if let Some(path) = &args.out {

@@ -2,10 +2,9 @@
 //! decoded in short non-blocking callbacks and handed to the run loop through one channel;
 //! anything malformed is counted and dropped there.
 
-use std::sync::{Arc, Mutex, PoisonError};
 use std::time::Instant;
 
-use stmr_proto::drops::Drops;
+use stmr_proto::drops::SharedDrops;
 use stmr_proto::keys::{self, Key, Swarm};
 use stmr_proto::net::payload;
 use stmr_proto::{AgentId, AttentionReport, Message, Scenario, VelocityCommand, decode, encode};
@@ -23,20 +22,10 @@ pub enum Inbound {
     Monitor { up: bool },
 }
 
-/// Shared drop counters (callbacks run on Zenoh's threads).
-#[derive(Debug, Clone, Default)]
-pub struct SharedDrops(Arc<Mutex<Drops>>);
-
-impl SharedDrops {
-    pub fn count(&self, what: &str, why: &str, detail: &dyn std::fmt::Display) {
-        let mut d = self.0.lock().unwrap_or_else(PoisonError::into_inner);
-        if d.count(what, why) {
-            warn!(what, why, %detail, total = d.total(), "dropped inbound sample (further drops of this kind are counted, logged at most every 5 s)");
-        }
-    }
-
-    pub fn snapshot(&self) -> Drops {
-        self.0.lock().unwrap_or_else(PoisonError::into_inner).clone()
+/// Count a drop and log it, at most once per 5 s per kind.
+pub fn dropped(drops: &SharedDrops, what: &str, why: &str, detail: &dyn std::fmt::Display) {
+    if drops.count(what, why) {
+        warn!(what, why, %detail, "dropped an inbound sample (drops of this kind are counted, logged at most every 5 s)");
     }
 }
 
@@ -91,7 +80,7 @@ pub async fn declare(
                 Ok(cmd) => {
                     let _ = t.send(Inbound::Cmd { cmd, at });
                 }
-                Err((why, detail)) => d.count("cmd", why, &detail),
+                Err((why, detail)) => dropped(&d, "cmd", why, &detail),
             }
         })
         .await
@@ -108,12 +97,12 @@ pub async fn declare(
                 |m| m.agent,
             ) {
                 Ok(a) if a.edges.iter().any(|e| e.neighbour >= n) => {
-                    d.count("attention", "unknown-neighbour", &format!("agent {}", a.agent));
+                    dropped(&d, "attention", "unknown-neighbour", &format!("agent {}", a.agent));
                 }
                 Ok(a) => {
                     let _ = t.send(Inbound::Attention(a));
                 }
-                Err((why, detail)) => d.count("attention", why, &detail),
+                Err((why, detail)) => dropped(&d, "attention", why, &detail),
             }
         })
         .await
@@ -130,7 +119,7 @@ pub async fn declare(
                 Ok((_, Key::AliveAgent(agent))) if agent < n => {
                     let _ = t.send(Inbound::Agent { agent, up: s.kind() == SampleKind::Put });
                 }
-                _ => d.count("alive", "unknown-agent", &key),
+                _ => dropped(&d, "alive", "unknown-agent", &key),
             }
         })
         .await

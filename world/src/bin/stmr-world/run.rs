@@ -16,7 +16,9 @@ use zenoh::Session;
 use zenoh::qos::CongestionControl;
 
 use crate::Args;
-use crate::net::{Inbound, SharedDrops, declare};
+use stmr_proto::drops::SharedDrops;
+
+use crate::net::{Inbound, declare};
 
 /// Presence of the agents as the world sees it.
 #[derive(Debug, Default)]

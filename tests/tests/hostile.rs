@@ -1,0 +1,145 @@
+//! Hostile input on every key of a running swarm: random bytes, truncated and oversized payloads,
+//! other protocol versions, trailing bytes, NaN numbers, ids that do not match their key. No
+//! process dies, the lockstep run stays bit-identical to the in-process simulator, and the world
+//! counts what it dropped.
+#![allow(clippy::unwrap_used, clippy::expect_used)] // test code: a failed unwrap is a failed test
+
+use std::time::Duration;
+
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use stmr_proto::codec::{MAX_PAYLOAD, PROTOCOL_VERSION};
+use stmr_proto::keys::{Key, Swarm};
+use stmr_proto::net::ZenohArgs;
+use stmr_proto::{AttentionEdge, AttentionReport, VelocityCommand, encode};
+use stmr_tests::{Reaped, assert_same_run, free_port, sim, summary};
+
+/// Payloads that must all be rejected, whatever key they land on.
+fn hostile(rng: &mut ChaCha8Rng) -> Vec<Vec<u8>> {
+    let cmd = encode(&VelocityCommand { agent: 1, tick: 3, v: 0.1, omega: 0.2 }).unwrap();
+    let mut out = vec![
+        Vec::new(),
+        vec![PROTOCOL_VERSION],
+        cmd[..cmd.len() - 3].to_vec(),
+        [cmd.as_slice(), &[0, 0]].concat(),
+        [&[PROTOCOL_VERSION + 7][..], &cmd[1..]].concat(),
+        vec![PROTOCOL_VERSION, 0xFF, 0xFF, 0xFF, 0xFF, 0xFF, 0xFF, 0xFF, 0xFF, 0xFF],
+    ];
+    // A command with NaN, written past the encoder's own validation.
+    let mut nan = cmd.clone();
+    let n = nan.len();
+    nan[n - 8..].copy_from_slice(&f64::NAN.to_le_bytes());
+    out.push(nan);
+    // Random bytes that do not start with the protocol version (so they can never decode).
+    for _ in 0..20 {
+        let len = rng.random_range(1..200usize);
+        let mut b: Vec<u8> = (0..len).map(|_| rng.random()).collect();
+        if b[0] == PROTOCOL_VERSION {
+            b[0] = PROTOCOL_VERSION + 1;
+        }
+        out.push(b);
+    }
+    out
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn garbage_on_every_key_is_counted_and_changes_nothing() {
+    let tmp = tempfile::tempdir().unwrap();
+    let port = free_port();
+    let (out, log) = (tmp.path().join("run"), tmp.path().join("up.log"));
+    let mut up = Reaped::spawn(
+        "stmr",
+        &[
+            "up",
+            "turtlebot-5",
+            "--seconds",
+            "6",
+            "--seed",
+            "5",
+            "--port",
+            &port.to_string(),
+            "--out",
+            out.to_str().unwrap(),
+        ],
+        Some(&log),
+    );
+    let session = zenoh::open(
+        ZenohArgs::client(&format!("tcp/127.0.0.1:{port}"), "default").config(stmr_proto::net::Mode::Client).unwrap(),
+    )
+    .await
+    .unwrap();
+    let swarm = Swarm::default();
+    let mut keys: Vec<String> = [Key::Frame, Key::Clock, Key::Scenario, Key::Report, Key::Pose(0), Key::Pose(77)]
+        .into_iter()
+        .chain((0..6).flat_map(|i| [Key::Cmd(i), Key::Attention(i)]))
+        .map(|k| swarm.key(k))
+        .collect();
+    keys.extend([
+        "stmr/default/cmd/99".to_owned(),
+        "stmr/default/nonsense".to_owned(),
+        "stmr/default/cmd/x".to_owned(),
+    ]);
+    // Well-formed messages that lie: another agent's id under cmd/1, an edge to a nobody.
+    let liar = encode(&VelocityCommand { agent: 3, tick: 0, v: 0.2, omega: 2.0 }).unwrap();
+    let ghost = encode(&AttentionReport {
+        agent: 1,
+        tick: 0,
+        edges: vec![AttentionEdge { neighbour: 999, weight: 1.0 }],
+        stmd: None,
+    })
+    .unwrap();
+    let huge = vec![PROTOCOL_VERSION; MAX_PAYLOAD + 1];
+    // An agent id outside the swarm announcing itself.
+    let _intruder = session.liveliness().declare_token(swarm.key(Key::AliveAgent(42))).await.unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(99);
+    let mut sent = 0u64;
+    let mut rounds = 0u32;
+    while up.0.try_wait().unwrap().is_none() && rounds < 2000 {
+        for key in &keys {
+            for payload in hostile(&mut rng) {
+                session.put(key.as_str(), payload).await.unwrap();
+                sent += 1;
+            }
+        }
+        session.put(swarm.key(Key::Cmd(1)), liar.clone()).await.unwrap();
+        session.put(swarm.key(Key::Attention(1)), ghost.clone()).await.unwrap();
+        if rounds.is_multiple_of(50) {
+            session.put(swarm.key(Key::Cmd(0)), huge.clone()).await.unwrap();
+        }
+        sent += 2;
+        rounds += 1;
+        tokio::time::sleep(Duration::from_millis(5)).await;
+    }
+    assert!(rounds > 3, "the run ended before the flood started");
+    let status = tokio::task::spawn_blocking(move || {
+        let s = up.wait_for(Duration::from_secs(120));
+        (s, up)
+    })
+    .await
+    .unwrap();
+    let text = std::fs::read_to_string(&log).unwrap_or_default();
+    assert!(status.0.is_some_and(|s| s.success()), "stmr up failed under garbage ({sent} payloads sent):\n{text}");
+    session.close().await.unwrap();
+
+    let local = tmp.path().join("sim");
+    sim(&["turtlebot-5", "--set", "duration=6", "--seed", "5"], &local);
+    let s = summary(&out);
+    let events: Vec<_> = s["runtime"]["events"].as_array().unwrap().iter().filter(|e| e["kind"] != "joined").collect();
+    assert!(events.is_empty(), "agents were disturbed: {events:?}");
+    assert_same_run(&out, &local);
+    let drops = &s["runtime"]["drops"];
+    assert!(s["runtime"]["dropped_total"].as_u64().unwrap() > 100, "{drops}");
+    for reason in [
+        "cmd/decode",
+        "cmd/version",
+        "cmd/trailing",
+        "cmd/invalid",
+        "cmd/id-mismatch",
+        "cmd/unknown-agent",
+        "attention/decode",
+        "attention/unknown-neighbour",
+        "alive/unknown-agent",
+    ] {
+        assert!(drops[reason].as_u64().is_some_and(|n| n > 0), "no {reason} drop counted: {drops}");
+    }
+}

@@ -1,0 +1,159 @@
+//! The distributed swarm end to end: real `stmr up`, `stmr-world`, `stmr-agent` and
+//! `stmr-monitor` processes talking over Zenoh on loopback (each test on its own port, multicast
+//! scouting off). Every process a test starts is reaped, even when the test fails.
+#![allow(clippy::unwrap_used, clippy::expect_used)] // test code: a failed unwrap is a failed test
+
+use std::path::Path;
+use std::time::Duration;
+
+use stmr_tests::{Reaped, assert_same_run, children, free_port, running, signal, sim, summary, wait_until};
+
+fn up(args: &[&str], out: &Path, log: &Path) -> Reaped {
+    let mut a = vec!["up"];
+    a.extend_from_slice(args);
+    a.extend(["--out", out.to_str().unwrap()]);
+    Reaped::spawn("stmr", &a, Some(log))
+}
+
+fn finish(mut p: Reaped, log: &Path, timeout: Duration) {
+    let status = p.wait_for(timeout);
+    let text = std::fs::read_to_string(log).unwrap_or_default();
+    assert!(status.is_some_and(|s| s.success()), "stmr up failed ({status:?}):\n{text}");
+}
+
+#[test]
+fn lockstep_processes_are_bit_identical_to_the_in_process_simulator() {
+    let tmp = tempfile::tempdir().unwrap();
+    for (scenario, seconds, seed) in [("turtlebot-5", "15", "2"), ("paper-sim-20", "10", "1")] {
+        let (dist, local) = (tmp.path().join(format!("{scenario}-up")), tmp.path().join(format!("{scenario}-sim")));
+        let log = tmp.path().join(format!("{scenario}.log"));
+        let p = up(&[scenario, "--seconds", seconds, "--seed", seed], &dist, &log);
+        finish(p, &log, Duration::from_secs(120));
+        sim(&[scenario, "--set", &format!("duration={seconds}"), "--seed", seed], &local);
+        assert_same_run(&dist, &local);
+        // The live monitor saw exactly what the world recorded.
+        assert_eq!(
+            std::fs::read(dist.join("live-metrics.csv")).unwrap(),
+            std::fs::read(local.join("metrics.csv")).unwrap()
+        );
+        let s = summary(&dist);
+        assert_eq!(s["runtime"]["mode"], "lockstep");
+        let lost = s["runtime"]["events"].as_array().unwrap().iter().filter(|e| e["kind"] != "joined").count();
+        assert_eq!(lost, 0, "{}", s["runtime"]["events"]);
+    }
+}
+
+/// (tick, agent) → (v, omega) from a run's trajectories.
+fn velocities(dir: &Path) -> Vec<(u64, u32, f64, f64)> {
+    let text = std::fs::read_to_string(dir.join("trajectories.csv")).unwrap();
+    text.lines()
+        .skip(1)
+        .map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            (f[0].parse().unwrap(), f[2].parse().unwrap(), f[6].parse().unwrap(), f[7].parse().unwrap())
+        })
+        .collect()
+}
+
+fn agent_pid(up_pid: u32, id: u32) -> Option<u32> {
+    let needle = format!("--id {id} ");
+    children(up_pid).into_iter().find(|(_, cmd)| cmd.contains("stmr-agent") && cmd.contains(&needle)).map(|(p, _)| p)
+}
+
+#[test]
+fn a_killed_agent_is_stopped_while_the_rest_go_on_and_a_restarted_one_rejoins() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (out, log) = (tmp.path().join("run"), tmp.path().join("up.log"));
+    let port = free_port();
+    let p = up(&["turtlebot-5", "--realtime", "--seconds", "9", "--port", &port.to_string()], &out, &log);
+    assert!(wait_until(Duration::from_secs(30), || agent_pid(p.pid(), 2).is_some()), "agent 2 never started");
+    // Let the run get going, then kill agent 2 without warning.
+    std::thread::sleep(Duration::from_secs(3));
+    signal(agent_pid(p.pid(), 2).unwrap(), "KILL");
+    std::thread::sleep(Duration::from_secs(2));
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let restarted =
+        Reaped::spawn("stmr-agent", &["--id", "2", "--connect", &endpoint], Some(&tmp.path().join("agent-2.log")));
+    let mut p = p;
+    let status = p.wait_for(Duration::from_secs(60));
+    drop(restarted);
+    let text = std::fs::read_to_string(&log).unwrap_or_default();
+    // The run completes, and stmr up reports the agent it lost as a failed child.
+    assert_eq!(status.and_then(|s| s.code()), Some(1), "{text}");
+    assert!(text.contains("agent-2: signal: 9"), "{text}");
+
+    let s = summary(&out);
+    let events = s["runtime"]["events"].as_array().unwrap();
+    let tick_of =
+        |kind: &str| events.iter().find(|e| e["agent"] == 2 && e["kind"] == kind).and_then(|e| e["tick"].as_u64());
+    let lost = tick_of("lost").unwrap_or_else(|| panic!("agent 2 was never reported lost: {events:?}"));
+    let back = tick_of("rejoined").unwrap_or_else(|| panic!("agent 2 never rejoined: {events:?}"));
+    assert!(lost > 20 && back > lost + 10, "lost at {lost}, back at {back}");
+    let v = velocities(&out);
+    let last = v.iter().map(|r| r.0).max().unwrap();
+    assert_eq!(last, 180, "every tick is recorded");
+    // From the tick after the loss until the restart, agent 2 does not move.
+    for &(tick, agent, speed, omega) in &v {
+        if agent == 2 && tick > lost + 1 && tick <= back {
+            assert_eq!((speed, omega), (0.0, 0.0), "agent 2 moving at tick {tick}");
+        }
+        // The others keep their forward speed throughout.
+        if agent != 2 && tick > 0 && tick < last {
+            assert_eq!(speed, 0.11, "agent {agent} at tick {tick}");
+        }
+    }
+    // After rejoining it moves again.
+    assert!(
+        v.iter().any(|&(tick, agent, speed, _)| agent == 2 && tick > back && speed == 0.11),
+        "agent 2 never moved again"
+    );
+}
+
+#[test]
+fn stopping_stmr_up_leaves_no_child_process_behind() {
+    let tmp = tempfile::tempdir().unwrap();
+    for sig in ["TERM", "KILL"] {
+        let (out, log) = (tmp.path().join(sig), tmp.path().join(format!("{sig}.log")));
+        let mut p = up(&["turtlebot-5", "--realtime", "--seconds", "120"], &out, &log);
+        // world + monitor + 5 agents
+        assert!(wait_until(Duration::from_secs(30), || children(p.pid()).len() == 7), "{:?}", children(p.pid()));
+        std::thread::sleep(Duration::from_millis(500));
+        let kids: Vec<u32> = children(p.pid()).into_iter().map(|(pid, _)| pid).collect();
+        p.signal(sig);
+        let status = p.wait_for(Duration::from_secs(10)).expect("stmr up did not exit");
+        assert!(!status.success(), "an interrupted run is not a success");
+        assert!(
+            wait_until(Duration::from_secs(5), || kids.iter().all(|&k| !running(k))),
+            "after SIGKILL/SIGTERM of stmr up these children are still running: {:?}",
+            kids.iter().filter(|&&k| running(k)).collect::<Vec<_>>()
+        );
+    }
+}
+
+#[test]
+fn two_swarms_on_one_router_do_not_see_each_other() {
+    let tmp = tempfile::tempdir().unwrap();
+    let port = free_port();
+    let listen = format!("tcp/127.0.0.1:{port}");
+    let _router = Reaped::spawn("stmr", &["router", "--listen", &listen], Some(&tmp.path().join("router.log")));
+    let runs = [("alpha", "paper-sim-20", "4"), ("beta", "turtlebot-5", "3")];
+    let procs: Vec<_> = runs
+        .iter()
+        .map(|(swarm, scenario, seed)| {
+            let out = tmp.path().join(swarm);
+            let log = tmp.path().join(format!("{swarm}.log"));
+            let p =
+                up(&[scenario, "--seconds", "5", "--seed", seed, "--swarm", swarm, "--connect", &listen], &out, &log);
+            (p, log)
+        })
+        .collect();
+    for (p, log) in procs {
+        finish(p, &log, Duration::from_secs(120));
+    }
+    for (swarm, scenario, seed) in runs {
+        let local = tmp.path().join(format!("{swarm}-sim"));
+        sim(&[scenario, "--set", "duration=5", "--seed", seed], &local);
+        assert_same_run(&tmp.path().join(swarm), &local);
+        assert_eq!(summary(&tmp.path().join(swarm))["runtime"]["dropped_total"], 0);
+    }
+}
