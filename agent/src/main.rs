@@ -4,6 +4,7 @@
 
 use std::path::PathBuf;
 use std::process::ExitCode;
+use std::sync::{Arc, Mutex, PoisonError};
 use std::time::Duration;
 
 use anyhow::{Context, anyhow};
@@ -14,6 +15,7 @@ use stmr_proto::keys::Key;
 use stmr_proto::net::{Mode, ZenohArgs, fetch_scenario, init_logging, payload, shutdown_signal};
 use stmr_proto::{PoseFrame, Scenario, VelocityCommand, decode, encode};
 use tracing::{info, warn};
+use zenoh::Wait;
 use zenoh::qos::CongestionControl;
 
 #[derive(Debug, Parser)]
@@ -60,6 +62,33 @@ async fn load_scenario(args: &Args, session: &zenoh::Session) -> anyhow::Result<
     fetch_scenario(session, &swarm, Duration::from_secs_f64(args.scenario_timeout)).await.map_err(|e| anyhow!(e))
 }
 
+/// The agent's state and its outputs, driven from the frame callback.
+struct Core {
+    agent: Agent,
+    last_tick: Option<u64>,
+    cmd_pub: zenoh::pubsub::Publisher<'static>,
+    att_pub: zenoh::pubsub::Publisher<'static>,
+}
+
+impl Core {
+    /// Decide on one frame and publish (attention first: the world has both when it sees the
+    /// command). Errors are (drop reason, message).
+    fn decide(&mut self, frame: &PoseFrame) -> Result<(), (&'static str, String)> {
+        let decision = self.agent.decide(frame).map_err(|e| {
+            let why = match e {
+                AgentError::MissingSelf { .. } => "missing-self",
+                AgentError::Stale { .. } => "stale",
+            };
+            (why, e.to_string())
+        })?;
+        self.last_tick = Some(frame.tick);
+        let att = encode(&decision.attention).map_err(|e| ("encode", e.to_string()))?;
+        let cmd = encode(&decision.command).map_err(|e| ("encode", e.to_string()))?;
+        self.att_pub.put(att).wait().map_err(|e| ("publish", e.to_string()))?;
+        self.cmd_pub.put(cmd).wait().map_err(|e| ("publish", e.to_string()))
+    }
+}
+
 async fn run(args: Args) -> anyhow::Result<()> {
     let id = args.id;
     let swarm = args.zenoh.swarm()?;
@@ -74,7 +103,7 @@ async fn run(args: Args) -> anyhow::Result<()> {
     if id >= scenario.agents {
         anyhow::bail!("agent id {id} is outside the scenario's 0..{}", scenario.agents);
     }
-    let mut agent = Agent::new(id, &scenario);
+    let agent = Agent::new(id, &scenario);
     let block = CongestionControl::Block;
     let cmd_pub = session
         .declare_publisher(swarm.key(Key::Cmd(id)))
@@ -86,21 +115,29 @@ async fn run(args: Args) -> anyhow::Result<()> {
         .congestion_control(block)
         .await
         .map_err(|e| anyhow!("{e}"))?;
-    // Frames are decoded in Zenoh's callback and only valid ones kept, newest only: garbage can
-    // never push a real frame out, and a slow agent skips stale frames instead of queueing them.
+    // Each frame is decided on in Zenoh's own callback: decode, decide, publish, with no hop to
+    // another thread. Garbage is counted and dropped there and can never delay a real frame. The
+    // lock is only ever contended by the final stop command.
     let drops = SharedDrops::default();
-    let (frame_tx, mut frame_rx) = tokio::sync::watch::channel::<Option<PoseFrame>>(None);
-    let d = drops.clone();
+    let core = Arc::new(Mutex::new(Core { agent, last_tick: None, cmd_pub, att_pub }));
+    let (d, c) = (drops.clone(), core.clone());
     let frames = session
         .declare_subscriber(swarm.key(Key::Frame))
-        .callback(move |s| match decode::<PoseFrame>(&payload(&s)) {
-            Ok(f) => {
-                frame_tx.send_replace(Some(f));
-            }
-            Err(e) => {
-                if d.count("frame", e.label()) {
-                    warn!(agent = id, error = %e, "dropped a frame (further drops counted, logged at most every 5 s)");
+        .callback(move |s| {
+            let frame = match decode::<PoseFrame>(&payload(&s)) {
+                Ok(f) => f,
+                Err(e) => {
+                    if d.count("frame", e.label()) {
+                        warn!(agent = id, error = %e, "dropped a frame (further drops counted, logged at most every 5 s)");
+                    }
+                    return;
                 }
+            };
+            let mut core = c.lock().unwrap_or_else(PoisonError::into_inner);
+            if let Err((why, e)) = core.decide(&frame)
+                && d.count("frame", why)
+            {
+                warn!(agent = id, error = %e, "ignored a frame (further cases counted, logged at most every 5 s)");
             }
         })
         .await
@@ -113,36 +150,15 @@ async fn run(args: Args) -> anyhow::Result<()> {
         .await
         .map_err(|e| anyhow!("liveliness: {e}"))?;
     info!(agent = id, scenario = %scenario.name, "agent ready");
-    let mut last_tick = None;
-    loop {
-        tokio::select! {
-            () = &mut shutdown => break,
-            changed = frame_rx.changed() => if changed.is_err() { break },
-        }
-        let Some(frame) = frame_rx.borrow_and_update().clone() else { continue };
-        let decision = match agent.decide(&frame) {
-            Ok(d) => d,
-            Err(e) => {
-                let why = match e {
-                    AgentError::MissingSelf { .. } => "missing-self",
-                    AgentError::Stale { .. } => "stale",
-                };
-                if drops.count("frame", why) {
-                    warn!(agent = id, error = %e, "ignored a frame");
-                }
-                continue;
-            }
-        };
-        last_tick = Some(frame.tick);
-        // Attention first: the world has both when it sees the command.
-        att_pub.put(encode(&decision.attention)?).await.map_err(|e| anyhow!("publishing attention: {e}"))?;
-        cmd_pub.put(encode(&decision.command)?).await.map_err(|e| anyhow!("publishing command: {e}"))?;
-    }
-    let stop = VelocityCommand::stop(id, last_tick.map_or(0, |t| t + 1));
-    if let Err(e) = cmd_pub.put(encode(&stop)?).await {
-        warn!(agent = id, error = %e, "could not publish the stop command");
-    }
+    shutdown.await;
     drop(frames);
+    {
+        let core = core.lock().unwrap_or_else(PoisonError::into_inner);
+        let stop = VelocityCommand::stop(id, core.last_tick.map_or(0, |t| t + 1));
+        if let Err(e) = core.cmd_pub.put(encode(&stop)?).wait() {
+            warn!(agent = id, error = %e, "could not publish the stop command");
+        }
+    }
     info!(agent = id, drops = drops.snapshot().total(), "agent leaving");
     drop(token);
     session.close().await.map_err(|e| anyhow!("closing session: {e}"))?;

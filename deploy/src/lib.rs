@@ -1,6 +1,7 @@
 //! The `stmr` launcher's library: built-in scenarios, the in-process simulator (`stmr sim`) and
 //! run directories. The binary in `main.rs` only parses arguments and prints.
 
+pub mod bench;
 pub mod run;
 pub mod scenarios;
 pub mod sim;

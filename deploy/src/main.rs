@@ -27,6 +27,8 @@ enum Command {
     Up(UpArgs),
     /// Host a Zenoh router for agents, worlds and monitors on other machines.
     Router(RouterArgs),
+    /// Measure the distributed runtime with real processes (build with --release first).
+    Bench(BenchArgs),
     /// List the built-in scenarios.
     Scenarios,
 }
@@ -89,6 +91,28 @@ struct UpArgs {
 }
 
 #[derive(Debug, clap::Args)]
+struct BenchArgs {
+    /// Scenario the runs are made of (agents and duration are set per run).
+    #[arg(long, default_value = "default")]
+    scenario: String,
+    /// Agent counts for the lockstep runs.
+    #[arg(long, value_delimiter = ',', default_value = "20,50,100")]
+    lockstep: Vec<u32>,
+    /// Agent counts for the real-time runs.
+    #[arg(long, value_delimiter = ',', default_value = "20,50,100,200")]
+    realtime: Vec<u32>,
+    /// Simulated seconds per run.
+    #[arg(long, default_value_t = 10.0)]
+    seconds: f64,
+    /// Scratch directory for the runs.
+    #[arg(long, default_value = "runs/bench")]
+    out: PathBuf,
+    /// Print the report as JSON (the table goes to stderr).
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Debug, clap::Args)]
 struct RouterArgs {
     /// Endpoint(s) to listen on.
     #[arg(long, default_value = "tcp/0.0.0.0:7447")]
@@ -102,6 +126,7 @@ fn main() -> std::process::ExitCode {
         Command::Sim(args) => sim(&args),
         Command::Up(args) => tokio_main(up_cmd(args)),
         Command::Router(args) => tokio_main(router(&args.listen, stmr_proto::net::shutdown_signal(false))),
+        Command::Bench(args) => tokio_main(bench_cmd(args)),
         Command::Scenarios => {
             for (name, text) in scenarios::BUILTIN {
                 let description =
@@ -184,6 +209,35 @@ async fn up_cmd(args: UpArgs) -> anyhow::Result<()> {
             if more > 0 { format!("\n… and {more} more (see {}/logs/)", out.display()) } else { String::new() };
         anyhow::bail!("{} process(es) failed:\n{}{more}", outcome.failed.len(), list.join("\n"))
     }
+}
+
+async fn bench_cmd(args: BenchArgs) -> anyhow::Result<()> {
+    let scenario = scenarios::load(Some(&args.scenario), &[], None)?;
+    let exe = std::env::current_exe().context("locating the stmr binary")?;
+    let opts = stmr_deploy::bench::BenchOptions {
+        scenario,
+        bin_dir: exe.parent().map(PathBuf::from).unwrap_or_default(),
+        out: args.out.clone(),
+        lockstep: args.lockstep.clone(),
+        realtime: args.realtime.clone(),
+        seconds: args.seconds,
+    };
+    let json = args.json;
+    let report =
+        stmr_deploy::bench::bench(&opts, |line| if json { eprintln!("{line}") } else { println!("{line}") }).await?;
+    let text = serde_json::to_string_pretty(&report)?;
+    std::fs::write(args.out.join("bench.json"), format!("{text}\n")).context("writing bench.json")?;
+    if json {
+        println!("{text}");
+    } else {
+        println!(
+            "machine: {} ({} cores); JSON in {}",
+            report.machine,
+            report.cores,
+            args.out.join("bench.json").display()
+        );
+    }
+    Ok(())
 }
 
 fn sim(args: &SimArgs) -> anyhow::Result<()> {

@@ -130,18 +130,26 @@ async fn run(args: Args) -> anyhow::Result<()> {
     let drops = SharedDrops::default();
     let (tx, mut rx) = tokio::sync::mpsc::channel::<Item>(65_536);
     let d = drops.clone();
-    let _data = session
-        .declare_subscriber(swarm.all())
-        .callback(move |s| {
-            if let Some(item) = decode_item(&s, &d)
-                && tx.try_send(item).is_err()
-                && d.count("queue", "full")
-            {
-                warn!("monitor queue full: dropping samples");
-            }
-        })
-        .await
-        .map_err(err)?;
+    // Frames, attention reports and the clock only: commands are the world's business.
+    let mut subscriptions = Vec::new();
+    for key in [swarm.key(Key::Frame), swarm.wildcard(Key::Attention(0)), swarm.key(Key::Clock)] {
+        let (d, tx) = (d.clone(), tx.clone());
+        subscriptions.push(
+            session
+                .declare_subscriber(key)
+                .callback(move |s| {
+                    if let Some(item) = decode_item(&s, &d)
+                        && tx.try_send(item).is_err()
+                        && d.count("queue", "full")
+                    {
+                        warn!("monitor queue full: dropping samples");
+                    }
+                })
+                .await
+                .map_err(err)?,
+        );
+    }
+    drop(tx);
     let alive = session
         .liveliness()
         .declare_subscriber(swarm.wildcard(Key::AliveAgent(0)))
