@@ -110,6 +110,7 @@ async fn one_run(
         connect: None,
         bin_dir: opts.bin_dir.clone(),
         no_monitor: false,
+        deadline_ms: None,
     };
     let start = Instant::now();
     let samples = std::sync::Arc::new(std::sync::Mutex::new(Vec::new()));

@@ -85,6 +85,9 @@ struct UpArgs {
     /// Start no monitor process.
     #[arg(long)]
     no_monitor: bool,
+    /// Lockstep: how long the world waits for a tick's commands before declaring an agent lost (ms).
+    #[arg(long)]
+    deadline_ms: Option<u64>,
     /// Print the summary as JSON instead of a table.
     #[arg(long)]
     json: bool,
@@ -188,6 +191,7 @@ async fn up_cmd(args: UpArgs) -> anyhow::Result<()> {
         connect: args.connect.clone(),
         bin_dir,
         no_monitor: args.no_monitor,
+        deadline_ms: args.deadline_ms,
     };
     let outcome = up(&opts, stmr_proto::net::shutdown_signal(false), |tick, _| bar.set_position(tick + 1)).await?;
     bar.finish_and_clear();

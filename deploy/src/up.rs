@@ -29,6 +29,8 @@ pub struct UpOptions {
     pub bin_dir: PathBuf,
     /// Start no monitor.
     pub no_monitor: bool,
+    /// Lockstep deadline for the world (ms); `None` keeps the world's default.
+    pub deadline_ms: Option<u64>,
 }
 
 /// How the run ended.
@@ -161,6 +163,9 @@ pub async fn up(
     ]);
     if opts.realtime {
         world_args.push("--realtime".to_owned());
+    }
+    if let Some(ms) = opts.deadline_ms {
+        world_args.extend(["--deadline-ms".to_owned(), ms.to_string()]);
     }
     if !opts.no_monitor {
         world_args.push("--wait-monitor".to_owned());

@@ -27,6 +27,13 @@ pub fn bin(name: &str) -> PathBuf {
     path
 }
 
+/// Serialises the tests that run whole swarms: on a 2-core machine, several swarms at once would
+/// measure the scheduler rather than the swarm. Hold the guard for the whole test.
+pub fn serial() -> std::sync::MutexGuard<'static, ()> {
+    static LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    LOCK.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
+}
+
 /// A child process that is killed and reaped when dropped, even when the test panics.
 #[derive(Debug)]
 pub struct Reaped(pub Child);

@@ -6,7 +6,7 @@
 use std::path::Path;
 use std::time::Duration;
 
-use stmr_tests::{Reaped, assert_same_run, children, free_port, running, signal, sim, summary, wait_until};
+use stmr_tests::{Reaped, assert_same_run, children, free_port, running, serial, signal, sim, summary, wait_until};
 
 fn up(args: &[&str], out: &Path, log: &Path) -> Reaped {
     let mut a = vec!["up"];
@@ -23,11 +23,14 @@ fn finish(mut p: Reaped, log: &Path, timeout: Duration) {
 
 #[test]
 fn lockstep_processes_are_bit_identical_to_the_in_process_simulator() {
+    let _serial = serial();
     let tmp = tempfile::tempdir().unwrap();
     for (scenario, seconds, seed) in [("turtlebot-5", "15", "2"), ("paper-sim-20", "10", "1")] {
         let (dist, local) = (tmp.path().join(format!("{scenario}-up")), tmp.path().join(format!("{scenario}-sim")));
         let log = tmp.path().join(format!("{scenario}.log"));
-        let p = up(&[scenario, "--seconds", seconds, "--seed", seed], &dist, &log);
+        // A loaded CI machine must not make an agent miss the 1 s default deadline: identity
+        // needs every agent to answer every tick, however slowly.
+        let p = up(&[scenario, "--seconds", seconds, "--seed", seed, "--deadline-ms", "20000"], &dist, &log);
         finish(p, &log, Duration::from_secs(120));
         sim(&[scenario, "--set", &format!("duration={seconds}"), "--seed", seed], &local);
         assert_same_run(&dist, &local);
@@ -62,6 +65,7 @@ fn agent_pid(up_pid: u32, id: u32) -> Option<u32> {
 
 #[test]
 fn a_killed_agent_is_stopped_while_the_rest_go_on_and_a_restarted_one_rejoins() {
+    let _serial = serial();
     let tmp = tempfile::tempdir().unwrap();
     let (out, log) = (tmp.path().join("run"), tmp.path().join("up.log"));
     let port = free_port();
@@ -111,6 +115,7 @@ fn a_killed_agent_is_stopped_while_the_rest_go_on_and_a_restarted_one_rejoins() 
 
 #[test]
 fn stopping_stmr_up_leaves_no_child_process_behind() {
+    let _serial = serial();
     let tmp = tempfile::tempdir().unwrap();
     for sig in ["TERM", "KILL"] {
         let (out, log) = (tmp.path().join(sig), tmp.path().join(format!("{sig}.log")));
@@ -132,6 +137,7 @@ fn stopping_stmr_up_leaves_no_child_process_behind() {
 
 #[test]
 fn two_swarms_on_one_router_do_not_see_each_other() {
+    let _serial = serial();
     let tmp = tempfile::tempdir().unwrap();
     let port = free_port();
     let listen = format!("tcp/127.0.0.1:{port}");
