@@ -1,14 +1,18 @@
 //! The STMR agent: perception (panorama, optic flow, STMD), the dwell-time gate and the control
-//! laws, with no I/O. [`Agent::decide`] is the whole per-tick computation; the in-process
-//! simulator and the `stmr-agent` process both call it, so they decide bit-identically.
+//! laws (STMR pursuit and camouflage, and the classic models it is compared with: Vicsek,
+//! Cucker–Smale, MA-WFI, non-reactive), with no I/O. [`Agent::decide`] is the whole per-tick
+//! computation; the in-process simulator and the `stmr-agent` process both call it, so they
+//! decide bit-identically.
 
 pub mod control;
 pub mod dwell;
 pub mod perception;
 
-use stmr_proto::scenario::{ControllerKind, FlowForm, Limits};
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use stmr_proto::scenario::{Controller, ControllerKind, FlowForm, Limits, RenderModel};
 use stmr_proto::{
-    AgentId, AttentionEdge, AttentionReport, PoseFrame, Scenario, StmdReport, VelocityCommand, wrap_angle,
+    AgentId, AttentionEdge, AttentionReport, Pose, PoseFrame, Scenario, StmdReport, VelocityCommand, wrap_angle,
 };
 
 use control::TargetView;
@@ -35,14 +39,18 @@ pub struct Decision {
 #[derive(Debug, Clone)]
 pub struct Agent {
     id: AgentId,
-    kind: ControllerKind,
+    controller: Controller,
     gain: f64,
     speed: f64,
     dt: f64,
     form: FlowForm,
+    model: RenderModel,
+    pixels: u32,
     limits: Limits,
     gate: DwellGate,
     panorama: Panorama,
+    /// Vicsek noise, seeded from the scenario seed and the agent id.
+    rng: ChaCha8Rng,
     last_tick: Option<u64>,
 }
 
@@ -51,16 +59,22 @@ impl Agent {
     #[must_use]
     pub fn new(id: AgentId, scenario: &Scenario) -> Self {
         let d = &scenario.dwell;
+        let controller = scenario.controller_of(id).clone();
+        // A distinct, reproducible stream per agent (SplitMix-style mixing of seed and id).
+        let stream = scenario.seed ^ (u64::from(id) + 1).wrapping_mul(0x9E37_79B9_7F4A_7C15);
         Self {
             id,
-            kind: scenario.controller.kind,
-            gain: scenario.controller.gain(),
+            gain: controller.gain(),
+            controller,
             speed: scenario.speed,
             dt: scenario.dt,
             form: scenario.render.flow,
+            model: scenario.render.model,
+            pixels: scenario.render.pixels,
             limits: scenario.limits.clone(),
             gate: DwellGate::new(d.enabled, d.n0, d.average_dwell_time()),
             panorama: Panorama::new(&scenario.render),
+            rng: ChaCha8Rng::seed_from_u64(stream),
             last_tick: None,
         }
     }
@@ -94,6 +108,67 @@ impl Agent {
             None => 0.0,
         };
         self.last_tick = Some(frame.tick);
+        let (v, omega, edges) = match self.controller.kind {
+            ControllerKind::StmrPursuit | ControllerKind::StmrCamouflage => return Ok(self.stmr(frame, me, elapsed)),
+            ControllerKind::Vicsek => self.vicsek(me, &frame.poses),
+            ControllerKind::CuckerSmale => self.cucker_smale(me, &frame.poses),
+            ControllerKind::MaWfi => self.wfi(me, &frame.poses),
+            ControllerKind::None => (me.v, me.omega, Vec::new()),
+        };
+        let (v, omega) = control::saturate(&self.limits, v, omega);
+        Ok(Decision {
+            command: VelocityCommand { agent: self.id, tick: frame.tick, v, omega },
+            attention: AttentionReport { agent: self.id, tick: frame.tick, edges, stmd: None },
+        })
+    }
+
+    /// Vicsek: turn towards the (optionally noisy) circular mean heading of the neighbours within
+    /// R; one attention edge per such neighbour.
+    fn vicsek(&mut self, me: &Pose, poses: &[Pose]) -> (f64, f64, Vec<AttentionEdge>) {
+        let (mut mean, within) = control::vicsek_mean(me, poses, self.controller.radius);
+        let eta = self.controller.noise;
+        if eta > 0.0 {
+            mean += self.rng.random_range(-0.5 * eta..0.5 * eta);
+        }
+        let omega = self.gain * wrap_angle(mean - me.theta);
+        (self.speed, omega, within.into_iter().map(|neighbour| AttentionEdge { neighbour, weight: 1.0 }).collect())
+    }
+
+    /// Cucker–Smale: move with the velocity one step of the alignment dynamics gives; one edge
+    /// per other agent, weighted by ψ(r).
+    fn cucker_smale(&self, me: &Pose, poses: &[Pose]) -> (f64, f64, Vec<AttentionEdge>) {
+        let c = &self.controller;
+        let (u, weights) = control::cucker_smale(me, poses, self.gain, c.sigma, c.beta, c.coupling, self.dt);
+        let (v, omega) = control::reach_velocity(me.theta, u, self.dt);
+        let edges = weights.into_iter().map(|(neighbour, weight)| AttentionEdge { neighbour, weight }).collect();
+        (v, omega, edges)
+    }
+
+    /// MA-WFI: ω = K_w·a₁ from the whole ring; one edge per neighbour seen on it.
+    fn wfi(&mut self, me: &Pose, poses: &[Pose]) -> (f64, f64, Vec<AttentionEdge>) {
+        self.panorama.render(me, poses);
+        let a1 = match self.model {
+            RenderModel::Disc => control::wfi_a1(self.panorama.azimuths(), self.panorama.ring_flow()),
+            // Point model: each neighbour fills the one pixel at its bearing and the background
+            // (−θ̇ₐ on every pixel) integrates to zero against cos γ.
+            RenderModel::Point => {
+                let bg = self.panorama.background_flow();
+                let sum: f64 = self.panorama.samples().iter().map(|s| (s.flow - bg) * s.gamma.cos()).sum();
+                sum * 2.0 / f64::from(self.pixels)
+            }
+        };
+        let mut seen: Vec<AgentId> = self.panorama.samples().iter().map(|s| s.neighbour).collect();
+        seen.sort_unstable();
+        seen.dedup();
+        (
+            self.speed,
+            self.gain * a1,
+            seen.into_iter().map(|neighbour| AttentionEdge { neighbour, weight: 1.0 }).collect(),
+        )
+    }
+
+    /// STMR: render, STMD, dwell gate, then pursuit or camouflage of the tracked target.
+    fn stmr(&mut self, frame: &PoseFrame, me: &Pose, elapsed: f64) -> Decision {
         let body = Body::from(me);
         self.panorama.render(me, &frame.poses);
         let samples = self.panorama.samples();
@@ -108,7 +183,7 @@ impl Agent {
                 TargetView { gamma, flow: point_flow(self.form, &body, &Body::from(p), p.x, p.y) }
             }),
         });
-        let omega = control::turn_rate(self.kind, self.gain, view, me.omega);
+        let omega = control::turn_rate(self.controller.kind, self.gain, view, me.omega);
         let (v, omega) = control::saturate(&self.limits, self.speed, omega);
         let edges = gate.target.map(|t| AttentionEdge { neighbour: t, weight: 1.0 }).into_iter().collect();
         let stmd = StmdReport {
@@ -119,9 +194,9 @@ impl Agent {
             switched: gate.switched,
             tokens: self.gate.tokens(),
         };
-        Ok(Decision {
+        Decision {
             command: VelocityCommand { agent: self.id, tick: frame.tick, v, omega },
             attention: AttentionReport { agent: self.id, tick: frame.tick, edges, stmd: Some(stmd) },
-        })
+        }
     }
 }

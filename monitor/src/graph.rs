@@ -3,6 +3,8 @@
 use nalgebra::DMatrix;
 use stmr_proto::{AgentId, AttentionReport};
 
+mod sparse;
+
 /// Maps agent ids to dense node indices `0..len()` (ids sorted ascending, duplicates removed).
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
 pub struct NodeIndex {
@@ -45,18 +47,29 @@ impl NodeIndex {
 }
 
 /// Undirected weighted graph on nodes `0..n`: dense symmetric n×n weights, zero diagonal,
-/// all weights finite and ≥ 0.
-#[derive(Debug, Clone, PartialEq)]
+/// all weights finite and ≥ 0, plus the adjacency lists of the positive weights (so that
+/// connectivity, unions and the sparse λ₂ cost O(n + edges), not O(n²)).
+///
+/// Equality compares the weights only (not the order in which edges were added).
+#[derive(Debug, Clone)]
 pub struct Graph {
     n: usize,
     w: Vec<f64>,
+    /// Neighbours j of each node i with w_ij > 0, in insertion order.
+    adj: Vec<Vec<usize>>,
+}
+
+impl PartialEq for Graph {
+    fn eq(&self, other: &Self) -> bool {
+        self.n == other.n && self.w == other.w
+    }
 }
 
 impl Graph {
     /// The empty (edgeless) graph on `n` nodes.
     #[must_use]
     pub fn new(n: usize) -> Self {
-        Self { n, w: vec![0.0; n * n] }
+        Self { n, w: vec![0.0; n * n], adj: vec![Vec::new(); n] }
     }
 
     /// Number of nodes.
@@ -81,12 +94,33 @@ impl Graph {
     pub(crate) fn raise(&mut self, i: usize, j: usize, w: f64) -> bool {
         let n = self.n;
         assert!(i < n && j < n, "node index out of range");
-        if i == j || !w.is_finite() || w <= self.w[i * n + j] {
+        let old = self.w[i * n + j];
+        if i == j || !w.is_finite() || w <= old {
             return false;
+        }
+        if old == 0.0 {
+            self.adj[i].push(j);
+            self.adj[j].push(i);
         }
         self.w[i * n + j] = w;
         self.w[j * n + i] = w;
         true
+    }
+
+    /// Row i of the weights (w_i0 … w_i,n−1). Panics if out of range.
+    pub(crate) fn row(&self, i: usize) -> &[f64] {
+        &self.w[i * self.n..(i + 1) * self.n]
+    }
+
+    /// The neighbours of node i (positive weight), in insertion order. Panics if out of range.
+    pub(crate) fn neighbours(&self, i: usize) -> &[usize] {
+        &self.adj[i]
+    }
+
+    /// Number of edges (unordered pairs with positive weight).
+    #[must_use]
+    pub fn edge_count(&self) -> usize {
+        self.adj.iter().map(Vec::len).sum::<usize>() / 2
     }
 
     /// Weighted degree d_i = Σ_j w_ij. Panics if out of range.
@@ -96,14 +130,16 @@ impl Graph {
     }
 
     /// Element-wise max with `other` (same n; panics otherwise). Returns true if any entry
-    /// increased.
+    /// increased. O(edges of `other`).
     pub fn union_with(&mut self, other: &Graph) -> bool {
         assert_eq!(self.n, other.n, "union of graphs of different sizes");
+        let n = self.n;
         let mut changed = false;
-        for (a, &b) in self.w.iter_mut().zip(&other.w) {
-            if b > *a {
-                *a = b;
-                changed = true;
+        for (i, nbrs) in other.adj.iter().enumerate() {
+            for &j in nbrs {
+                if j > i {
+                    changed |= self.raise(i, j, other.w[i * n + j]);
+                }
             }
         }
         changed
@@ -118,7 +154,7 @@ impl Graph {
     }
 
     /// True when every node is reachable from node 0 over positive-weight edges
-    /// (true for n ≤ 1).
+    /// (true for n ≤ 1). O(n + edges).
     #[must_use]
     pub fn is_connected(&self) -> bool {
         let n = self.n;
@@ -130,9 +166,8 @@ impl Graph {
         seen[0] = true;
         let mut count = 1;
         while let Some(i) = stack.pop() {
-            let row = &self.w[i * n..(i + 1) * n];
-            for (j, &w) in row.iter().enumerate() {
-                if w > 0.0 && !seen[j] {
+            for &j in &self.adj[i] {
+                if !seen[j] {
                     seen[j] = true;
                     count += 1;
                     stack.push(j);
@@ -143,22 +178,80 @@ impl Graph {
     }
 }
 
+/// Node count from which [`lambda2`] uses the sparse solver ([`lambda2_sparse`]) instead of the
+/// dense one ([`lambda2_dense`]).
+///
+/// Measured (`benches/lambda2.rs`, `dense-vs-sparse`, 2-core Xeon VM): on a connected
+/// STMR-like tick graph the sparse solver is faster from n = 100 on (0.18 vs 0.51 ms); on a
+/// dense 200-tick union graph the two break even near n = 160 (150: 1.41 vs 1.33 ms; 200:
+/// 1.69 vs 2.60 ms), and the gap widens fast (500: 8.4 vs 29 ms). Below 200 the dense solver
+/// costs at most ~2.7 ms whatever the graph and has no convergence to fail, so it is kept
+/// there; from 200 on the sparse one wins on every graph measured.
+pub const SPARSE_THRESHOLD: usize = 200;
+
 /// λ₂: second-smallest eigenvalue of the Laplacian (algebraic connectivity).
 ///
 /// Returns 0.0 for n ≤ 1, and exactly 0.0 without an eigen-solve when the graph is
-/// disconnected. Otherwise the eigenvalues come from nalgebra's symmetric eigen-solver
-/// (`symmetric_eigenvalues`, the `SymmetricEigen` algorithm without eigenvectors; its output is
-/// unsorted, so it is sorted here). A connected graph has λ₂ > 0, so a negative result can only
-/// be rounding and is clamped to 0.0.
+/// disconnected. Otherwise the dense solver ([`lambda2_dense`]) for n < [`SPARSE_THRESHOLD`]
+/// and the sparse one ([`lambda2_sparse`]) from there on; the two agree to 1e-8 (tests). A
+/// connected graph has λ₂ > 0, so a negative result can only be rounding and is clamped to 0.0.
 #[must_use]
 pub fn lambda2(g: &Graph) -> f64 {
     if g.n() <= 1 || !g.is_connected() {
         return 0.0;
     }
+    if g.n() < SPARSE_THRESHOLD { dense_lambda2(g) } else { sparse_lambda2(g) }
+}
+
+/// λ₂ by the dense solver, whatever n: every eigenvalue of L from nalgebra's symmetric
+/// eigen-solver (`symmetric_eigenvalues`, the `SymmetricEigen` algorithm without eigenvectors;
+/// its output is unsorted, so it is sorted here). O(n³). 0.0 for n ≤ 1 and exactly 0.0 for a
+/// disconnected graph, like [`lambda2`].
+#[must_use]
+pub fn lambda2_dense(g: &Graph) -> f64 {
+    if g.n() <= 1 || !g.is_connected() {
+        return 0.0;
+    }
+    dense_lambda2(g)
+}
+
+/// λ₂ by the sparse solver, whatever n: Lanczos with full reorthogonalisation on 1⊥ over the
+/// nonzero weights, on one of two operators whose largest eigenvalue gives λ₂ — shift-invert
+/// L⁺ (faer sparse Cholesky of the grounded Laplacian; first choice for graphs with at most
+/// 32 edges per node on average, fast even when λ₂ is tiny and crowded) or M = c·I − L with
+/// c = 2·max weighted degree + 1 (first choice for denser graphs; λ₂ = c − its top eigenvalue
+/// on 1⊥); each is the fallback of the other.
+///
+/// 0.0 for n ≤ 1 and exactly 0.0 for a disconnected graph, like [`lambda2`]. The result is
+/// accepted only if its Ritz vector x (unit, ⟂ 1) passes ‖Lx − λ₂x‖ ≤ 1e-9 (relative 1e-13·c
+/// once c > 10⁴), so it is within that of an eigenvalue of L. Falls back to the dense solver
+/// when n < [`SPARSE_MIN_NODES`], and when neither operator converges within its step budget
+/// or passes that check; it never panics.
+#[must_use]
+pub fn lambda2_sparse(g: &Graph) -> f64 {
+    if g.n() <= 1 || !g.is_connected() {
+        return 0.0;
+    }
+    sparse_lambda2(g)
+}
+
+/// The dense solve, connectivity not checked.
+fn dense_lambda2(g: &Graph) -> f64 {
     let mut ev: Vec<f64> = g.laplacian().symmetric_eigenvalues().iter().copied().collect();
     ev.sort_unstable_by(f64::total_cmp);
-    ev[1].max(0.0)
+    ev.get(1).map_or(0.0, |&l| l.max(0.0))
 }
+
+/// The sparse solve (dense when refused), connectivity not checked.
+fn sparse_lambda2(g: &Graph) -> f64 {
+    sparse::lambda2(g).unwrap_or_else(|| dense_lambda2(g))
+}
+
+/// Smallest n for which [`lambda2_sparse`] runs the sparse solver (below it, it is dense).
+pub const SPARSE_MIN_NODES: usize = sparse::MIN_NODES;
+
+// The dispatcher never sends a graph to the sparse solver that it would refuse.
+const _: () = assert!(SPARSE_THRESHOLD >= SPARSE_MIN_NODES);
 
 /// Builds the underlying undirected graph of `reports` on the nodes of `index`:
 /// each directed edge agent → neighbour of weight a gives w_ij = max(a_ij, a_ji) (max over
@@ -185,6 +278,8 @@ pub fn from_reports(index: &NodeIndex, reports: &[AttentionReport], dropped: &mu
 #[cfg(test)]
 mod tests {
     use super::*;
+    use rand::{RngExt, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
     use std::f64::consts::PI;
     use stmr_proto::AttentionEdge;
 
@@ -295,6 +390,260 @@ mod tests {
         for i in 0..3 {
             assert!(l.row(i).sum().abs() < 1e-15);
         }
+    }
+
+    /// Random connected weighted graph: a spanning path in random order (so it is connected)
+    /// plus each other pair with probability `p`; weights u⁴ for u uniform in (0, 1], so they
+    /// span several orders of magnitude.
+    fn random_connected(rng: &mut ChaCha8Rng, n: usize, p: f64) -> Graph {
+        let mut g = Graph::new(n);
+        let order = permutation(rng, n);
+        for k in 1..n {
+            g.set_max(order[k - 1], order[k], weight(rng));
+        }
+        for i in 0..n {
+            for j in 0..i {
+                if rng.random_range(0.0..1.0) < p {
+                    g.set_max(i, j, weight(rng));
+                }
+            }
+        }
+        g
+    }
+
+    /// STMR-like: every node attends to one random other node, plus a spanning path in random
+    /// order so it is connected.
+    fn stmr_like(rng: &mut ChaCha8Rng, n: usize) -> Graph {
+        let mut g = Graph::new(n);
+        let order = permutation(rng, n);
+        for k in 1..n {
+            g.set_max(order[k - 1], order[k], weight(rng));
+        }
+        for i in 0..n {
+            let mut j = rng.random_range(0..n - 1);
+            if j >= i {
+                j += 1;
+            }
+            g.set_max(i, j, weight(rng));
+        }
+        g
+    }
+
+    fn weight(rng: &mut ChaCha8Rng) -> f64 {
+        (1.0 - rng.random_range(0.0..1.0f64)).powi(4)
+    }
+
+    fn permutation(rng: &mut ChaCha8Rng, n: usize) -> Vec<usize> {
+        let mut order: Vec<usize> = (0..n).collect();
+        for i in (1..n).rev() {
+            order.swap(i, rng.random_range(0..=i));
+        }
+        order
+    }
+
+    /// Absolute agreement required between the dense and the sparse solver.
+    const AGREE: f64 = 1e-8;
+
+    /// Dense vs sparse (which must not fall back), and vs each sparse operator on its own
+    /// (either may give up: shift-invert when the factor fills in, the shifted operator on a
+    /// poorly separated λ₂). Returns which of (shift-invert, shifted) answered.
+    fn assert_agree(g: &Graph, what: &str) -> (bool, bool) {
+        let dense = lambda2_dense(g);
+        let sparse = sparse::lambda2(g).unwrap_or_else(|| panic!("{what}: sparse solver refused"));
+        let diff = (dense - sparse).abs();
+        assert!(diff <= AGREE, "{what}: dense {dense} sparse {sparse} diff {diff:e}");
+        assert_eq!(lambda2_sparse(g), sparse, "{what}");
+        let si = sparse::lambda2_with(g, sparse::Strategy::ShiftInvert);
+        if let Some(si) = si {
+            assert!((dense - si).abs() <= AGREE, "{what}: dense {dense} shift-invert {si}");
+        }
+        let sh = sparse::lambda2_with(g, sparse::Strategy::Shifted);
+        if let Some(sh) = sh {
+            assert!((dense - sh).abs() <= AGREE, "{what}: dense {dense} shifted {sh}");
+        }
+        (si.is_some(), sh.is_some())
+    }
+
+    #[test]
+    fn sparse_agrees_with_dense_on_random_graphs() {
+        let mut rng = ChaCha8Rng::seed_from_u64(0x01a3_bda2);
+        let mut answered = Vec::new();
+        for (n, p) in [
+            (65, 0.0),
+            (65, 0.05),
+            (65, 1.0),
+            (66, 0.5),
+            (80, 0.02),
+            (127, 0.1),
+            (200, 0.01),
+            (257, 0.3),
+            (400, 0.005),
+            (600, 0.05),
+        ] {
+            let g = random_connected(&mut rng, n, p);
+            assert!(g.is_connected());
+            answered.push(assert_agree(&g, &format!("random n {n} p {p}")));
+        }
+        // Both operators are exercised on their own.
+        assert!(answered.iter().filter(|a| a.0).count() >= 5, "{answered:?}");
+        assert!(answered.iter().filter(|a| a.1).count() >= 5, "{answered:?}");
+    }
+
+    #[test]
+    fn sparse_agrees_with_dense_on_stmr_like_graphs() {
+        let mut rng = ChaCha8Rng::seed_from_u64(0x57_4d52);
+        for n in [65, 70, 100, 150, 256, 333, 600] {
+            let g = stmr_like(&mut rng, n);
+            assert!(assert_agree(&g, &format!("stmr-like n {n}")).0);
+            // A union of 20 such ticks: denser.
+            let mut u = g.clone();
+            for _ in 0..20 {
+                u.union_with(&stmr_like(&mut rng, n));
+            }
+            assert_agree(&u, &format!("stmr-like union n {n}"));
+        }
+    }
+
+    /// Hard cases for Krylov methods: two dense clusters joined by a 1e-6 edge (λ₂ ≈ 1e-6,
+    /// crowded below a large spectrum), and spatial (random geometric) graphs like the union
+    /// graph of a swarm attending to its neighbours.
+    #[test]
+    fn sparse_agrees_with_dense_on_hard_graphs() {
+        let mut rng = ChaCha8Rng::seed_from_u64(0xb1d6e);
+        for n in [90, 301] {
+            let h = n / 2;
+            let mut g = Graph::new(n);
+            for i in 0..n {
+                for j in 0..i {
+                    if (i < h) == (j < h) && rng.random_range(0.0..1.0) < 0.3 {
+                        g.set_max(i, j, weight(&mut rng));
+                    }
+                }
+            }
+            for i in (1..n).filter(|&i| i != h) {
+                g.set_max(i - 1, i, 1e-3);
+            }
+            g.set_max(0, n - 1, 1e-6);
+            assert!(assert_agree(&g, &format!("two clusters n {n}")).0);
+        }
+        for (n, k) in [(250, 1.5), (250, 6.0), (400, 3.0)] {
+            let pts: Vec<(f64, f64)> =
+                (0..n).map(|_| (rng.random_range(0.0..1.0), rng.random_range(0.0..1.0))).collect();
+            let r = k / (n as f64).sqrt();
+            let mut g = path(n);
+            for i in 0..n {
+                for j in 0..i {
+                    let (dx, dy) = (pts[i].0 - pts[j].0, pts[i].1 - pts[j].1);
+                    if dx * dx + dy * dy < r * r {
+                        g.set_max(i, j, weight(&mut rng));
+                    }
+                }
+            }
+            assert!(assert_agree(&g, &format!("geometric n {n} k {k}")).0);
+        }
+    }
+
+    #[test]
+    fn sparse_closed_forms_and_dispatch() {
+        let n = 300;
+        assert!(n >= SPARSE_THRESHOLD);
+        let nf = n as f64;
+        let check = |g: &Graph, want: f64, what: &str| {
+            let s = sparse::lambda2(g).unwrap_or_else(|| panic!("{what}: sparse solver refused"));
+            assert!((s - want).abs() <= AGREE, "{what}: sparse {s} vs {want}");
+            assert_eq!(lambda2(g), s, "{what}: dispatcher");
+        };
+        let p = path(n);
+        check(&p, 2.0 * (1.0 - (PI / nf).cos()), "path");
+        let mut c = path(n);
+        c.set_max(n - 1, 0, 1.0);
+        check(&c, 2.0 * (1.0 - (2.0 * PI / nf).cos()), "cycle");
+        check(&complete(n, 1.0), nf, "complete");
+        check(&complete(n, 0.3), 0.3 * nf, "complete w 0.3");
+        let mut s = Graph::new(n);
+        for i in 1..n {
+            s.set_max(0, i, 1.0);
+        }
+        check(&s, 1.0, "star");
+
+        // Larger, sparse path only (no dense reference needed).
+        let big = 1000;
+        let bf = big as f64;
+        check(&path(big), 2.0 * (1.0 - (PI / bf).cos()), "path 1000");
+        let mut cb = path(big);
+        cb.set_max(big - 1, 0, 1.0);
+        check(&cb, 2.0 * (1.0 - (2.0 * PI / bf).cos()), "cycle 1000");
+        let mut sb = Graph::new(big);
+        for i in 1..big {
+            sb.set_max(0, i, 1.0);
+        }
+        check(&sb, 1.0, "star 1000");
+
+        // Disconnected large graphs: exactly 0.0 from the dispatcher.
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        let full = random_connected(&mut rng, n, 0.05);
+        let mut d = Graph::new(n);
+        for i in (0..n).filter(|&i| i != 17) {
+            for j in (0..i).filter(|&j| j != 17) {
+                d.set_max(i, j, full.weight(i, j));
+            }
+        }
+        assert!(d.edge_count() > n);
+        assert_eq!(lambda2(&d), 0.0);
+        let mut two = Graph::new(n);
+        for i in 1..n {
+            if i != n / 2 {
+                two.set_max(i - 1, i, 1.0);
+            }
+        }
+        assert_eq!(lambda2(&two), 0.0);
+        assert_eq!(lambda2_sparse(&two), 0.0);
+        assert_eq!(lambda2_dense(&two), 0.0);
+    }
+
+    #[test]
+    fn sparse_small_n_falls_back_to_dense() {
+        for n in [0, 1, 2, 10, SPARSE_MIN_NODES - 1] {
+            let g = path(n);
+            assert!(sparse::lambda2(&g).is_none());
+            assert_eq!(lambda2_sparse(&g), lambda2_dense(&g), "n {n}");
+        }
+    }
+
+    #[test]
+    fn adjacency_tracks_weights_and_order_does_not_matter() {
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let n = 120;
+        let mut edges: Vec<(usize, usize, f64)> =
+            (0..600).map(|_| (rng.random_range(0..n), rng.random_range(0..n), weight(&mut rng))).collect();
+        let mut a = Graph::new(n);
+        for &(i, j, w) in &edges {
+            a.set_max(i, j, w);
+        }
+        edges.reverse();
+        let mut b = Graph::new(n);
+        let mut c = Graph::new(n);
+        for (k, &(i, j, w)) in edges.iter().enumerate() {
+            if k % 2 == 0 { b.set_max(j, i, w) } else { c.set_max(i, j, w) }
+        }
+        assert!(b.union_with(&c));
+        assert!(!b.union_with(&c));
+        assert_eq!(a, b);
+        for g in [&a, &b] {
+            let mut count = 0;
+            for i in 0..n {
+                let mut nb = g.neighbours(i).to_vec();
+                nb.sort_unstable();
+                let want: Vec<usize> = (0..n).filter(|&j| g.weight(i, j) > 0.0).collect();
+                assert_eq!(nb, want, "node {i}");
+                count += want.len();
+            }
+            assert_eq!(g.edge_count() * 2, count);
+        }
+        assert!(a.is_connected());
+        // Same weights, different insertion order: bitwise the same λ₂ on both paths.
+        assert_eq!(lambda2_sparse(&a).to_bits(), lambda2_sparse(&b).to_bits());
+        assert_eq!(lambda2_dense(&a).to_bits(), lambda2_dense(&b).to_bits());
     }
 
     fn report(agent: AgentId, edges: &[(AgentId, f64)]) -> AttentionReport {

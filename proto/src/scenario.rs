@@ -31,6 +31,9 @@ pub struct Scenario {
     pub initial: Initial,
     #[serde(default)]
     pub controller: Controller,
+    /// Per-agent controllers, applied in order (a later entry wins).
+    #[serde(default)]
+    pub overrides: Vec<Override>,
     #[serde(default)]
     pub dwell: Dwell,
     #[serde(default)]
@@ -102,19 +105,37 @@ pub struct InitialPose {
     pub theta: f64,
 }
 
-/// Which controller and its gain.
+/// Which controller, and its parameters. Each field is used by the kinds named in its doc.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Controller {
     pub kind: ControllerKind,
-    /// Main gain: K of pursuit (ω = K·γ), K_mc of camouflage (ω = K_mc·λ̇). `None` in a file
-    /// means the kind's default; a resolved scenario always has it.
+    /// Main gain: K of pursuit (ω = K·γ), K_mc of camouflage (ω = K_mc·λ̇), K_v of Vicsek
+    /// (ω = K_v·wrap(θ̄ − θ)), K of Cucker–Smale's ψ, K_w of MA-WFI (ω = K_w·a₁). `None` in a
+    /// file means the kind's default; a resolved scenario always has it.
     pub gain: Option<f64>,
+    /// Vicsek: interaction radius R (m).
+    pub radius: f64,
+    /// Vicsek: noise amplitude η (rad); the mean heading is perturbed by U(−η/2, η/2), seeded.
+    pub noise: f64,
+    /// Cucker–Smale: ψ(r) = K / (σ² + r²)^β.
+    pub sigma: f64,
+    pub beta: f64,
+    /// Cucker–Smale: coupling λ in v̇ᵢ = (λ/N) Σⱼ ψ(rᵢⱼ)(vⱼ − vᵢ).
+    pub coupling: f64,
 }
 
 impl Default for Controller {
     fn default() -> Self {
-        Self { kind: ControllerKind::StmrPursuit, gain: None }
+        Self {
+            kind: ControllerKind::StmrPursuit,
+            gain: None,
+            radius: 1.0,
+            noise: 0.0,
+            sigma: 1.0,
+            beta: 0.25,
+            coupling: 1.0,
+        }
     }
 }
 
@@ -123,6 +144,31 @@ impl Controller {
     #[must_use]
     pub fn gain(&self) -> f64 {
         self.gain.unwrap_or_else(|| self.kind.default_gain())
+    }
+
+    /// Validate; `at` names the fields (gain, radius, noise, sigma, beta, coupling) in errors.
+    fn check(&self, at: [&'static str; 6]) -> Result<(), (&'static str, String)> {
+        let [gain, radius, noise, sigma, beta, coupling] = at;
+        let g = self.gain();
+        if !g.is_finite() {
+            return Err((gain, format!("must be finite, got {g}")));
+        }
+        if !(self.radius.is_finite() && self.radius > 0.0) {
+            return Err((radius, format!("must be a finite number > 0, got {}", self.radius)));
+        }
+        if !(self.noise.is_finite() && self.noise >= 0.0) {
+            return Err((noise, format!("must be finite and ≥ 0, got {}", self.noise)));
+        }
+        if !(self.sigma.is_finite() && self.sigma > 0.0) {
+            return Err((sigma, format!("must be a finite number > 0, got {}", self.sigma)));
+        }
+        if !(self.beta.is_finite() && self.beta >= 0.0) {
+            return Err((beta, format!("must be finite and ≥ 0, got {}", self.beta)));
+        }
+        if !self.coupling.is_finite() {
+            return Err((coupling, format!("must be finite, got {}", self.coupling)));
+        }
+        Ok(())
     }
 }
 
@@ -133,15 +179,28 @@ pub enum ControllerKind {
     StmrPursuit,
     /// Motion camouflage: ω = K_mc·λ̇ to the tracked target.
     StmrCamouflage,
+    /// Heading alignment with the circular mean heading of neighbours within R (self included).
+    Vicsek,
+    /// Velocity alignment weighted by ψ(r) over every other agent; variable speed.
+    CuckerSmale,
+    /// Wide-field integration of the whole flow ring: ω = K_w·a₁, a₁ = (Δγ/π) Σₖ Q̇ₖ cos γₖ.
+    MaWfi,
+    /// Non-reactive: keeps its velocity.
+    None,
 }
 
 impl ControllerKind {
-    /// Default gain: K = 0.1 (the paper's simulation), K_mc = 2.
+    /// Default gain: K = 0.1 (the paper's simulation); K_mc = 10 (the line of sight to a target
+    /// 1–2 m away at 0.1 m/s settles within ~2 s); K_v = 1 /s; K = 1 (ψ); K_w = 40 (a₁ scales
+    /// with the fraction of the ring that sees a neighbour, a few tens of percent in a formation).
     #[must_use]
     pub fn default_gain(self) -> f64 {
         match self {
             Self::StmrPursuit => 0.1,
-            Self::StmrCamouflage => 2.0,
+            Self::StmrCamouflage => 10.0,
+            Self::Vicsek | Self::CuckerSmale => 1.0,
+            Self::MaWfi => 40.0,
+            Self::None => 0.0,
         }
     }
 
@@ -150,8 +209,28 @@ impl ControllerKind {
         match self {
             Self::StmrPursuit => "stmr-pursuit",
             Self::StmrCamouflage => "stmr-camouflage",
+            Self::Vicsek => "vicsek",
+            Self::CuckerSmale => "cucker-smale",
+            Self::MaWfi => "ma-wfi",
+            Self::None => "none",
         }
     }
+
+    /// Whether it picks one target with the STMD (and so runs the dwell gate).
+    #[must_use]
+    pub fn uses_stmd(self) -> bool {
+        matches!(self, Self::StmrPursuit | Self::StmrCamouflage)
+    }
+}
+
+/// A different controller for some agents (e.g. one controlled agent in a formation of
+/// non-reactive ones).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Override {
+    /// Agent ids this applies to.
+    pub agents: Vec<u32>,
+    pub controller: Controller,
 }
 
 /// Average-dwell-time gate (paper Eqs. 7–9).
@@ -314,12 +393,20 @@ impl Scenario {
 
     /// Fill every defaulted value so the scenario states everything it runs with.
     pub fn resolve(&mut self) {
-        if self.controller.gain.is_none() {
-            self.controller.gain = Some(self.controller.kind.default_gain());
+        for c in std::iter::once(&mut self.controller).chain(self.overrides.iter_mut().map(|o| &mut o.controller)) {
+            if c.gain.is_none() {
+                c.gain = Some(c.kind.default_gain());
+            }
         }
         if self.dwell.na.is_none() {
             self.dwell.na = Some(self.dwell.bound());
         }
+    }
+
+    /// The controller of agent `id` (the last override naming it, else `controller`).
+    #[must_use]
+    pub fn controller_of(&self, id: u32) -> &Controller {
+        self.overrides.iter().rev().find(|o| o.agents.contains(&id)).map_or(&self.controller, |o| &o.controller)
     }
 
     /// Number of steps: round(duration / dt).
@@ -379,7 +466,27 @@ impl Scenario {
                 }
             }
         }
-        finite("controller.gain", self.controller.gain())?;
+        self.controller.check([
+            "controller.gain",
+            "controller.radius",
+            "controller.noise",
+            "controller.sigma",
+            "controller.beta",
+            "controller.coupling",
+        ])?;
+        for o in &self.overrides {
+            o.controller.check([
+                "overrides.controller.gain",
+                "overrides.controller.radius",
+                "overrides.controller.noise",
+                "overrides.controller.sigma",
+                "overrides.controller.beta",
+                "overrides.controller.coupling",
+            ])?;
+            if let Some(a) = o.agents.iter().find(|&&a| a >= self.agents) {
+                return Err(("overrides.agents", format!("agent {a} is not one of 0..{}", self.agents)));
+            }
+        }
         let d = &self.dwell;
         if !(d.n0.is_finite() && d.n0 >= 1.0) {
             return Err(("dwell.n0", format!("must be ≥ 1, got {}", d.n0)));
@@ -599,6 +706,20 @@ pub(crate) mod tests {
         let e = Scenario::from_toml_with_overrides(MINIMAL, "m.toml", &["nope=1".into()]).unwrap_err();
         assert_eq!(e.file, "--set", "{e}");
         assert!(Scenario::from_toml_with_overrides(MINIMAL, "m.toml", &["agents".into()]).is_err());
+    }
+
+    #[test]
+    fn overrides_pick_per_agent_controllers() {
+        let text = format!(
+            "{MINIMAL}[controller]\nkind = \"none\"\n[[overrides]]\nagents = [0]\n[overrides.controller]\nkind = \"ma-wfi\"\n"
+        );
+        let s = Scenario::from_toml_str(&text, "o.toml").unwrap();
+        assert_eq!(s.controller_of(0).kind, ControllerKind::MaWfi);
+        assert_eq!(s.controller_of(0).gain, Some(40.0));
+        assert_eq!(s.controller_of(1).kind, ControllerKind::None);
+        let bad = text.replace("agents = [0]", "agents = [3]");
+        let e = Scenario::from_toml_str(&bad, "o.toml").unwrap_err();
+        assert_eq!(e.field.as_deref(), Some("overrides.agents"), "{e}");
     }
 
     #[test]

@@ -252,16 +252,15 @@ async fn realtime(
     let (mut missed, mut late_world) = (0u64, 0u64);
     outputs.publish(world, ClockMode::Realtime, ticks, scenario.dt).await?;
     let mut published = Instant::now();
-    let mut next_due = tokio::time::Instant::now() + period;
     loop {
         let k = world.frame().tick;
         tokio::select! {
             () = &mut *shutdown => anyhow::bail!("interrupted at tick {k}"),
-            now = interval.tick() => {
-                if now > next_due + period {
+            scheduled = interval.tick() => {
+                // `tick` returns the scheduled instant; a loop that starts a period late missed it.
+                if tokio::time::Instant::now().saturating_duration_since(scheduled) > period {
                     late_world += 1;
                 }
-                next_due = now + period;
                 let wall = Instant::now();
                 let mut commands = BTreeMap::new();
                 for agent in 0..scenario.agents {
