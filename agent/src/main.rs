@@ -5,14 +5,13 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::sync::{Arc, Mutex, PoisonError};
-use std::time::Duration;
 
 use anyhow::{Context, anyhow};
 use clap::Parser;
 use stmr_agent::{Agent, AgentError};
 use stmr_proto::drops::SharedDrops;
 use stmr_proto::keys::Key;
-use stmr_proto::net::{Mode, ZenohArgs, fetch_scenario, init_logging, payload, shutdown_signal};
+use stmr_proto::net::{Mode, ZenohArgs, fetch_scenario, init_logging, payload, seconds, shutdown_signal};
 use stmr_proto::{PoseFrame, Scenario, VelocityCommand, decode, encode};
 use tracing::{info, warn};
 use zenoh::Wait;
@@ -59,7 +58,8 @@ async fn load_scenario(args: &Args, session: &zenoh::Session) -> anyhow::Result<
         return Ok(Scenario::from_toml_with_overrides(&text, &path.display().to_string(), &args.set)?);
     }
     let swarm = args.zenoh.swarm()?;
-    fetch_scenario(session, &swarm, Duration::from_secs_f64(args.scenario_timeout)).await.map_err(|e| anyhow!(e))
+    let timeout = seconds("--scenario-timeout", args.scenario_timeout).map_err(|e| anyhow!(e))?;
+    fetch_scenario(session, &swarm, timeout).await.map_err(|e| anyhow!(e))
 }
 
 /// The agent's state and its outputs, driven from the frame callback.

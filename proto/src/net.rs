@@ -219,6 +219,13 @@ pub async fn fetch_scenario(
     Err(format!("no scenario from {key} within {timeout:?}: {last_error}"))
 }
 
+/// A duration from a user-given number of seconds: an error, not a panic, when it is negative,
+/// not finite, or too large.
+pub fn seconds(name: &str, s: f64) -> Result<std::time::Duration, String> {
+    std::time::Duration::try_from_secs_f64(s)
+        .map_err(|_| format!("{name} must be a finite number of seconds ≥ 0, got {s}"))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

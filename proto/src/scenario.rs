@@ -439,6 +439,9 @@ impl Scenario {
             return Err(("agents", format!("must be in 1..={MAX_AGENTS}, got {}", self.agents)));
         }
         positive("dt", self.dt)?;
+        if self.dt > 60.0 {
+            return Err(("dt", format!("must be at most 60 s, got {}", self.dt)));
+        }
         if !(self.duration.is_finite() && self.duration >= 0.0) {
             return Err(("duration", format!("must be a finite number ≥ 0, got {}", self.duration)));
         }

@@ -19,7 +19,7 @@ use stmr_monitor::record::MetricsWriter;
 use stmr_monitor::{MetricsRow, Tracker};
 use stmr_proto::drops::SharedDrops;
 use stmr_proto::keys::{self, Key};
-use stmr_proto::net::{Mode, ZenohArgs, fetch_scenario, init_logging, payload, shutdown_signal};
+use stmr_proto::net::{Mode, ZenohArgs, fetch_scenario, init_logging, payload, seconds, shutdown_signal};
 use stmr_proto::{AgentId, AttentionReport, ClockTick, PoseFrame, decode};
 use tracing::{info, warn};
 use zenoh::handlers::RingChannel;
@@ -121,8 +121,9 @@ async fn run(args: Args) -> anyhow::Result<()> {
     let err = |e: zenoh::Error| anyhow!("zenoh: {e}");
     let shutdown = shutdown_signal(args.parent_watch);
     tokio::pin!(shutdown);
+    let timeout = seconds("--scenario-timeout", args.scenario_timeout).map_err(|e| anyhow!(e))?;
     let scenario = tokio::select! {
-        s = fetch_scenario(&session, &swarm, Duration::from_secs_f64(args.scenario_timeout)) => s.map_err(|e| anyhow!(e))?,
+        s = fetch_scenario(&session, &swarm, timeout) => s.map_err(|e| anyhow!(e))?,
         () = &mut shutdown => return Ok(()),
     };
     let ids: Vec<AgentId> = (0..scenario.agents).collect();

@@ -6,7 +6,7 @@ use std::time::Instant;
 
 use anyhow::anyhow;
 use stmr_proto::keys::{Key, Swarm};
-use stmr_proto::net::shutdown_signal;
+use stmr_proto::net::{seconds, shutdown_signal};
 use stmr_proto::{AgentId, AttentionReport, ClockMode, ClockTick, Scenario, VelocityCommand, encode};
 use stmr_world::World;
 use stmr_world::rundir::{Event, Latency, Recorder, RuntimeSummary};
@@ -98,7 +98,8 @@ pub async fn run(args: &Args, session: &Session, swarm: &Swarm, scenario: &Scena
 
     // Wait for the swarm to assemble.
     let n = scenario.agents as usize;
-    let ready_by = tokio::time::Instant::now() + std::time::Duration::from_secs_f64(args.start_timeout);
+    let ready_by =
+        tokio::time::Instant::now() + seconds("--start-timeout", args.start_timeout).map_err(|e| anyhow!(e))?;
     info!(agents = n, swarm = %swarm, out = %out.display(), "world waiting for agents");
     while presence.alive.len() < n || (args.wait_monitor && !presence.monitor) {
         tokio::select! {
@@ -241,7 +242,7 @@ async fn realtime(
     shutdown: &mut std::pin::Pin<&mut impl std::future::Future<Output = ()>>,
 ) -> anyhow::Result<Latency> {
     let ticks = scenario.ticks();
-    let period = std::time::Duration::from_secs_f64(scenario.dt);
+    let period = seconds("dt", scenario.dt).map_err(|e| anyhow!(e))?;
     let mut interval = tokio::time::interval(period);
     interval.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
     interval.tick().await;
