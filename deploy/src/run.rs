@@ -29,10 +29,10 @@ pub fn default_dir(scenario: &Scenario) -> PathBuf {
 /// every tick.
 pub fn simulate_to_dir(scenario: &Scenario, dir: &Path, mut progress: impl FnMut(u64)) -> Result<Summary, RunError> {
     let start = Instant::now();
-    let mut recorder = Recorder::create(dir, scenario.agents)?;
+    let mut recorder = Recorder::create(dir, scenario, None, "stmr sim")?;
     let mut sim = Simulation::new(scenario);
     sim.run(|view| -> Result<(), RunError> {
-        recorder.record(view.frame, view.t, view.reports)?;
+        recorder.record(view.frame, view.t, view.commands, view.reports)?;
         progress(view.frame.tick);
         Ok(())
     })?;

@@ -6,6 +6,7 @@
 
 pub mod graph;
 pub mod metrics;
+pub mod plot;
 pub mod record;
 pub mod tracker;
 

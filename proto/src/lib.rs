@@ -9,6 +9,7 @@ pub mod keys;
 pub mod msg;
 #[cfg(feature = "zenoh")]
 pub mod net;
+pub mod runlog;
 pub mod scenario;
 
 pub use codec::{CodecError, Message, decode, encode};

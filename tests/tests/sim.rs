@@ -229,3 +229,44 @@ fn a_bad_scenario_file_is_rejected_naming_file_line_and_field() {
         assert!(!tmp.path().join("out").exists(), "nothing is written for a bad scenario");
     }
 }
+
+#[test]
+fn the_report_recomputed_from_the_run_log_equals_the_runs_metrics_and_survives_damage() {
+    let tmp = tempfile::tempdir().unwrap();
+    let run = tmp.path().join("run");
+    sim(&["default", "--seed", "2", "--set", "duration=10"], &run);
+    let report = |dir: &Path, out: &Path| {
+        Command::new(bin("stmr-monitor")).arg("report").arg(dir).arg("--out").arg(out).output().unwrap()
+    };
+    let o = report(&run, &tmp.path().join("r"));
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let full = std::fs::read(run.join("metrics.csv")).unwrap();
+    assert_eq!(std::fs::read(tmp.path().join("r/metrics.csv")).unwrap(), full);
+    let md = std::fs::read_to_string(tmp.path().join("r/report.md")).unwrap();
+    assert!(md.contains("| agent | switches |") && md.contains("201 ticks recorded"), "{md}");
+
+    // Truncate the log in the middle of a record, and flip a byte in another copy.
+    let log = std::fs::read(run.join("run.log")).unwrap();
+    let cut = tmp.path().join("cut");
+    std::fs::create_dir_all(&cut).unwrap();
+    std::fs::write(cut.join("run.log"), &log[..log.len() / 2]).unwrap();
+    let flipped = tmp.path().join("flipped");
+    std::fs::create_dir_all(&flipped).unwrap();
+    let mut bad = log.clone();
+    let i = log.len() / 3;
+    bad[i] ^= 0x10;
+    std::fs::write(flipped.join("run.log"), &bad).unwrap();
+    for dir in [cut, flipped] {
+        let o = report(&dir, &dir.join("r"));
+        assert_eq!(o.status.code(), Some(3), "a damaged log is reported with its own exit code");
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(err.contains("damaged at record "), "{err}");
+        // Everything before the damage is reported, identically.
+        let partial = std::fs::read(dir.join("r/metrics.csv")).unwrap();
+        assert!(partial.len() > 200 && partial.len() < full.len());
+        assert!(full.starts_with(&partial), "{}: partial metrics differ from the full run", dir.display());
+        let record: usize = err.split("damaged at record ").nth(1).unwrap().split(' ').next().unwrap().parse().unwrap();
+        // Records are the header, then one per tick: the report holds exactly the ticks before.
+        assert_eq!(String::from_utf8_lossy(&partial).lines().count() - 1, record - 1);
+    }
+}

@@ -1,4 +1,5 @@
-//! Run directories (feature `rundir`): `trajectories.csv`, `metrics.csv` and `summary.json`,
+//! Run directories (feature `rundir`): `run.log` (the authoritative record, see
+//! `stmr_proto::runlog`), `trajectories.csv`, `metrics.csv` and `summary.json`,
 //! written the same way by `stmr sim` and by the `stmr-world` process, so that a lockstep run of
 //! separate processes and an in-process run give byte-identical files.
 //!
@@ -14,7 +15,8 @@ use std::path::{Path, PathBuf};
 use serde::Serialize;
 use stmr_monitor::record::MetricsWriter;
 use stmr_monitor::{MetricsRow, Tracker};
-use stmr_proto::{AgentId, AttentionReport, ClockMode, PoseFrame, Scenario};
+use stmr_proto::runlog::{LogWriter, Record};
+use stmr_proto::{AgentId, AttentionReport, ClockMode, PoseFrame, Scenario, VelocityCommand};
 
 use crate::record::TrajectoryWriter;
 
@@ -132,40 +134,68 @@ pub struct Recorder {
     dir: PathBuf,
     tpath: PathBuf,
     mpath: PathBuf,
+    lpath: PathBuf,
     traj: TrajectoryWriter<BufWriter<File>>,
     metrics: MetricsWriter<BufWriter<File>>,
+    log: LogWriter<BufWriter<File>>,
     tracker: Tracker,
     last: Option<MetricsRow>,
 }
 
 impl Recorder {
-    /// Create `dir` and start its CSV files for agents 0..n−1.
-    pub fn create(dir: &Path, n: u32) -> Result<Self, RunDirError> {
+    /// Create `dir` and start its CSV files and its run log (`run.log`, whose header names the
+    /// scenario, the clock mode and the writer).
+    pub fn create(dir: &Path, scenario: &Scenario, mode: Option<ClockMode>, writer: &str) -> Result<Self, RunDirError> {
         std::fs::create_dir_all(dir).map_err(io(dir))?;
         let tpath = dir.join("trajectories.csv");
         let mpath = dir.join("metrics.csv");
+        let lpath = dir.join("run.log");
+        let mut log = LogWriter::new(BufWriter::new(File::create(&lpath).map_err(io(&lpath))?)).map_err(io(&lpath))?;
+        log.write(&Record::Header { scenario: Box::new(scenario.clone()), mode, writer: writer.to_owned() })
+            .map_err(io(&lpath))?;
         let traj =
             TrajectoryWriter::new(BufWriter::new(File::create(&tpath).map_err(io(&tpath))?)).map_err(io(&tpath))?;
         let metrics =
             MetricsWriter::new(BufWriter::new(File::create(&mpath).map_err(io(&mpath))?)).map_err(io(&mpath))?;
-        let ids: Vec<AgentId> = (0..n).collect();
-        Ok(Self { dir: dir.to_owned(), tpath, mpath, traj, metrics, tracker: Tracker::new(&ids), last: None })
+        let ids: Vec<AgentId> = (0..scenario.agents).collect();
+        Ok(Self {
+            dir: dir.to_owned(),
+            tpath,
+            mpath,
+            lpath,
+            traj,
+            metrics,
+            log,
+            tracker: Tracker::new(&ids),
+            last: None,
+        })
     }
 
-    /// Record tick `frame.tick` at time `t` with the attention reports of the decisions taken
-    /// from it (any order, any subset: an agent that did not report has no target that tick).
+    /// Record tick `frame.tick` at time `t` with the commands and attention reports of the
+    /// decisions taken from it (any order, any subset: an agent that did not report has no
+    /// target that tick).
     pub fn record(
         &mut self,
         frame: &PoseFrame,
         t: f64,
+        commands: &[VelocityCommand],
         reports: &[AttentionReport],
     ) -> Result<MetricsRow, RunDirError> {
+        self.log
+            .write(&Record::Tick { t, frame: frame.clone(), commands: commands.to_vec(), reports: reports.to_vec() })
+            .map_err(io(&self.lpath))?;
         let target = |id: AgentId| reports.iter().find(|r| r.agent == id).and_then(|r| r.stmd.and_then(|s| s.target));
         self.traj.write_tick(frame, t, target).map_err(io(&self.tpath))?;
         let row = self.tracker.observe(frame.tick, t, &frame.poses, reports);
         self.metrics.write_row(&row).map_err(io(&self.mpath))?;
         self.last = Some(row);
         Ok(row)
+    }
+
+    /// Log an agent event.
+    pub fn event(&mut self, e: &Event) -> Result<(), RunDirError> {
+        let record = Record::Event { tick: e.tick, agent: e.agent, kind: e.kind.clone(), detail: e.detail.clone() };
+        self.log.write(&record).map_err(io(&self.lpath))
     }
 
     /// The monitor state so far.
@@ -181,6 +211,12 @@ impl Recorder {
         wall_seconds: f64,
         runtime: Option<RuntimeSummary>,
     ) -> Result<Summary, RunDirError> {
+        let mut log = self.log;
+        if let Some(rt) = &runtime {
+            let counts = rt.drops.iter().map(|(k, v)| (k.clone(), *v)).collect();
+            log.write(&Record::Drops { counts }).map_err(io(&self.lpath))?;
+        }
+        log.write(&Record::End { ticks: self.last.map_or(0, |r| r.tick), wall_seconds }).map_err(io(&self.lpath))?;
         self.traj.finish().map_err(io(&self.tpath))?;
         self.metrics.finish().map_err(io(&self.mpath))?;
         let agents: Vec<AgentSummary> = self

@@ -25,8 +25,25 @@ use tracing::{info, warn};
 use zenoh::handlers::RingChannel;
 use zenoh::sample::SampleKind;
 
+mod report;
+
 #[derive(Debug, Parser)]
-#[command(name = "stmr-monitor", version, about = "Live STMR swarm monitor")]
+#[command(name = "stmr-monitor", version, about = "STMR swarm monitor: live, or a report from a recorded run")]
+struct Cli {
+    #[command(subcommand)]
+    command: Option<Command>,
+    #[command(flatten)]
+    live: Args,
+}
+
+#[derive(Debug, clap::Subcommand)]
+enum Command {
+    /// Recompute every metric of a recorded run from its `run.log` and write a report.
+    Report(report::ReportArgs),
+}
+
+/// The live monitor (no subcommand).
+#[derive(Debug, clap::Args)]
 struct Args {
     #[command(flatten)]
     zenoh: ZenohArgs,
@@ -44,11 +61,20 @@ struct Args {
     parent_watch: bool,
 }
 
-#[tokio::main(flavor = "multi_thread", worker_threads = 2)]
-async fn main() -> ExitCode {
+fn main() -> ExitCode {
     init_logging();
-    let args = Args::parse();
-    match run(args).await {
+    let cli = Cli::parse();
+    if let Some(Command::Report(args)) = cli.command {
+        return report::main(&args);
+    }
+    let runtime = match tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build() {
+        Ok(r) => r,
+        Err(e) => {
+            eprintln!("stmr-monitor: error: tokio runtime: {e}");
+            return ExitCode::FAILURE;
+        }
+    };
+    match runtime.block_on(run(cli.live)) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("stmr-monitor: error: {e:#}");

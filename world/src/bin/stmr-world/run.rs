@@ -31,6 +31,8 @@ struct Presence {
     seen: BTreeSet<AgentId>,
     monitor: bool,
     events: Vec<Event>,
+    /// How many of `events` are in the run log.
+    logged: usize,
 }
 
 impl Presence {
@@ -50,6 +52,15 @@ impl Presence {
         } else if self.alive.remove(&agent) && self.lost.insert(agent) {
             self.event(tick, agent, "lost", "liveliness token gone; stopped");
         }
+    }
+
+    /// Write the events not yet in the run log.
+    fn log_new_events(&mut self, recorder: &mut Recorder) -> anyhow::Result<()> {
+        for e in &self.events[self.logged..] {
+            recorder.event(e)?;
+        }
+        self.logged = self.events.len();
+        Ok(())
     }
 
     /// Agents the lockstep world waits for.
@@ -91,7 +102,8 @@ pub async fn run(args: &Args, session: &Session, swarm: &Swarm, scenario: &Scena
         clock: session.declare_publisher(swarm.key(Key::Clock)).congestion_control(block).await.map_err(err)?,
     };
     let _token = session.liveliness().declare_token(swarm.key(Key::AliveWorld)).await.map_err(err)?;
-    let mut recorder = Recorder::create(out, scenario.agents)?;
+    let mode = if args.realtime { ClockMode::Realtime } else { ClockMode::Lockstep };
+    let mut recorder = Recorder::create(out, scenario, Some(mode), "stmr-world")?;
     let mut presence = Presence::default();
     let shutdown = shutdown_signal(args.parent_watch);
     tokio::pin!(shutdown);
@@ -123,7 +135,6 @@ pub async fn run(args: &Args, session: &Session, swarm: &Swarm, scenario: &Scena
         }
     }
 
-    let mode = if args.realtime { ClockMode::Realtime } else { ClockMode::Lockstep };
     let mut world = World::new(scenario, scenario.seed);
     let latency = match mode {
         ClockMode::Realtime => Some(
@@ -221,7 +232,9 @@ async fn lockstep(
             }
         }
         let reports: Vec<AttentionReport> = reports.into_values().collect();
-        recorder.record(world.frame(), world.time_of(k), &reports)?;
+        let applied: Vec<VelocityCommand> = cmds.values().copied().collect();
+        recorder.record(world.frame(), world.time_of(k), &applied, &reports)?;
+        presence.log_new_events(recorder)?;
         if k >= ticks {
             return Ok(());
         }
@@ -285,7 +298,9 @@ async fn realtime(
                     }
                 }
                 let tick_reports: Vec<AttentionReport> = reports.values().filter(|r| r.tick == k).cloned().collect();
-                recorder.record(world.frame(), world.time_of(k), &tick_reports)?;
+                let applied: Vec<VelocityCommand> = commands.values().copied().collect();
+                recorder.record(world.frame(), world.time_of(k), &applied, &tick_reports)?;
+                presence.log_new_events(recorder)?;
                 if k >= ticks {
                     break;
                 }

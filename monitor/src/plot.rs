@@ -1,0 +1,567 @@
+//! Small, reusable PNG + SVG plotting on top of `plotters` (no system fonts).
+//!
+//! Every figure is drawn by one generic routine over [`DrawingBackend`], once into a
+//! [`BitMapBackend`] (PNG) and once into an [`SVGBackend`], so both files show the same
+//! picture. Text uses DejaVu Sans, embedded in the binary and registered on first use.
+//!
+//! Robustness: non-finite points are skipped (a line series is broken into segments at
+//! them), empty plots get a unit range, constant data gets a non-zero range, and ranges
+//! are padded a little so markers and lines are not clipped at the frame.
+
+use std::path::Path;
+use std::sync::OnceLock;
+
+use plotters::coord::Shift;
+use plotters::prelude::*;
+use plotters::style::{FontStyle, register_font};
+
+/// Width and height of every figure, in pixels (the SVG uses the same user units).
+pub const FIGURE_SIZE: (u32, u32) = (1000, 600);
+
+/// Legends are drawn only for 2..=`MAX_LEGEND_ENTRIES` series.
+pub const MAX_LEGEND_ENTRIES: usize = 12;
+
+const FONT_FAMILY: &str = "sans-serif";
+static DEJAVU_SANS: &[u8] = include_bytes!("../assets/DejaVuSans.ttf");
+static FONT_REGISTERED: OnceLock<bool> = OnceLock::new();
+
+/// Fixed palette (Tableau 10 plus two), cycled by series index.
+const PALETTE: [RGBColor; 12] = [
+    RGBColor(31, 119, 180),
+    RGBColor(255, 127, 14),
+    RGBColor(44, 160, 44),
+    RGBColor(214, 39, 40),
+    RGBColor(148, 103, 189),
+    RGBColor(140, 86, 75),
+    RGBColor(227, 119, 194),
+    RGBColor(127, 127, 127),
+    RGBColor(188, 189, 34),
+    RGBColor(23, 190, 207),
+    RGBColor(0, 0, 128),
+    RGBColor(128, 128, 0),
+];
+
+/// Errors from rendering a plot.
+#[derive(Debug, thiserror::Error)]
+pub enum PlotError {
+    /// The embedded font could not be parsed/registered.
+    #[error("embedded font could not be registered")]
+    Font,
+    /// Creating the output directory failed.
+    #[error("creating output directory for {path}: {source}")]
+    Io {
+        /// The output file whose parent could not be created.
+        path: String,
+        /// The underlying error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// The drawing backend failed (includes failing to write/encode the file).
+    #[error("drawing {path}: {message}")]
+    Draw {
+        /// The output file being drawn.
+        path: String,
+        /// The backend's error message.
+        message: String,
+    },
+}
+
+/// One named series of (x, y) points, drawn in the given order.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Series {
+    /// Legend label.
+    pub label: String,
+    /// The points; non-finite ones are skipped.
+    pub points: Vec<(f64, f64)>,
+}
+
+/// A 2-D plot of one or more series; the axis labels (with units) are the caller's.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct LinePlot {
+    /// Figure title.
+    pub title: String,
+    /// X-axis description, e.g. `"t (s)"`.
+    pub x_label: String,
+    /// Y-axis description, e.g. `"λ₂(G)"`.
+    pub y_label: String,
+    /// The series, coloured by index from a fixed palette.
+    pub series: Vec<Series>,
+}
+
+/// One agent's x–y path in metres.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Trajectory {
+    /// Legend label.
+    pub label: String,
+    /// Positions in order; the first finite one is marked hollow, the last filled.
+    pub points: Vec<(f64, f64)>,
+}
+
+/// Time series (λ₂(G), λ₂(G∪), work, polarisation, headings, …) as lines.
+pub fn line_plot(plot: &LinePlot, png: &Path, svg: &Path) -> Result<(), PlotError> {
+    let fig = Figure::from_line_plot(plot, Kind::Line);
+    render_both(&fig, png, svg)
+}
+
+/// A piecewise-constant signal (e.g. the switching signal: target id over time): each
+/// value holds until the next point's x, then jumps.
+pub fn step_plot(plot: &LinePlot, png: &Path, svg: &Path) -> Result<(), PlotError> {
+    let fig = Figure::from_line_plot(plot, Kind::Step);
+    render_both(&fig, png, svg)
+}
+
+/// x–y trajectories in metres with equal aspect; start marked with a hollow circle, final
+/// position with a filled one.
+pub fn trajectory_plot(title: &str, paths: &[Trajectory], png: &Path, svg: &Path) -> Result<(), PlotError> {
+    let fig = Figure {
+        title,
+        x_label: "x (m)",
+        y_label: "y (m)",
+        series: paths.iter().map(|t| PreparedSeries::new(&t.label, &t.points, Kind::Trajectory)).collect(),
+        kind: Kind::Trajectory,
+    };
+    render_both(&fig, png, svg)
+}
+
+/// Registers the embedded font once; later calls return the first outcome.
+fn ensure_font() -> Result<(), PlotError> {
+    let ok = *FONT_REGISTERED.get_or_init(|| register_font(FONT_FAMILY, FontStyle::Normal, DEJAVU_SANS).is_ok());
+    if ok { Ok(()) } else { Err(PlotError::Font) }
+}
+
+/// The deterministic colour of series `index` out of `count`.
+fn series_color(index: usize, count: usize) -> RGBColor {
+    if count <= PALETTE.len() {
+        PALETTE[index % PALETTE.len()]
+    } else {
+        // Many series: spread hues with the golden ratio so neighbours differ.
+        let hue = (index as f64 * 0.618_033_988_749_895).fract();
+        let lightness = if index.is_multiple_of(2) { 0.42 } else { 0.55 };
+        hsl_to_rgb(hue, 0.75, lightness)
+    }
+}
+
+fn hsl_to_rgb(h: f64, s: f64, l: f64) -> RGBColor {
+    let c = (1.0 - (2.0 * l - 1.0).abs()) * s;
+    let hp = h * 6.0;
+    let x = c * (1.0 - (hp % 2.0 - 1.0).abs());
+    let (r, g, b) = match hp as u32 {
+        0 => (c, x, 0.0),
+        1 => (x, c, 0.0),
+        2 => (0.0, c, x),
+        3 => (0.0, x, c),
+        4 => (x, 0.0, c),
+        _ => (c, 0.0, x),
+    };
+    let m = l - c / 2.0;
+    let to = |v: f64| ((v + m).clamp(0.0, 1.0) * 255.0).round() as u8;
+    RGBColor(to(r), to(g), to(b))
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Kind {
+    Line,
+    Step,
+    Trajectory,
+}
+
+/// A series with non-finite points removed, split into drawable polylines.
+#[derive(Debug)]
+struct PreparedSeries<'a> {
+    label: &'a str,
+    /// Polylines (already step-expanded for [`Kind::Step`]).
+    segments: Vec<Vec<(f64, f64)>>,
+    /// First and last finite point (trajectory markers).
+    start: Option<(f64, f64)>,
+    end: Option<(f64, f64)>,
+}
+
+impl<'a> PreparedSeries<'a> {
+    fn new(label: &'a str, points: &[(f64, f64)], kind: Kind) -> Self {
+        let finite = |p: &(f64, f64)| p.0.is_finite() && p.1.is_finite();
+        let segments = match kind {
+            Kind::Line | Kind::Trajectory => {
+                let mut segs: Vec<Vec<(f64, f64)>> = Vec::new();
+                let mut cur = Vec::new();
+                for p in points {
+                    if finite(p) {
+                        cur.push(*p);
+                    } else if !cur.is_empty() {
+                        segs.push(std::mem::take(&mut cur));
+                    }
+                }
+                if !cur.is_empty() {
+                    segs.push(cur);
+                }
+                segs
+            }
+            Kind::Step => {
+                let pts: Vec<(f64, f64)> = points.iter().filter(|p| finite(p)).copied().collect();
+                let mut steps = Vec::with_capacity(pts.len() * 2);
+                for (i, &(x, y)) in pts.iter().enumerate() {
+                    if i > 0 {
+                        let prev_y = pts[i - 1].1;
+                        steps.push((x, prev_y));
+                    }
+                    steps.push((x, y));
+                }
+                if steps.is_empty() { Vec::new() } else { vec![steps] }
+            }
+        };
+        let mut all = points.iter().filter(|p| finite(p));
+        let start = all.next().copied();
+        let end = points.iter().rev().find(|p| finite(p)).copied();
+        PreparedSeries { label, segments, start, end }
+    }
+
+    fn points(&self) -> impl Iterator<Item = (f64, f64)> + '_ {
+        self.segments.iter().flatten().copied()
+    }
+}
+
+#[derive(Debug)]
+struct Figure<'a> {
+    title: &'a str,
+    x_label: &'a str,
+    y_label: &'a str,
+    series: Vec<PreparedSeries<'a>>,
+    kind: Kind,
+}
+
+impl<'a> Figure<'a> {
+    fn from_line_plot(plot: &'a LinePlot, kind: Kind) -> Self {
+        Figure {
+            title: &plot.title,
+            x_label: &plot.x_label,
+            y_label: &plot.y_label,
+            series: plot.series.iter().map(|s| PreparedSeries::new(&s.label, &s.points, kind)).collect(),
+            kind,
+        }
+    }
+
+    fn bounds(&self) -> ((f64, f64), (f64, f64)) {
+        let mut x = (f64::INFINITY, f64::NEG_INFINITY);
+        let mut y = (f64::INFINITY, f64::NEG_INFINITY);
+        for (px, py) in self.series.iter().flat_map(|s| s.points()) {
+            x = (x.0.min(px), x.1.max(px));
+            y = (y.0.min(py), y.1.max(py));
+        }
+        (x, y)
+    }
+
+    /// True when every y value is an integer (step plots of ids get integer ticks).
+    fn integer_y(&self) -> bool {
+        self.series.iter().flat_map(|s| s.points()).all(|(_, y)| y.fract() == 0.0)
+    }
+
+    /// The plot corner whose neighbourhood holds the fewest data points (ties: the
+    /// first of upper-right, upper-left, lower-right, lower-left).
+    fn legend_corner(&self, xr: (f64, f64), yr: (f64, f64)) -> SeriesLabelPosition {
+        let (w, h) = (xr.1 - xr.0, yr.1 - yr.0);
+        // Roughly the legend's footprint: a third of the width, 5 % of height per entry.
+        let fw = 0.35 * w;
+        let fh = (0.06 * self.series.len() as f64 + 0.04) * h;
+        let corners = [
+            (SeriesLabelPosition::UpperRight, true, true),
+            (SeriesLabelPosition::UpperLeft, false, true),
+            (SeriesLabelPosition::LowerRight, true, false),
+            (SeriesLabelPosition::LowerLeft, false, false),
+        ];
+        let count = |right: bool, upper: bool| {
+            self.series
+                .iter()
+                .flat_map(|s| s.points())
+                .filter(|&(x, y)| {
+                    let in_x = if right { x >= xr.1 - fw } else { x <= xr.0 + fw };
+                    let in_y = if upper { y >= yr.1 - fh } else { y <= yr.0 + fh };
+                    in_x && in_y
+                })
+                .count()
+        };
+        let mut best = (SeriesLabelPosition::UpperRight, usize::MAX);
+        for (pos, right, upper) in corners {
+            let c = count(right, upper);
+            if c < best.1 {
+                best = (pos, c);
+            }
+        }
+        best.0
+    }
+
+    fn legend(&self) -> bool {
+        (2..=MAX_LEGEND_ENTRIES).contains(&self.series.len())
+    }
+}
+
+/// Padded, non-degenerate axis range for data bounds `(lo, hi)` (may be empty: lo > hi).
+fn padded(lo: f64, hi: f64, pad_frac: f64) -> (f64, f64) {
+    if !(lo.is_finite() && hi.is_finite()) || lo > hi {
+        return (0.0, 1.0);
+    }
+    let span = hi - lo;
+    if span <= f64::EPSILON * lo.abs().max(hi.abs()).max(1.0) {
+        let half = (lo.abs() * 0.05).max(0.5);
+        return (lo - half, hi + half);
+    }
+    let pad = span * pad_frac;
+    (lo - pad, hi + pad)
+}
+
+/// Widens the smaller range so one data unit spans the same pixels on both axes.
+fn equal_aspect(x: (f64, f64), y: (f64, f64), w_px: u32, h_px: u32) -> ((f64, f64), (f64, f64)) {
+    let (w, h) = (f64::from(w_px.max(1)), f64::from(h_px.max(1)));
+    let (xs, ys) = (x.1 - x.0, y.1 - y.0);
+    let per_px = (xs / w).max(ys / h);
+    let (cx, cy) = ((x.0 + x.1) / 2.0, (y.0 + y.1) / 2.0);
+    let (hx, hy) = (per_px * w / 2.0, per_px * h / 2.0);
+    ((cx - hx, cx + hx), (cy - hy, cy + hy))
+}
+
+fn render_both(fig: &Figure<'_>, png: &Path, svg: &Path) -> Result<(), PlotError> {
+    ensure_font()?;
+    for path in [png, svg] {
+        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(dir)
+                .map_err(|source| PlotError::Io { path: path.display().to_string(), source })?;
+        }
+    }
+    let err = |path: &Path| {
+        let path = path.display().to_string();
+        move |message: String| PlotError::Draw { path, message }
+    };
+    let root = BitMapBackend::new(png, FIGURE_SIZE).into_drawing_area();
+    draw(fig, root).map_err(err(png))?;
+    let root = SVGBackend::new(svg, FIGURE_SIZE).into_drawing_area();
+    draw(fig, root).map_err(err(svg))?;
+    Ok(())
+}
+
+/// The one drawing routine shared by the PNG and SVG outputs.
+fn draw<DB: DrawingBackend>(fig: &Figure<'_>, root: DrawingArea<DB, Shift>) -> Result<(), String> {
+    let e = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
+    root.fill(&WHITE).map_err(e)?;
+    let area = root.margin(10, 0, 0, 0).titled(fig.title, (FONT_FAMILY, 26).into_font()).map_err(e)?;
+    let area = area.margin(6, 10, 10, 30);
+
+    let ((x0, x1), (y0, y1)) = fig.bounds();
+    let pad = if fig.kind == Kind::Trajectory { 0.06 } else { 0.04 };
+    let mut xr = padded(x0, x1, pad);
+    let yr = padded(y0, y1, if fig.kind == Kind::Line { 0.06 } else { 0.08 });
+    let mut yr = yr;
+
+    let builder = |xr: (f64, f64), yr: (f64, f64)| {
+        ChartBuilder::on(&area).x_label_area_size(50).y_label_area_size(85).build_cartesian_2d(xr.0..xr.1, yr.0..yr.1)
+    };
+    if fig.kind == Kind::Trajectory {
+        let probe = builder(xr, yr).map_err(e)?;
+        let (w, h) = probe.plotting_area().dim_in_pixel();
+        (xr, yr) = equal_aspect(xr, yr, w, h);
+    }
+    let mut chart = builder(xr, yr).map_err(e)?;
+
+    let integer_y = fig.kind == Kind::Step && fig.integer_y();
+    let y_fmt = |v: &f64| {
+        if integer_y {
+            if (v - v.round()).abs() < 1e-9 { format!("{}", v.round() as i64) } else { String::new() }
+        } else {
+            tick_label(*v)
+        }
+    };
+    let x_fmt = |v: &f64| tick_label(*v);
+    let mut mesh = chart.configure_mesh();
+    mesh.x_desc(fig.x_label)
+        .y_desc(fig.y_label)
+        .axis_desc_style((FONT_FAMILY, 20).into_font())
+        .label_style((FONT_FAMILY, 15).into_font())
+        .x_label_formatter(&x_fmt)
+        .y_label_formatter(&y_fmt)
+        .bold_line_style(BLACK.mix(0.15))
+        .light_line_style(BLACK.mix(0.05));
+    if integer_y {
+        let span = (yr.1 - yr.0).ceil();
+        mesh.y_labels((span as usize + 1).clamp(2, 12));
+    }
+    mesh.draw().map_err(e)?;
+
+    let n = fig.series.len();
+    let legend = fig.legend();
+    let width = 2;
+    for (i, s) in fig.series.iter().enumerate() {
+        let color = series_color(i, n);
+        let style = color.stroke_width(width);
+        for (k, seg) in s.segments.iter().enumerate() {
+            let ann = chart.draw_series(LineSeries::new(seg.iter().copied(), style)).map_err(e)?;
+            if legend && k == 0 {
+                ann.label(s.label)
+                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 22, y)], color.stroke_width(3)));
+            }
+        }
+        if fig.kind == Kind::Trajectory {
+            if let Some(p) = s.start {
+                // Hollow ring: white disc plus two 1-px rings (plotters' thick circle
+                // outlines render with artefacts).
+                chart
+                    .draw_series([
+                        Circle::new(p, 5, WHITE.filled()),
+                        Circle::new(p, 5, color.stroke_width(1)),
+                        Circle::new(p, 4, color.stroke_width(1)),
+                    ])
+                    .map_err(e)?;
+            }
+            if let Some(p) = s.end {
+                chart.draw_series(std::iter::once(Circle::new(p, 5, color.filled()))).map_err(e)?;
+            }
+        }
+        // A single finite point has no line: mark it so it is visible.
+        if fig.kind != Kind::Trajectory && s.segments.iter().all(|seg| seg.len() == 1) {
+            chart.draw_series(s.points().map(|p| Circle::new(p, 3, color.filled()))).map_err(e)?;
+        }
+    }
+    if legend {
+        chart
+            .configure_series_labels()
+            .position(fig.legend_corner(xr, yr))
+            .margin(10)
+            .label_font((FONT_FAMILY, 15).into_font())
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK.mix(0.5))
+            .draw()
+            .map_err(e)?;
+    }
+    root.present().map_err(e)?;
+    Ok(())
+}
+
+/// Compact tick label: up to 4 significant decimals, no trailing zeros, no "-0".
+fn tick_label(v: f64) -> String {
+    let a = v.abs();
+    if a != 0.0 && !(1e-3..1e6).contains(&a) {
+        return format!("{v:.2e}");
+    }
+    let s = format!("{v:.4}");
+    let s = s.trim_end_matches('0').trim_end_matches('.');
+    if s == "-0" { "0".to_string() } else { s.to_string() }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn png_dims(path: &Path) -> (u32, u32) {
+        let bytes = std::fs::read(path).unwrap();
+        assert!(bytes.len() > 24, "PNG too short");
+        assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n", "PNG signature");
+        assert_eq!(&bytes[12..16], b"IHDR", "first chunk is IHDR");
+        let w = u32::from_be_bytes(bytes[16..20].try_into().unwrap());
+        let h = u32::from_be_bytes(bytes[20..24].try_into().unwrap());
+        (w, h)
+    }
+
+    fn check(png: &Path, svg: &Path, texts: &[&str]) {
+        assert_eq!(png_dims(png), FIGURE_SIZE);
+        let s = std::fs::read_to_string(svg).unwrap();
+        assert!(s.starts_with("<svg") || s.contains("<svg"), "not an SVG");
+        for t in texts {
+            assert!(s.contains(t), "SVG lacks {t:?}");
+        }
+    }
+
+    fn sample_plot() -> LinePlot {
+        LinePlot {
+            title: "Fiedler value λ₂".into(),
+            x_label: "t (s)".into(),
+            y_label: "λ₂(G) (1)".into(),
+            series: vec![
+                Series {
+                    label: "λ₂(G)".into(),
+                    points: (0..100).map(|i| (i as f64 * 0.1, (i as f64 * 0.1).sin())).collect(),
+                },
+                Series {
+                    label: "λ₂(G∪)".into(),
+                    points: vec![(0.0, 0.5), (f64::NAN, 1.0), (5.0, f64::INFINITY), (9.9, 1.5)],
+                },
+            ],
+        }
+    }
+
+    #[test]
+    fn plot_line_png_and_svg() {
+        let dir = tempfile::tempdir().unwrap();
+        let (png, svg) = (dir.path().join("l.png"), dir.path().join("l.svg"));
+        line_plot(&sample_plot(), &png, &svg).unwrap();
+        check(&png, &svg, &["Fiedler value λ₂", "t (s)", "λ₂(G) (1)", "λ₂(G∪)"]);
+    }
+
+    #[test]
+    fn plot_step_png_and_svg() {
+        let dir = tempfile::tempdir().unwrap();
+        let (png, svg) = (dir.path().join("sub/s.png"), dir.path().join("sub/s.svg"));
+        let plot = LinePlot {
+            title: "Switching signal".into(),
+            x_label: "t (s)".into(),
+            y_label: "target id".into(),
+            series: vec![Series {
+                label: "agent 0".into(),
+                points: vec![(0.0, 1.0), (2.0, 3.0), (3.5, 0.0), (7.0, 2.0), (10.0, 2.0)],
+            }],
+        };
+        step_plot(&plot, &png, &svg).unwrap();
+        check(&png, &svg, &["Switching signal", "t (s)", "target id"]);
+    }
+
+    #[test]
+    fn plot_trajectory_png_and_svg() {
+        let dir = tempfile::tempdir().unwrap();
+        let (png, svg) = (dir.path().join("t.png"), dir.path().join("t.svg"));
+        let paths: Vec<Trajectory> = (0..3)
+            .map(|a| Trajectory {
+                label: format!("agent {a}"),
+                points: (0..50).map(|i| (i as f64 * 0.2, a as f64 + (i as f64 * 0.3).cos())).collect(),
+            })
+            .collect();
+        trajectory_plot("Paths", &paths, &png, &svg).unwrap();
+        check(&png, &svg, &["Paths", "x (m)", "y (m)", "agent 2"]);
+    }
+
+    #[test]
+    fn plot_empty_and_constant_do_not_panic() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = |n: &str| dir.path().join(n);
+        let empty = LinePlot { title: "empty".into(), x_label: "x".into(), y_label: "y".into(), series: vec![] };
+        line_plot(&empty, &p("e.png"), &p("e.svg")).unwrap();
+        step_plot(&empty, &p("es.png"), &p("es.svg")).unwrap();
+        let mut with_empty = empty.clone();
+        with_empty.series.push(Series::default());
+        with_empty.series.push(Series { label: "nan".into(), points: vec![(f64::NAN, f64::NAN)] });
+        line_plot(&with_empty, &p("e2.png"), &p("e2.svg")).unwrap();
+        step_plot(&with_empty, &p("e3.png"), &p("e3.svg")).unwrap();
+        trajectory_plot("none", &[], &p("t0.png"), &p("t0.svg")).unwrap();
+        trajectory_plot("one empty", &[Trajectory::default()], &p("t1.png"), &p("t1.svg")).unwrap();
+
+        let constant = LinePlot {
+            title: "constant".into(),
+            x_label: "t (s)".into(),
+            y_label: "v".into(),
+            series: vec![Series { label: "c".into(), points: vec![(1.0, 3.0), (1.0, 3.0)] }],
+        };
+        line_plot(&constant, &p("c.png"), &p("c.svg")).unwrap();
+        step_plot(&constant, &p("cs.png"), &p("cs.svg")).unwrap();
+        let still = Trajectory { label: "still".into(), points: vec![(2.0, -1.0); 5] };
+        trajectory_plot("still", &[still], &p("tc.png"), &p("tc.svg")).unwrap();
+        check(&p("tc.png"), &p("tc.svg"), &["still"]);
+        check(&p("c.png"), &p("c.svg"), &["constant"]);
+    }
+
+    #[test]
+    fn plot_helpers() {
+        assert_eq!(padded(f64::INFINITY, f64::NEG_INFINITY, 0.1), (0.0, 1.0));
+        assert_eq!(padded(2.0, 2.0, 0.1), (1.5, 2.5));
+        let (x, y) = equal_aspect((0.0, 1.0), (0.0, 4.0), 200, 100);
+        assert!(((x.1 - x.0) / 200.0 - (y.1 - y.0) / 100.0).abs() < 1e-12);
+        assert_eq!(tick_label(-0.0), "0");
+        assert_eq!(tick_label(0.25), "0.25");
+        assert_eq!(tick_label(3.0), "3");
+        assert_eq!(series_color(13, 3), PALETTE[1]);
+        assert_eq!(series_color(5, 20), series_color(5, 20));
+    }
+}
