@@ -34,10 +34,17 @@ fn lockstep_processes_are_bit_identical_to_the_in_process_simulator() {
         finish(p, &log, Duration::from_secs(120));
         sim(&[scenario, "--set", &format!("duration={seconds}"), "--seed", seed], &local);
         assert_same_run(&dist, &local);
-        // The live monitor saw exactly what the world recorded.
+        // The live monitor saw exactly what the world recorded…
         assert_eq!(
             std::fs::read(dist.join("live-metrics.csv")).unwrap(),
             std::fs::read(local.join("metrics.csv")).unwrap()
+        );
+        // …and the report recomputed from the world's run log says the same.
+        let o = std::process::Command::new(stmr_tests::bin("stmr-monitor")).arg("report").arg(&dist).output().unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        assert_eq!(
+            std::fs::read(dist.join("report/metrics.csv")).unwrap(),
+            std::fs::read(dist.join("metrics.csv")).unwrap()
         );
         let s = summary(&dist);
         assert_eq!(s["runtime"]["mode"], "lockstep");
