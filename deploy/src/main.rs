@@ -49,6 +49,9 @@ struct SimArgs {
     /// Print the summary as JSON instead of a table.
     #[arg(long)]
     json: bool,
+    /// Do not write the report (report.md and plots) into the run directory.
+    #[arg(long)]
+    no_report: bool,
 }
 
 #[derive(Debug, clap::Args)]
@@ -88,6 +91,9 @@ struct UpArgs {
     /// Lockstep: how long the world waits for a tick's commands before declaring an agent lost (ms).
     #[arg(long)]
     deadline_ms: Option<u64>,
+    /// Do not write the report (report.md and plots) into the run directory.
+    #[arg(long)]
+    no_report: bool,
     /// Print the summary as JSON instead of a table.
     #[arg(long)]
     json: bool,
@@ -148,6 +154,24 @@ fn main() -> std::process::ExitCode {
     }
 }
 
+/// Write `RUN_DIR/report/` with `stmr-monitor report` (next to this binary).
+fn write_report(run_dir: &std::path::Path) -> anyhow::Result<()> {
+    let exe = std::env::current_exe().context("locating the stmr binary")?;
+    let monitor = exe.with_file_name(format!("stmr-monitor{}", std::env::consts::EXE_SUFFIX));
+    if !monitor.is_file() {
+        anyhow::bail!("no report: {} is not built (`cargo build --release` builds it)", monitor.display());
+    }
+    let o = std::process::Command::new(&monitor)
+        .arg("report")
+        .arg(run_dir)
+        .output()
+        .context("running stmr-monitor report")?;
+    if !o.status.success() {
+        anyhow::bail!("stmr-monitor report failed: {}", String::from_utf8_lossy(&o.stderr).trim());
+    }
+    Ok(())
+}
+
 fn tokio_main(f: impl std::future::Future<Output = anyhow::Result<()>>) -> anyhow::Result<()> {
     tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build()?.block_on(f)
 }
@@ -202,6 +226,13 @@ async fn up_cmd(args: UpArgs) -> anyhow::Result<()> {
             println!("{}", serde_json::to_string_pretty(&summary)?);
         } else {
             print_table(&summary, &out);
+        }
+    }
+    if !args.no_report && outcome.summary.is_file() {
+        match write_report(&out) {
+            Ok(()) if !args.json => println!("report in {}/report/report.md", out.display()),
+            Ok(()) => {}
+            Err(e) => eprintln!("warning: {e:#}"),
         }
     }
     if outcome.failed.is_empty() {
@@ -260,6 +291,13 @@ fn sim(args: &SimArgs) -> anyhow::Result<()> {
         println!("{}", serde_json::to_string_pretty(&summary)?);
     } else {
         print_table(&summary, &dir);
+    }
+    if !args.no_report {
+        match write_report(&dir) {
+            Ok(()) if !args.json => println!("report in {}/report/report.md", dir.display()),
+            Ok(()) => {}
+            Err(e) => eprintln!("warning: {e:#}"),
+        }
     }
     Ok(())
 }
