@@ -11,6 +11,7 @@ use std::fs::File;
 use std::io::BufWriter;
 use std::path::PathBuf;
 use std::process::ExitCode;
+use std::sync::{Arc, Mutex, PoisonError};
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, anyhow};
@@ -22,6 +23,7 @@ use stmr_proto::keys::{self, Key};
 use stmr_proto::net::{Mode, ZenohArgs, fetch_scenario, init_logging, payload, seconds, shutdown_signal};
 use stmr_proto::{AgentId, AttentionReport, ClockTick, PoseFrame, decode};
 use tracing::{info, warn};
+use zenoh::Wait;
 use zenoh::handlers::RingChannel;
 use zenoh::sample::SampleKind;
 
@@ -56,9 +58,44 @@ struct Args {
     /// How long to wait for the world's scenario (s).
     #[arg(long, default_value_t = 60.0)]
     scenario_timeout: f64,
+    /// Print one snapshot (after the first complete tick) and exit.
+    #[arg(long)]
+    once: bool,
+    /// Print snapshots as JSON (one object per line), the same JSON the `monitor/report`
+    /// queryable answers.
+    #[arg(long)]
+    json: bool,
     /// Stop when standard input closes (set by `stmr up`).
     #[arg(long, hide = true)]
     parent_watch: bool,
+}
+
+/// The metrics snapshot the monitor prints and serves on `monitor/report`.
+fn snapshot(
+    swarm: &str,
+    scenario: &stmr_proto::Scenario,
+    row: Option<&MetricsRow>,
+    live: usize,
+    switches_per_second: f64,
+    drops: u64,
+) -> serde_json::Value {
+    serde_json::json!({
+        "swarm": swarm,
+        "scenario": scenario.name,
+        "agents": scenario.agents,
+        "live_agents": live,
+        "tick": row.map(|r| r.tick),
+        "t": row.map(|r| r.t),
+        "lambda2": row.map(|r| r.lambda2),
+        "lambda2_union": row.map(|r| r.lambda2_union),
+        "attentional_work": row.map(|r| r.attentional_work),
+        "polarisation": row.map(|r| r.polarisation),
+        "mean_heading": row.map(|r| r.mean_heading),
+        "heading_variance": row.map(|r| r.heading_variance),
+        "circular_variance": row.map(|r| r.circular_variance),
+        "switches_per_second": switches_per_second,
+        "dropped": drops,
+    })
 }
 
 fn main() -> ExitCode {
@@ -184,8 +221,25 @@ async fn run(args: Args) -> anyhow::Result<()> {
         .with(RingChannel::new(1024))
         .await
         .map_err(err)?;
+    // The current snapshot, served to any Zenoh client on `monitor/report`.
+    let current = Arc::new(Mutex::new(snapshot(swarm.as_str(), &scenario, None, 0, 0.0, 0).to_string()));
+    let served = current.clone();
+    let _queryable = session
+        .declare_queryable(swarm.key(Key::Report))
+        .callback(move |q| {
+            let text = served.lock().unwrap_or_else(PoisonError::into_inner).clone();
+            if let Err(e) =
+                q.reply(q.key_expr().clone(), text).encoding(zenoh::bytes::Encoding::APPLICATION_JSON).wait()
+            {
+                warn!(error = %e, "could not answer a report query");
+            }
+        })
+        .await
+        .map_err(err)?;
     let _token = session.liveliness().declare_token(swarm.key(Key::AliveMonitor)).await.map_err(err)?;
     info!(swarm = %swarm, agents = scenario.agents, "monitor ready");
+    // (t, switches) of the ticks of the last simulated second.
+    let mut recent: std::collections::VecDeque<(f64, u64)> = std::collections::VecDeque::new();
 
     let mut pending: BTreeMap<u64, Pending> = BTreeMap::new();
     let mut rows: Vec<MetricsRow> = Vec::new();
@@ -227,7 +281,19 @@ async fn run(args: Args) -> anyhow::Result<()> {
                                 reports.sort_by_key(|r| r.agent);
                                 reports.dedup_by_key(|r| r.agent);
                                 if rows.last().is_none_or(|r| r.tick < tick) {
-                                    rows.push(tracker.observe(tick, f.stamp, &f.poses, &reports));
+                                    let row = tracker.observe(tick, f.stamp, &f.poses, &reports);
+                                    let switched = reports.iter().filter(|r| r.stmd.is_some_and(|s| s.switched)).count() as u64;
+                                    recent.push_back((row.t, switched));
+                                    while recent.front().is_some_and(|&(t, _)| t <= row.t - 1.0) {
+                                        recent.pop_front();
+                                    }
+                                    let rate = recent.iter().map(|&(_, n)| n).sum::<u64>() as f64;
+                                    let snap = snapshot(swarm.as_str(), &scenario, Some(&row), live.len(), rate, drops.snapshot().total());
+                                    *current.lock().unwrap_or_else(PoisonError::into_inner) = snap.to_string();
+                                    rows.push(row);
+                                    if args.once {
+                                        done = true;
+                                    }
                                 }
                             }
                             None => {
@@ -236,9 +302,11 @@ async fn run(args: Args) -> anyhow::Result<()> {
                         }
                     }
                 }
-                if last_print.elapsed() >= Duration::from_secs(1) {
+                if last_print.elapsed() >= Duration::from_secs(1) && !args.once {
                     last_print = Instant::now();
-                    if let Some(r) = rows.last() {
+                    if args.json {
+                        println!("{}", current.lock().unwrap_or_else(PoisonError::into_inner));
+                    } else if let Some(r) = rows.last() {
                         println!(
                             "tick {:>6}  t {:>8.2} s  live {:>4}  lambda2 {:>8.4}  lambda2_union {:>8.4}  work {:>10.3}  polarisation {:.3}  drops {}",
                             r.tick, r.t, live.len(), r.lambda2, r.lambda2_union, r.attentional_work, r.polarisation, drops.snapshot().total()
@@ -248,7 +316,9 @@ async fn run(args: Args) -> anyhow::Result<()> {
             }
         }
     }
-    if let Some(r) = rows.last() {
+    if args.once || args.json {
+        println!("{}", current.lock().unwrap_or_else(PoisonError::into_inner));
+    } else if let Some(r) = rows.last() {
         println!(
             "final tick {}  t {:.2} s  lambda2 {:.4}  lambda2_union {:.4}  work {:.3}  polarisation {:.3}  drops {}",
             r.tick,
