@@ -270,3 +270,26 @@ fn the_report_recomputed_from_the_run_log_equals_the_runs_metrics_and_survives_d
         assert_eq!(String::from_utf8_lossy(&partial).lines().count() - 1, record - 1);
     }
 }
+
+#[test]
+fn compare_overlays_several_runs() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (a, b) = (tmp.path().join("a"), tmp.path().join("b"));
+    sim(&["paper-sim-20", "--set", "duration=3", "--no-report"], &a);
+    sim(&["paper-sim-20", "--set", "duration=3", "--set", "controller.kind=cucker-smale", "--no-report"], &b);
+    let out = tmp.path().join("cmp");
+    let o = Command::new(bin("stmr-monitor")).arg("compare").arg(&a).arg(&b).arg("--out").arg(&out).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let md = std::fs::read_to_string(out.join("compare.md")).unwrap();
+    assert!(
+        md.contains("paper-sim-20 stmr-pursuit (seed 1) | 61 |")
+            && md.contains("paper-sim-20 cucker-smale (seed 1) | 61 |"),
+        "{md}"
+    );
+    for stem in ["lambda2", "lambda2_union", "attentional_work", "polarisation", "mean_heading", "heading_variance"] {
+        let png = std::fs::read(out.join(format!("plots/{stem}.png"))).unwrap();
+        assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
+        let svg = std::fs::read_to_string(out.join(format!("plots/{stem}.svg"))).unwrap();
+        assert!(svg.contains("cucker-smale"), "{stem}.svg has no legend entry for the second run");
+    }
+}

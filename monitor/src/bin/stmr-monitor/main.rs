@@ -27,6 +27,7 @@ use zenoh::Wait;
 use zenoh::handlers::RingChannel;
 use zenoh::sample::SampleKind;
 
+mod compare;
 mod report;
 
 #[derive(Debug, Parser)]
@@ -42,6 +43,8 @@ struct Cli {
 enum Command {
     /// Recompute every metric of a recorded run from its `run.log` and write a report.
     Report(report::ReportArgs),
+    /// Overlay the time series of several recorded runs in one set of plots.
+    Compare(compare::CompareArgs),
 }
 
 /// The live monitor (no subcommand).
@@ -101,8 +104,10 @@ fn snapshot(
 fn main() -> ExitCode {
     init_logging();
     let cli = Cli::parse();
-    if let Some(Command::Report(args)) = cli.command {
-        return report::main(&args);
+    match cli.command {
+        Some(Command::Report(args)) => return report::main(&args),
+        Some(Command::Compare(args)) => return compare::main(&args),
+        None => {}
     }
     let runtime = match tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build() {
         Ok(r) => r,

@@ -52,9 +52,9 @@ pub fn main(args: &ReportArgs) -> ExitCode {
     }
 }
 
-struct Recomputed {
-    scenario: Scenario,
-    rows: Vec<MetricsRow>,
+pub(crate) struct Recomputed {
+    pub(crate) scenario: Scenario,
+    pub(crate) rows: Vec<MetricsRow>,
     /// Per agent: (t, x, y, θ) of every tick.
     paths: Vec<Vec<(f64, f64, f64, f64)>>,
     /// Switches of `--agent` so far, per tick: (t, N_σ).
@@ -67,7 +67,7 @@ struct Recomputed {
     ended: bool,
 }
 
-fn recompute(records: Vec<Record>, agent: AgentId) -> anyhow::Result<Recomputed> {
+pub(crate) fn recompute(records: Vec<Record>, agent: AgentId) -> anyhow::Result<Recomputed> {
     let mut it = records.into_iter();
     let Some(Record::Header { scenario, .. }) = it.next() else { anyhow::bail!("run.log has no header record") };
     let scenario = *scenario;

@@ -1,0 +1,99 @@
+//! `stmr-monitor compare RUN_DIR...`: the time series of several recorded runs (e.g. one per
+//! controller) overlaid in one set of plots, plus a table of their final metrics.
+
+use std::fmt::Write as _;
+use std::fs::File;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use anyhow::Context;
+use stmr_monitor::MetricsRow;
+use stmr_monitor::plot::{LinePlot, Series, line_plot};
+use stmr_proto::runlog::read_log;
+
+use crate::report::{Recomputed, recompute};
+
+#[derive(Debug, clap::Args)]
+pub struct CompareArgs {
+    /// Run directories (each holds `run.log`).
+    #[arg(required = true, num_args = 1..)]
+    runs: Vec<PathBuf>,
+    /// Where to write `compare.md` and the plots [default: ./compare/].
+    #[arg(long, default_value = "compare")]
+    out: PathBuf,
+}
+
+pub fn main(args: &CompareArgs) -> ExitCode {
+    match compare(args) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("stmr-monitor: error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn load(dir: &std::path::Path) -> anyhow::Result<Recomputed> {
+    let path = dir.join("run.log");
+    let log = read_log(File::open(&path).with_context(|| format!("opening {}", path.display()))?)
+        .with_context(|| format!("reading {}", path.display()))?;
+    if let Some(e) = &log.error {
+        eprintln!("warning: {}: damaged at {e}; comparing the records before it", path.display());
+    }
+    recompute(log.records, 0)
+}
+
+fn compare(args: &CompareArgs) -> anyhow::Result<()> {
+    let runs: Vec<(String, Recomputed)> = args
+        .runs
+        .iter()
+        .map(|d| {
+            let r = load(d)?;
+            let label = format!("{} {} (seed {})", r.scenario.name, r.scenario.controller.kind.name(), r.scenario.seed);
+            Ok((label, r))
+        })
+        .collect::<anyhow::Result<_>>()?;
+    let plots = args.out.join("plots");
+    std::fs::create_dir_all(&plots).with_context(|| plots.display().to_string())?;
+    let mut md = String::from(
+        "# Comparison\n\n| run | ticks | λ₂(G) | λ₂(G∪) | attentional work | polarisation | heading variance |\n|---|---|---|---|---|---|---|\n",
+    );
+    for (label, r) in &runs {
+        if let Some(m) = r.rows.last() {
+            let _ = writeln!(
+                md,
+                "| {label} | {} | {:.4} | {:.4} | {:.3} | {:.4} | {:.4} |",
+                r.rows.len(),
+                m.lambda2,
+                m.lambda2_union,
+                m.attentional_work,
+                m.polarisation,
+                m.heading_variance
+            );
+        }
+    }
+    md.push('\n');
+    type Field = fn(&MetricsRow) -> f64;
+    let quantities: [(&str, &str, &str, Field); 6] = [
+        ("lambda2", "λ₂ of the instantaneous graph G", "λ₂(G)", |m| m.lambda2),
+        ("lambda2_union", "λ₂ of the union graph G∪", "λ₂(G∪)", |m| m.lambda2_union),
+        ("attentional_work", "Attentional work", "W = ∫ λ₂(G∪) dt (s)", |m| m.attentional_work),
+        ("polarisation", "Polarisation", "polarisation", |m| m.polarisation),
+        ("mean_heading", "Mean heading", "mean heading (rad)", |m| m.mean_heading),
+        ("heading_variance", "Heading variance", "heading variance (rad²)", |m| m.heading_variance),
+    ];
+    for (stem, title, y, f) in quantities {
+        let series = runs
+            .iter()
+            .map(|(label, r)| Series { label: label.clone(), points: r.rows.iter().map(|m| (m.t, f(m))).collect() })
+            .collect();
+        let plot = LinePlot { title: title.to_owned(), x_label: "time (s)".to_owned(), y_label: y.to_owned(), series };
+        line_plot(&plot, &plots.join(format!("{stem}.png")), &plots.join(format!("{stem}.svg")))
+            .with_context(|| format!("drawing {stem}"))?;
+        let _ = writeln!(md, "![{title}](plots/{stem}.png)\n");
+    }
+    std::fs::write(args.out.join("compare.md"), md)
+        .with_context(|| args.out.join("compare.md").display().to_string())?;
+    println!("wrote {}/{{compare.md,plots/}} for {} runs", args.out.display(), runs.len());
+    Ok(())
+}
