@@ -33,36 +33,6 @@ fn io(path: &Path) -> impl Fn(std::io::Error) -> RunDirError + '_ {
     move |source| RunDirError::Io { path: path.to_owned(), source }
 }
 
-/// The swarm metrics at one tick, as written to `summary.json`.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
-pub struct Metrics {
-    pub tick: u64,
-    pub t: f64,
-    pub lambda2: f64,
-    pub lambda2_union: f64,
-    pub attentional_work: f64,
-    pub polarisation: f64,
-    pub mean_heading: f64,
-    pub heading_variance: f64,
-    pub circular_variance: f64,
-}
-
-impl From<&MetricsRow> for Metrics {
-    fn from(r: &MetricsRow) -> Self {
-        Self {
-            tick: r.tick,
-            t: r.t,
-            lambda2: r.lambda2,
-            lambda2_union: r.lambda2_union,
-            attentional_work: r.attentional_work,
-            polarisation: r.polarisation,
-            mean_heading: r.mean_heading,
-            heading_variance: r.heading_variance,
-            circular_variance: r.circular_variance,
-        }
-    }
-}
-
 /// Per-agent switching statistics.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct AgentSummary {
@@ -122,7 +92,8 @@ pub struct Summary {
     pub average_dwell_time_bound: f64,
     pub total_switches: u64,
     pub agents: Vec<AgentSummary>,
-    pub final_metrics: Metrics,
+    /// The last recorded tick's metrics (null when no tick was recorded).
+    pub final_metrics: Option<MetricsRow>,
     pub wall_seconds: f64,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub runtime: Option<RuntimeSummary>,
@@ -230,17 +201,6 @@ impl Recorder {
                 final_target: a.target,
             })
             .collect();
-        let final_metrics = self.last.as_ref().map(Metrics::from).unwrap_or(Metrics {
-            tick: 0,
-            t: 0.0,
-            lambda2: 0.0,
-            lambda2_union: 0.0,
-            attentional_work: 0.0,
-            polarisation: 0.0,
-            mean_heading: 0.0,
-            heading_variance: 0.0,
-            circular_variance: 0.0,
-        });
         let summary = Summary {
             scenario: scenario.clone(),
             seed: scenario.seed,
@@ -250,7 +210,7 @@ impl Recorder {
             average_dwell_time_bound: scenario.dwell.average_dwell_time(),
             total_switches: agents.iter().map(|a| a.switches).sum(),
             agents,
-            final_metrics,
+            final_metrics: self.last,
             wall_seconds,
             runtime,
         };
