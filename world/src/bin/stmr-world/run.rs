@@ -1,7 +1,9 @@
 //! The world's run loops.
 
 use std::collections::{BTreeMap, BTreeSet};
+use std::future::Future;
 use std::path::Path;
+use std::pin::Pin;
 use std::time::Instant;
 
 use anyhow::anyhow;
@@ -136,14 +138,20 @@ pub async fn run(args: &Args, session: &Session, swarm: &Swarm, scenario: &Scena
     }
 
     let mut world = World::new(scenario, scenario.seed);
+    let l = Loop {
+        args,
+        scenario,
+        world: &mut world,
+        outputs: &outputs,
+        rx: &mut rx,
+        presence: &mut presence,
+        recorder: &mut recorder,
+        shutdown: &mut shutdown,
+    };
     let latency = match mode {
-        ClockMode::Realtime => Some(
-            realtime(args, scenario, &mut world, &outputs, &mut rx, &mut presence, &mut recorder, &mut shutdown)
-                .await?,
-        ),
+        ClockMode::Realtime => Some(realtime(l).await?),
         _ => {
-            lockstep(args, scenario, &mut world, &outputs, &mut rx, &mut presence, &mut recorder, &mut shutdown)
-                .await?;
+            lockstep(l).await?;
             None
         }
     };
@@ -154,6 +162,18 @@ pub async fn run(args: &Args, session: &Session, swarm: &Swarm, scenario: &Scena
     let summary = recorder.finish(scenario, start.elapsed().as_secs_f64(), Some(runtime))?;
     info!(ticks = summary.ticks, wall = summary.wall_seconds, "world finished");
     Ok(())
+}
+
+/// Everything a run loop works with, borrowed from [`run`].
+struct Loop<'a, 'p, S> {
+    args: &'a Args,
+    scenario: &'a Scenario,
+    world: &'a mut World,
+    outputs: &'a Outputs,
+    rx: &'a mut UnboundedReceiver<Inbound>,
+    presence: &'a mut Presence,
+    recorder: &'a mut Recorder,
+    shutdown: &'a mut Pin<&'p mut S>,
 }
 
 /// Whether agent `a` needs nothing more for this tick: it has sent both its command and its
@@ -169,17 +189,8 @@ fn answered(
 
 /// Lockstep: publish tick k, wait for every expected agent (or the deadline), record tick k
 /// and, unless it is the last, integrate to k + 1.
-#[allow(clippy::too_many_arguments)]
-async fn lockstep(
-    args: &Args,
-    scenario: &Scenario,
-    world: &mut World,
-    outputs: &Outputs,
-    rx: &mut UnboundedReceiver<Inbound>,
-    presence: &mut Presence,
-    recorder: &mut Recorder,
-    shutdown: &mut std::pin::Pin<&mut impl std::future::Future<Output = ()>>,
-) -> anyhow::Result<()> {
+async fn lockstep<S: Future<Output = ()>>(l: Loop<'_, '_, S>) -> anyhow::Result<()> {
+    let Loop { args, scenario, world, outputs, rx, presence, recorder, shutdown } = l;
     let ticks = scenario.ticks();
     loop {
         let k = world.frame().tick;
@@ -243,17 +254,8 @@ async fn lockstep(
 }
 
 /// Fixed-rate integration with each agent's latest command.
-#[allow(clippy::too_many_arguments)]
-async fn realtime(
-    args: &Args,
-    scenario: &Scenario,
-    world: &mut World,
-    outputs: &Outputs,
-    rx: &mut UnboundedReceiver<Inbound>,
-    presence: &mut Presence,
-    recorder: &mut Recorder,
-    shutdown: &mut std::pin::Pin<&mut impl std::future::Future<Output = ()>>,
-) -> anyhow::Result<Latency> {
+async fn realtime<S: Future<Output = ()>>(l: Loop<'_, '_, S>) -> anyhow::Result<Latency> {
+    let Loop { args, scenario, world, outputs, rx, presence, recorder, shutdown } = l;
     let ticks = scenario.ticks();
     let period = seconds("dt", scenario.dt).map_err(|e| anyhow!(e))?;
     let mut interval = tokio::time::interval(period);
