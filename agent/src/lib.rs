@@ -7,6 +7,7 @@
 pub mod control;
 pub mod dwell;
 pub mod perception;
+pub mod sensing;
 
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -18,6 +19,7 @@ use stmr_proto::{
 use control::TargetView;
 use dwell::DwellGate;
 use perception::{Body, Panorama, point_flow, stmd, strongest_on};
+use sensing::Sensor;
 
 /// Why a frame could not be decided on.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
@@ -51,6 +53,8 @@ pub struct Agent {
     panorama: Panorama,
     /// Vicsek noise, seeded from the scenario seed and the agent id.
     rng: ChaCha8Rng,
+    /// Imperfect perception, when the scenario asks for it.
+    sensor: Option<Sensor>,
     last_tick: Option<u64>,
 }
 
@@ -75,6 +79,7 @@ impl Agent {
             gate: DwellGate::new(d.enabled, d.n0, d.average_dwell_time()),
             panorama: Panorama::new(&scenario.render),
             rng: ChaCha8Rng::seed_from_u64(stream),
+            sensor: Sensor::new(id, scenario),
             last_tick: None,
         }
     }
@@ -100,14 +105,28 @@ impl Agent {
     ///
     /// The gate refills by (ticks since the last decision)·dt, so a skipped frame still counts
     /// its time and the result depends on tick numbers only, never on wall-clock stamps.
+    ///
+    /// With `[sensing]` in the scenario the decision is taken from the delayed, noisy frame the
+    /// agent's [`Sensor`] perceives instead of `frame` itself.
     pub fn decide(&mut self, frame: &PoseFrame) -> Result<Decision, AgentError> {
-        let me = frame.get(self.id).ok_or(AgentError::MissingSelf { agent: self.id, tick: frame.tick })?;
+        if frame.get(self.id).is_none() {
+            return Err(AgentError::MissingSelf { agent: self.id, tick: frame.tick });
+        }
         let elapsed = match self.last_tick {
             Some(last) if frame.tick <= last => return Err(AgentError::Stale { tick: frame.tick, last }),
             Some(last) => (frame.tick - last) as f64 * self.dt,
             None => 0.0,
         };
         self.last_tick = Some(frame.tick);
+        let perceived;
+        let frame = match &mut self.sensor {
+            Some(sensor) => {
+                perceived = sensor.perceive(frame);
+                &perceived
+            }
+            None => frame,
+        };
+        let me = frame.get(self.id).ok_or(AgentError::MissingSelf { agent: self.id, tick: frame.tick })?;
         let (v, omega, edges) = match self.controller.kind {
             ControllerKind::StmrPursuit | ControllerKind::StmrCamouflage => return Ok(self.stmr(frame, me, elapsed)),
             ControllerKind::Vicsek => self.vicsek(me, &frame.poses),

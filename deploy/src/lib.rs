@@ -1,7 +1,8 @@
 //! The `stmr` launcher's library: built-in scenarios, the in-process simulator (`stmr sim`) and
-//! run directories. The binary in `main.rs` only parses arguments and prints.
+//! run directories, and the paper's figure suite (`stmr paper`). The binary in `main.rs` only parses arguments and prints.
 
 pub mod bench;
+pub mod paper;
 pub mod run;
 pub mod scenarios;
 pub mod sim;

@@ -29,8 +29,23 @@ enum Command {
     Router(RouterArgs),
     /// Measure the distributed runtime with real processes (build with --release first).
     Bench(BenchArgs),
+    /// Regenerate the paper's figures and test its claims (every set-up of SPEC §7, in process).
+    Paper(PaperArgs),
     /// List the built-in scenarios.
     Scenarios,
+}
+
+#[derive(Debug, clap::Args)]
+struct PaperArgs {
+    /// Output directory: paper.md, claims.md, claims.json, figures/, runs/.
+    #[arg(long, default_value = "paper")]
+    out: PathBuf,
+    /// Fewer seeds and trials, shorter runs (what the test suite runs).
+    #[arg(long)]
+    quick: bool,
+    /// Print the claims table as JSON.
+    #[arg(long)]
+    json: bool,
 }
 
 #[derive(Debug, clap::Args)]
@@ -136,6 +151,7 @@ fn main() -> std::process::ExitCode {
         Command::Up(args) => tokio_main(up_cmd(args)),
         Command::Router(args) => tokio_main(router(&args.listen, stmr_proto::net::shutdown_signal(false))),
         Command::Bench(args) => tokio_main(bench_cmd(args)),
+        Command::Paper(args) => paper_cmd(&args),
         Command::Scenarios => {
             for (name, text) in scenarios::BUILTIN {
                 let description =
@@ -272,6 +288,35 @@ async fn bench_cmd(args: BenchArgs) -> anyhow::Result<()> {
             args.out.join("bench.json").display()
         );
     }
+    Ok(())
+}
+
+fn paper_cmd(args: &PaperArgs) -> anyhow::Result<()> {
+    let quiet = args.json;
+    let out = stmr_deploy::paper::paper(args.quick, &args.out, |line| {
+        if !quiet {
+            eprintln!("{line}");
+        }
+    })
+    .with_context(|| format!("regenerating the paper into {}", args.out.display()))?;
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&out.table)?);
+        return Ok(());
+    }
+    println!("{:<3} {:<40} measured", "", "claim");
+    for c in &out.table.claims {
+        println!("{:<3} {:<40} {}", if c.reproduced { "ok" } else { "NO" }, c.id, c.measured);
+    }
+    println!();
+    println!(
+        "{} of {} claims reproduced; {} runs and {} figures in {:.1} s",
+        out.table.reproduced,
+        out.table.total,
+        out.runs,
+        out.figures.len(),
+        out.wall_seconds
+    );
+    println!("wrote {}/{{paper.md,claims.md,claims.json,figures/,runs/}}", args.out.display());
     Ok(())
 }
 

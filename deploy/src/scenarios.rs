@@ -12,6 +12,7 @@ pub const BUILTIN: &[(&str, &str)] = &[
     ("paper-sim-20-nodwell", include_str!("../scenarios/paper-sim-20-nodwell.toml")),
     ("connectivity-50", include_str!("../scenarios/connectivity-50.toml")),
     ("turtlebot-5", include_str!("../scenarios/turtlebot-5.toml")),
+    ("paper-comp-a", include_str!("../scenarios/paper-comp-a.toml")),
 ];
 
 /// Why a scenario argument could not be turned into a scenario.

@@ -95,33 +95,74 @@ pub struct Trajectory {
     pub label: String,
     /// Positions in order; the first finite one is marked hollow, the last filled.
     pub points: Vec<(f64, f64)>,
+    /// Optional spread (m) around each point, drawn as a grey band of that half-width (e.g. the
+    /// RMS deviation of repeated trials from their mean path); empty for none.
+    pub band: Vec<f64>,
+}
+
+/// One panel of a [`grid_plot`].
+#[derive(Debug, Clone, PartialEq)]
+pub enum Panel {
+    /// Time series as lines.
+    Line(LinePlot),
+    /// A piecewise-constant signal (see [`step_plot`]).
+    Step(LinePlot),
+    /// x–y trajectories in metres with equal aspect (see [`trajectory_plot`]).
+    Trajectories { title: String, paths: Vec<Trajectory> },
 }
 
 /// Time series (λ₂(G), λ₂(G∪), work, polarisation, headings, …) as lines.
 pub fn line_plot(plot: &LinePlot, png: &Path, svg: &Path) -> Result<(), PlotError> {
-    let fig = Figure::from_line_plot(plot, Kind::Line);
-    render_both(&fig, png, svg)
+    render_one(&Figure::from_line_plot(plot, Kind::Line), png, svg)
 }
 
 /// A piecewise-constant signal (e.g. the switching signal: target id over time): each
 /// value holds until the next point's x, then jumps.
 pub fn step_plot(plot: &LinePlot, png: &Path, svg: &Path) -> Result<(), PlotError> {
-    let fig = Figure::from_line_plot(plot, Kind::Step);
-    render_both(&fig, png, svg)
+    render_one(&Figure::from_line_plot(plot, Kind::Step), png, svg)
 }
 
 /// x–y trajectories in metres with equal aspect; start marked with a hollow circle, final
 /// position with a filled one.
 pub fn trajectory_plot(title: &str, paths: &[Trajectory], png: &Path, svg: &Path) -> Result<(), PlotError> {
-    let fig = Figure {
-        title,
-        x_label: "x (m)",
-        y_label: "y (m)",
-        series: paths.iter().map(|t| PreparedSeries::new(&t.label, &t.points, Kind::Trajectory)).collect(),
-        kind: Kind::Trajectory,
-    };
-    render_both(&fig, png, svg)
+    render_one(&Figure::trajectories(title, paths), png, svg)
 }
+
+/// Several panels in one figure, `columns` per row, under a common `title`; each panel is
+/// `PANEL_SIZE` pixels.
+pub fn grid_plot(title: &str, panels: &[Panel], columns: usize, png: &Path, svg: &Path) -> Result<(), PlotError> {
+    let columns = columns.clamp(1, panels.len().max(1));
+    let rows = panels.len().div_ceil(columns).max(1);
+    let figs: Vec<Figure<'_>> = panels
+        .iter()
+        .map(|p| match p {
+            Panel::Line(plot) => Figure::from_line_plot(plot, Kind::Line),
+            Panel::Step(plot) => Figure::from_line_plot(plot, Kind::Step),
+            Panel::Trajectories { title, paths } => Figure::trajectories(title, paths),
+        })
+        .collect();
+    let (cols, rows_u32) = (u32::try_from(columns).unwrap_or(1), u32::try_from(rows).unwrap_or(1));
+    // At least GRID_MIN_WIDTH wide, so the common title fits over one or two columns.
+    let size = ((PANEL_SIZE.0 * cols).max(GRID_MIN_WIDTH), PANEL_SIZE.1 * rows_u32 + GRID_TITLE_HEIGHT);
+    render_both(&Drawing::Grid { title, figures: &figs, rows, columns }, png, svg, size)
+}
+
+/// Size of one panel of a [`grid_plot`], in pixels.
+pub const PANEL_SIZE: (u32, u32) = (640, 460);
+const GRID_TITLE_HEIGHT: u32 = 50;
+/// Smallest width of a [`grid_plot`], in pixels.
+pub const GRID_MIN_WIDTH: u32 = 1280;
+
+/// Font sizes: title, axis descriptions, tick labels and legend.
+#[derive(Debug, Clone, Copy)]
+struct TextSizes {
+    title: u32,
+    desc: u32,
+    label: u32,
+}
+
+const FIGURE_TEXT: TextSizes = TextSizes { title: 26, desc: 20, label: 15 };
+const GRID_TEXT: TextSizes = TextSizes { title: 20, desc: 16, label: 13 };
 
 /// Registers the embedded font once; later calls return the first outcome.
 fn ensure_font() -> Result<(), PlotError> {
@@ -174,6 +215,8 @@ struct PreparedSeries<'a> {
     /// First and last finite point (trajectory markers).
     start: Option<(f64, f64)>,
     end: Option<(f64, f64)>,
+    /// Band quadrilaterals around the path (trajectories with a band).
+    band: Vec<[(f64, f64); 4]>,
 }
 
 impl<'a> PreparedSeries<'a> {
@@ -211,7 +254,37 @@ impl<'a> PreparedSeries<'a> {
         let mut all = points.iter().filter(|p| finite(p));
         let start = all.next().copied();
         let end = points.iter().rev().find(|p| finite(p)).copied();
-        PreparedSeries { label, segments, start, end }
+        PreparedSeries { label, segments, start, end, band: Vec::new() }
+    }
+
+    /// A trajectory with its band: one quadrilateral per step, ± the band's half-width along
+    /// the path's normal at each end.
+    fn with_band(mut self, points: &[(f64, f64)], band: &[f64]) -> Self {
+        let ok = |i: usize| {
+            let (x, y) = points[i];
+            x.is_finite() && y.is_finite() && band.get(i).is_some_and(|r| r.is_finite() && *r >= 0.0)
+        };
+        let n = points.len().min(band.len());
+        let normal = |i: usize| {
+            let (a, b) = (points[i.saturating_sub(1)], points[(i + 1).min(n - 1)]);
+            let (dx, dy) = (b.0 - a.0, b.1 - a.1);
+            let len = dx.hypot(dy);
+            if len > 0.0 && len.is_finite() { (-dy / len, dx / len) } else { (0.0, 0.0) }
+        };
+        for i in 1..n {
+            if !(ok(i - 1) && ok(i)) {
+                continue;
+            }
+            let (n0, n1) = (normal(i - 1), normal(i));
+            let (p0, p1, r0, r1) = (points[i - 1], points[i], band[i - 1], band[i]);
+            self.band.push([
+                (p0.0 + n0.0 * r0, p0.1 + n0.1 * r0),
+                (p1.0 + n1.0 * r1, p1.1 + n1.1 * r1),
+                (p1.0 - n1.0 * r1, p1.1 - n1.1 * r1),
+                (p0.0 - n0.0 * r0, p0.1 - n0.1 * r0),
+            ]);
+        }
+        self
     }
 
     fn points(&self) -> impl Iterator<Item = (f64, f64)> + '_ {
@@ -229,6 +302,19 @@ struct Figure<'a> {
 }
 
 impl<'a> Figure<'a> {
+    fn trajectories(title: &'a str, paths: &'a [Trajectory]) -> Self {
+        Figure {
+            title,
+            x_label: "x (m)",
+            y_label: "y (m)",
+            series: paths
+                .iter()
+                .map(|t| PreparedSeries::new(&t.label, &t.points, Kind::Trajectory).with_band(&t.points, &t.band))
+                .collect(),
+            kind: Kind::Trajectory,
+        }
+    }
+
     fn from_line_plot(plot: &'a LinePlot, kind: Kind) -> Self {
         Figure {
             title: &plot.title,
@@ -242,7 +328,8 @@ impl<'a> Figure<'a> {
     fn bounds(&self) -> ((f64, f64), (f64, f64)) {
         let mut x = (f64::INFINITY, f64::NEG_INFINITY);
         let mut y = (f64::INFINITY, f64::NEG_INFINITY);
-        for (px, py) in self.series.iter().flat_map(|s| s.points()) {
+        let band = self.series.iter().flat_map(|s| s.band.iter().flatten().copied());
+        for (px, py) in self.series.iter().flat_map(|s| s.points()).chain(band) {
             x = (x.0.min(px), x.1.max(px));
             y = (y.0.min(py), y.1.max(py));
         }
@@ -317,7 +404,18 @@ fn equal_aspect(x: (f64, f64), y: (f64, f64), w_px: u32, h_px: u32) -> ((f64, f6
     ((cx - hx, cx + hx), (cy - hy, cy + hy))
 }
 
-fn render_both(fig: &Figure<'_>, png: &Path, svg: &Path) -> Result<(), PlotError> {
+fn render_one(fig: &Figure<'_>, png: &Path, svg: &Path) -> Result<(), PlotError> {
+    render_both(&Drawing::One(fig), png, svg, FIGURE_SIZE)
+}
+
+/// What one output file shows.
+enum Drawing<'a> {
+    One(&'a Figure<'a>),
+    Grid { title: &'a str, figures: &'a [Figure<'a>], rows: usize, columns: usize },
+}
+
+/// Draws `drawing` into a PNG and an SVG of `size` pixels.
+fn render_both(drawing: &Drawing<'_>, png: &Path, svg: &Path, size: (u32, u32)) -> Result<(), PlotError> {
     ensure_font()?;
     for path in [png, svg] {
         if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
@@ -329,18 +427,36 @@ fn render_both(fig: &Figure<'_>, png: &Path, svg: &Path) -> Result<(), PlotError
         let path = path.display().to_string();
         move |message: String| PlotError::Draw { path, message }
     };
-    let root = BitMapBackend::new(png, FIGURE_SIZE).into_drawing_area();
-    draw(fig, root).map_err(err(png))?;
-    let root = SVGBackend::new(svg, FIGURE_SIZE).into_drawing_area();
-    draw(fig, root).map_err(err(svg))?;
+    paint(drawing, BitMapBackend::new(png, size).into_drawing_area()).map_err(err(png))?;
+    paint(drawing, SVGBackend::new(svg, size).into_drawing_area()).map_err(err(svg))?;
     Ok(())
 }
 
-/// The one drawing routine shared by the PNG and SVG outputs.
-fn draw<DB: DrawingBackend>(fig: &Figure<'_>, root: DrawingArea<DB, Shift>) -> Result<(), String> {
+/// The one painting routine shared by the PNG and SVG outputs.
+fn paint<DB: DrawingBackend>(drawing: &Drawing<'_>, root: DrawingArea<DB, Shift>) -> Result<(), String> {
     let e = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
     root.fill(&WHITE).map_err(e)?;
-    let area = root.margin(10, 0, 0, 0).titled(fig.title, (FONT_FAMILY, 26).into_font()).map_err(e)?;
+    match drawing {
+        Drawing::One(fig) => draw_figure(fig, &root, FIGURE_TEXT)?,
+        Drawing::Grid { title, figures, rows, columns } => {
+            let area = root.margin(8, 0, 0, 0).titled(title, (FONT_FAMILY, 30).into_font()).map_err(e)?;
+            for (fig, cell) in figures.iter().zip(area.split_evenly((*rows, *columns))) {
+                draw_figure(fig, &cell, GRID_TEXT)?;
+            }
+        }
+    }
+    root.present().map_err(e)?;
+    Ok(())
+}
+
+/// One figure (title, axes, series, legend) in `root`.
+fn draw_figure<DB: DrawingBackend>(
+    fig: &Figure<'_>,
+    root: &DrawingArea<DB, Shift>,
+    text: TextSizes,
+) -> Result<(), String> {
+    let e = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
+    let area = root.margin(10, 0, 0, 0).titled(fig.title, (FONT_FAMILY, text.title).into_font()).map_err(e)?;
     let area = area.margin(6, 10, 10, 30);
 
     let ((x0, x1), (y0, y1)) = fig.bounds();
@@ -371,8 +487,8 @@ fn draw<DB: DrawingBackend>(fig: &Figure<'_>, root: DrawingArea<DB, Shift>) -> R
     let mut mesh = chart.configure_mesh();
     mesh.x_desc(fig.x_label)
         .y_desc(fig.y_label)
-        .axis_desc_style((FONT_FAMILY, 20).into_font())
-        .label_style((FONT_FAMILY, 15).into_font())
+        .axis_desc_style((FONT_FAMILY, text.desc).into_font())
+        .label_style((FONT_FAMILY, text.label).into_font())
         .x_label_formatter(&x_fmt)
         .y_label_formatter(&y_fmt)
         .bold_line_style(BLACK.mix(0.15))
@@ -383,6 +499,10 @@ fn draw<DB: DrawingBackend>(fig: &Figure<'_>, root: DrawingArea<DB, Shift>) -> R
     }
     mesh.draw().map_err(e)?;
 
+    let band_color = RGBColor(212, 212, 212);
+    for s in &fig.series {
+        chart.draw_series(s.band.iter().map(|q| Polygon::new(q.to_vec(), band_color.filled()))).map_err(e)?;
+    }
     let n = fig.series.len();
     let legend = fig.legend();
     let width = 2;
@@ -422,13 +542,12 @@ fn draw<DB: DrawingBackend>(fig: &Figure<'_>, root: DrawingArea<DB, Shift>) -> R
             .configure_series_labels()
             .position(fig.legend_corner(xr, yr))
             .margin(10)
-            .label_font((FONT_FAMILY, 15).into_font())
+            .label_font((FONT_FAMILY, text.label).into_font())
             .background_style(WHITE.mix(0.85))
             .border_style(BLACK.mix(0.5))
             .draw()
             .map_err(e)?;
     }
-    root.present().map_err(e)?;
     Ok(())
 }
 
@@ -517,6 +636,7 @@ mod tests {
             .map(|a| Trajectory {
                 label: format!("agent {a}"),
                 points: (0..50).map(|i| (i as f64 * 0.2, a as f64 + (i as f64 * 0.3).cos())).collect(),
+                band: Vec::new(),
             })
             .collect();
         trajectory_plot("Paths", &paths, &png, &svg).unwrap();
@@ -546,10 +666,40 @@ mod tests {
         };
         line_plot(&constant, &p("c.png"), &p("c.svg")).unwrap();
         step_plot(&constant, &p("cs.png"), &p("cs.svg")).unwrap();
-        let still = Trajectory { label: "still".into(), points: vec![(2.0, -1.0); 5] };
+        let still = Trajectory { label: "still".into(), points: vec![(2.0, -1.0); 5], band: Vec::new() };
         trajectory_plot("still", &[still], &p("tc.png"), &p("tc.svg")).unwrap();
         check(&p("tc.png"), &p("tc.svg"), &["still"]);
         check(&p("c.png"), &p("c.svg"), &["constant"]);
+    }
+
+    #[test]
+    fn plot_grid_of_panels_with_a_band() {
+        let dir = tempfile::tempdir().unwrap();
+        let (png, svg) = (dir.path().join("g.png"), dir.path().join("g.svg"));
+        let path: Vec<(f64, f64)> = (0..40).map(|i| (i as f64 * 0.1, (i as f64 * 0.2).sin())).collect();
+        let banded = Trajectory { label: "mean".into(), points: path.clone(), band: vec![0.1; path.len()] };
+        let panels = vec![
+            Panel::Line(sample_plot()),
+            Panel::Step(sample_plot()),
+            Panel::Trajectories { title: "with band".into(), paths: vec![banded.clone()] },
+            Panel::Trajectories { title: "two".into(), paths: vec![banded, Trajectory::default()] },
+            Panel::Line(LinePlot { title: "fifth".into(), ..LinePlot::default() }),
+        ];
+        grid_plot("Grid title", &panels, 3, &png, &svg).unwrap();
+        let bytes = std::fs::read(&png).unwrap();
+        let w = u32::from_be_bytes(bytes[16..20].try_into().unwrap());
+        let h = u32::from_be_bytes(bytes[20..24].try_into().unwrap());
+        assert_eq!((w, h), (3 * PANEL_SIZE.0, 2 * PANEL_SIZE.1 + GRID_TITLE_HEIGHT));
+        let (png1, svg1) = (dir.path().join("g1.png"), dir.path().join("g1.svg"));
+        grid_plot("one column", &panels[..2], 1, &png1, &svg1).unwrap();
+        assert_eq!(png_dims(&png1), (GRID_MIN_WIDTH, 2 * PANEL_SIZE.1 + GRID_TITLE_HEIGHT));
+        let s = std::fs::read_to_string(&svg).unwrap();
+        for t in ["Grid title", "with band", "two", "fifth", "Fiedler value λ₂"] {
+            assert!(s.contains(t), "SVG lacks {t:?}");
+        }
+        // The band is drawn as filled polygons in the band colour, one per step.
+        assert!(s.matches("fill=\"#D4D4D4\"").count() >= 2 * 39, "band quadrilaterals missing");
+        grid_plot("empty", &[], 2, &png, &svg).unwrap();
     }
 
     #[test]

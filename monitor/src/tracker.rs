@@ -7,7 +7,7 @@ use crate::graph::{Graph, NodeIndex, from_reports, lambda2};
 use crate::metrics;
 
 /// The monitor's quantities at one tick.
-#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
 pub struct MetricsRow {
     /// Tick number.
     pub tick: u64,

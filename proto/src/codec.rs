@@ -9,7 +9,8 @@ use crate::msg::{AttentionReport, ClockTick, Pose, PoseFrame, VelocityCommand};
 use crate::scenario::Scenario;
 
 /// Version byte that starts every payload.
-pub const PROTOCOL_VERSION: u8 = 1;
+/// 2: scenarios carry `sensing` (noise and latency of perception).
+pub const PROTOCOL_VERSION: u8 = 2;
 
 /// Largest payload accepted, version byte included (1 MiB: a pose frame of ~16 000 agents).
 pub const MAX_PAYLOAD: usize = 1 << 20;

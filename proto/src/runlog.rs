@@ -1,8 +1,8 @@
 //! The run log: the authoritative record of a run, written by the world (and by `stmr sim`), read
 //! back by `stmr-monitor report`.
 //!
-//! Format, version 1 (`run.log` in the run directory):
-//! - 8 bytes of magic, `STMRLOG1`;
+//! Format, version 2 (`run.log` in the run directory; version 1 had no `sensing` in its scenario):
+//! - 8 bytes of magic, `STMRLOG2`;
 //! - then records, each `len: u32 LE`, `crc: u32 LE`, then `len` bytes of payload, where the
 //!   payload is one [`Record`] in the wire codec's bincode configuration (no version byte: the
 //!   magic carries it) and `crc` is the CRC-32 (IEEE) of the payload.
@@ -20,7 +20,7 @@ use crate::msg::{AgentId, AttentionReport, ClockMode, PoseFrame, VelocityCommand
 use crate::scenario::Scenario;
 
 /// First bytes of every run log.
-pub const MAGIC: &[u8; 8] = b"STMRLOG1";
+pub const MAGIC: &[u8; 8] = b"STMRLOG2";
 
 /// One entry of the log.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

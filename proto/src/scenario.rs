@@ -40,6 +40,9 @@ pub struct Scenario {
     pub render: Render,
     #[serde(default)]
     pub limits: Limits,
+    /// Imperfect perception (noise and latency); off by default.
+    #[serde(default)]
+    pub sensing: Sensing,
 }
 
 fn default_seed() -> u64 {
@@ -320,6 +323,37 @@ impl Default for Limits {
     }
 }
 
+/// Imperfect perception, as on a real robot: every agent perceives the poses of `latency`
+/// seconds ago (rounded to whole ticks), each neighbour's position and heading perturbed by
+/// independent Gaussian noise. The noise stream is seeded per agent from `seed` (default: the
+/// scenario seed), so a run stays reproducible. All zero (the default) is perfect perception.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Sensing {
+    /// σ (m) of the noise on each neighbour's perceived x and y.
+    pub position_noise: f64,
+    /// σ (rad) of the noise on each neighbour's perceived heading.
+    pub heading_noise: f64,
+    /// Perception delay (s).
+    pub latency: f64,
+    /// Seed of the noise streams; `None` means the scenario seed.
+    pub seed: Option<u64>,
+}
+
+impl Default for Sensing {
+    fn default() -> Self {
+        Self { position_noise: 0.0, heading_noise: 0.0, latency: 0.0, seed: None }
+    }
+}
+
+impl Sensing {
+    /// Whether perception is perfect (no noise, no delay).
+    #[must_use]
+    pub fn is_perfect(&self) -> bool {
+        self.position_noise == 0.0 && self.heading_noise == 0.0 && self.latency == 0.0
+    }
+}
+
 /// A scenario that could not be loaded: where and why.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 pub struct ScenarioError {
@@ -407,6 +441,15 @@ impl Scenario {
     #[must_use]
     pub fn controller_of(&self, id: u32) -> &Controller {
         self.overrides.iter().rev().find(|o| o.agents.contains(&id)).map_or(&self.controller, |o| &o.controller)
+    }
+
+    /// The perception delay in whole ticks: round(sensing.latency / dt).
+    #[must_use]
+    pub fn latency_ticks(&self) -> usize {
+        // Validated: 0 ≤ latency ≤ 10 s and dt > 0; the result is capped far below usize::MAX.
+        #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
+        let t = (self.sensing.latency / self.dt).round().min(1e6) as usize;
+        t
     }
 
     /// Number of steps: round(duration / dt).
@@ -504,6 +547,19 @@ impl Scenario {
             if !(d.epsilon.is_finite() && d.epsilon > 0.0 && d.epsilon < d.lambda) {
                 return Err(("dwell.epsilon", format!("must lie in (0, λ = {}), got {}", d.lambda, d.epsilon)));
             }
+        }
+        let sn = &self.sensing;
+        for (field, x) in [
+            ("sensing.position_noise", sn.position_noise),
+            ("sensing.heading_noise", sn.heading_noise),
+            ("sensing.latency", sn.latency),
+        ] {
+            if !(x.is_finite() && x >= 0.0) {
+                return Err((field, format!("must be finite and ≥ 0, got {x}")));
+            }
+        }
+        if sn.latency > 10.0 {
+            return Err(("sensing.latency", format!("must be at most 10 s, got {}", sn.latency)));
         }
         let r = &self.render;
         if !(8..=65_536).contains(&r.pixels) {
@@ -684,6 +740,21 @@ pub(crate) mod tests {
         let text = MINIMAL.replace("agents = 3", "agents = 0");
         let e = Scenario::from_toml_str(&text, "bad.toml").unwrap_err();
         assert_eq!((e.line, e.field.as_deref()), (Some(2), Some("agents")), "{e}");
+    }
+
+    #[test]
+    fn sensing_is_off_by_default_and_validated() {
+        let s = Scenario::from_toml_str(MINIMAL, "m.toml").unwrap();
+        assert!(s.sensing.is_perfect());
+        assert_eq!(s.latency_ticks(), 0);
+        let text = format!("{MINIMAL}[sensing]\nposition_noise = 0.02\nlatency = 0.12\n");
+        let s = Scenario::from_toml_str(&text, "m.toml").unwrap();
+        assert_eq!((s.sensing.position_noise, s.latency_ticks()), (0.02, 2));
+        let text = format!("{MINIMAL}[sensing]\nheading_noise = -1.0\n");
+        let e = Scenario::from_toml_str(&text, "bad.toml").unwrap_err();
+        assert_eq!((e.line, e.field.as_deref()), (Some(7), Some("sensing.heading_noise")), "{e}");
+        let e = Scenario::from_toml_with_overrides(MINIMAL, "m.toml", &["sensing.latency=60.0".into()]).unwrap_err();
+        assert_eq!((e.file.as_str(), e.field.as_deref()), ("--set", Some("sensing.latency")), "{e}");
     }
 
     #[test]

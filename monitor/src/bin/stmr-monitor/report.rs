@@ -171,6 +171,7 @@ fn plots(r: &Recomputed, agent: AgentId, dir: &Path) -> Result<Vec<(String, Stri
         .map(|(i, p)| Trajectory {
             label: format!("agent {i}"),
             points: p.iter().map(|&(_, x, y, _)| (x, y)).collect(),
+            band: Vec::new(),
         })
         .collect();
     save("trajectories", &format!("Trajectories — {name}"), Kind::Paths, None, Some(&trajectories))?;

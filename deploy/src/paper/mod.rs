@@ -1,0 +1,219 @@
+//! `stmr paper`: every set-up of the paper (SPEC §7) run in process, the paper's figures redrawn
+//! from the runs, and the claims table (`claims.md`, `claims.json`).
+//!
+//! Output directory layout:
+//! - `paper.md`: the figures and the claims table in one page;
+//! - `figures/<fig>.png|svg`: one per paper figure;
+//! - `claims.md`, `claims.json`;
+//! - `runs/<set-up>/<run>/`: every run's directory (as `stmr sim` writes it), so any run can be
+//!   re-reported with `stmr-monitor report`.
+
+pub mod claims;
+mod figures;
+pub mod measure;
+pub mod setups;
+mod verdicts;
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use stmr_monitor::MetricsRow;
+use stmr_monitor::plot::PlotError;
+use stmr_proto::scenario::ControllerKind;
+use stmr_proto::{AgentId, Pose, Scenario};
+
+use crate::run::{Recorder, RunDirError, RunError};
+use crate::scenarios::LoadError;
+use crate::sim::Simulation;
+use claims::ClaimsTable;
+use setups::{COMPARED, Suite};
+
+/// Why the suite failed.
+#[derive(Debug, thiserror::Error)]
+pub enum PaperError {
+    #[error(transparent)]
+    Scenario(#[from] LoadError),
+    #[error(transparent)]
+    Run(#[from] RunError),
+    #[error(transparent)]
+    Plot(#[from] PlotError),
+    #[error("writing {path}: {source}")]
+    Io { path: String, source: std::io::Error },
+}
+
+impl From<RunDirError> for PaperError {
+    fn from(e: RunDirError) -> Self {
+        Self::Run(RunError::Dir(e))
+    }
+}
+
+/// What `stmr paper` produced.
+#[derive(Debug)]
+pub struct PaperOutput {
+    pub table: ClaimsTable,
+    /// The figure files (PNG), in paper order.
+    pub figures: Vec<PathBuf>,
+    pub runs: usize,
+    pub wall_seconds: f64,
+}
+
+/// One run, as the claims and figures need it.
+#[derive(Debug, Clone)]
+pub struct RunData {
+    pub scenario: Scenario,
+    /// Time of every tick (s).
+    pub t: Vec<f64>,
+    /// Every tick's poses, in id order (every agent is present in an in-process run).
+    pub poses: Vec<Vec<Pose>>,
+    /// Every tick's tracked target of every agent (STMD controllers).
+    pub targets: Vec<Vec<Option<AgentId>>>,
+    /// The monitor's metrics of every tick.
+    pub metrics: Vec<MetricsRow>,
+}
+
+impl RunData {
+    /// Positions of every agent at tick `k`.
+    #[must_use]
+    pub fn positions(&self, k: usize) -> Vec<(f64, f64)> {
+        self.poses.get(k).map(|ps| ps.iter().map(|p| (p.x, p.y)).collect()).unwrap_or_default()
+    }
+
+    /// Positions at the last tick.
+    #[must_use]
+    pub fn final_positions(&self) -> Vec<(f64, f64)> {
+        self.positions(self.poses.len().saturating_sub(1))
+    }
+
+    /// Agent `i`'s path.
+    #[must_use]
+    pub fn path(&self, i: usize) -> Vec<(f64, f64)> {
+        self.poses.iter().filter_map(|ps| ps.get(i).map(|p| (p.x, p.y))).collect()
+    }
+
+    /// Agent `i`'s headings (wrapped).
+    #[must_use]
+    pub fn headings(&self, i: usize) -> Vec<f64> {
+        self.poses.iter().filter_map(|ps| ps.get(i).map(|p| p.theta)).collect()
+    }
+
+    /// Agent `i`'s switching signal.
+    #[must_use]
+    pub fn signal(&self, i: usize) -> Vec<Option<AgentId>> {
+        self.targets.iter().map(|ts| ts.get(i).copied().flatten()).collect()
+    }
+
+    #[must_use]
+    pub fn agents(&self) -> usize {
+        self.scenario.agents as usize
+    }
+
+    /// The metrics of the first and of the last tick.
+    #[must_use]
+    pub fn first_last(&self) -> (MetricsRow, MetricsRow) {
+        let first = self.metrics.first().copied().unwrap_or_default();
+        (first, self.metrics.last().copied().unwrap_or(first))
+    }
+}
+
+/// Run `scenario` in process, writing its run directory `dir`, and keep what the paper needs.
+pub fn simulate(scenario: &Scenario, dir: &Path) -> Result<RunData, PaperError> {
+    let start = Instant::now();
+    let mut recorder = Recorder::create(dir, scenario, None, "stmr paper")?;
+    let mut data = RunData {
+        scenario: scenario.clone(),
+        t: Vec::new(),
+        poses: Vec::new(),
+        targets: Vec::new(),
+        metrics: Vec::new(),
+    };
+    Simulation::new(scenario).run(|view| -> Result<(), RunError> {
+        let row = recorder.record(view.frame, view.t, view.commands, view.reports)?;
+        data.t.push(view.t);
+        data.poses.push(view.frame.poses.clone());
+        data.targets.push((0..scenario.agents).map(|id| view.target(id)).collect());
+        data.metrics.push(row);
+        Ok(())
+    })?;
+    recorder.finish(scenario, start.elapsed().as_secs_f64(), None)?;
+    Ok(data)
+}
+
+/// All runs of the suite.
+#[derive(Debug)]
+pub struct Runs {
+    pub suite: Suite,
+    /// Figs. sim1a/b: per seed, dwell on.
+    pub dwell: Vec<RunData>,
+    /// Fig. sim1c: per seed, no dwell.
+    pub nodwell: Vec<RunData>,
+    /// Fig. comp_a, per controller of [`COMPARED`].
+    pub comp_a: Vec<RunData>,
+    /// Fig. compare, per controller of [`COMPARED`].
+    pub compare: Vec<RunData>,
+    /// Figs. connectivity(2), per controller of [`COMPARED`].
+    pub connectivity: Vec<RunData>,
+    /// Turtlebot trials: pursuit, camouflage.
+    pub pursuit: Vec<RunData>,
+    pub camouflage: Vec<RunData>,
+}
+
+impl Runs {
+    fn count(&self) -> usize {
+        [&self.dwell, &self.nodwell, &self.comp_a, &self.compare, &self.connectivity, &self.pursuit, &self.camouflage]
+            .iter()
+            .map(|v| v.len())
+            .sum()
+    }
+}
+
+/// Every run of the suite, each written under `out/runs/`; `progress` hears of each run.
+pub fn run_all(suite: Suite, out: &Path, mut progress: impl FnMut(&str)) -> Result<Runs, PaperError> {
+    let runs = out.join("runs");
+    let mut go = |group: &str, s: Scenario| -> Result<RunData, PaperError> {
+        progress(&format!("{group}: {} (seed {})", s.name, s.seed));
+        simulate(&s, &runs.join(group).join(format!("{}-{}", s.name, s.seed)))
+    };
+    let mut dwell = Vec::new();
+    let mut nodwell = Vec::new();
+    for seed in suite.seeds() {
+        dwell.push(go("sim1", suite.sim1(seed, true)?)?);
+        nodwell.push(go("sim1", suite.sim1(seed, false)?)?);
+    }
+    let mut comp_a = Vec::new();
+    let mut compare = Vec::new();
+    let mut connectivity = Vec::new();
+    for kind in COMPARED {
+        comp_a.push(go("comp_a", suite.comp_a(kind)?)?);
+        compare.push(go("compare", suite.compare(kind)?)?);
+        connectivity.push(go("connectivity", suite.connectivity(kind)?)?);
+    }
+    let mut pursuit = Vec::new();
+    let mut camouflage = Vec::new();
+    for trial in 0..suite.trials() {
+        pursuit.push(go("turtlebot", suite.turtlebot(ControllerKind::StmrPursuit, trial)?)?);
+        camouflage.push(go("turtlebot", suite.turtlebot(ControllerKind::StmrCamouflage, trial)?)?);
+    }
+    Ok(Runs { suite, dwell, nodwell, comp_a, compare, connectivity, pursuit, camouflage })
+}
+
+/// The whole suite: runs, figures, claims, `paper.md`.
+pub fn paper(quick: bool, out: &Path, progress: impl FnMut(&str)) -> Result<PaperOutput, PaperError> {
+    let start = Instant::now();
+    let io = |path: &Path| {
+        let path = path.display().to_string();
+        move |source| PaperError::Io { path, source }
+    };
+    std::fs::create_dir_all(out).map_err(io(out))?;
+    let runs = run_all(Suite { quick }, out, progress)?;
+    let figures = figures::draw_all(&runs, &out.join("figures"))?;
+    let table = ClaimsTable::new(quick, verdicts::all(&runs));
+    let claims_md = out.join("claims.md");
+    std::fs::write(&claims_md, table.markdown()).map_err(io(&claims_md))?;
+    let claims_json = out.join("claims.json");
+    let json = serde_json::to_string_pretty(&table)
+        .map_err(|e| PaperError::Io { path: claims_json.display().to_string(), source: std::io::Error::other(e) })?;
+    std::fs::write(&claims_json, json + "\n").map_err(io(&claims_json))?;
+    let page = out.join("paper.md");
+    std::fs::write(&page, figures::page(&figures, &table, out)).map_err(io(&page))?;
+    Ok(PaperOutput { table, figures, runs: runs.count(), wall_seconds: start.elapsed().as_secs_f64() })
+}

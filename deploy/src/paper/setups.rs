@@ -1,0 +1,159 @@
+//! The paper's set-ups (SPEC §7) as scenarios built from the shipped scenario files.
+
+use stmr_proto::scenario::{Controller, ControllerKind};
+use stmr_proto::{Scenario, ScenarioError};
+
+use crate::scenarios::{self, LoadError};
+
+/// The four controllers of the comparison study, in the order of the paper's legends.
+pub const COMPARED: [ControllerKind; 4] =
+    [ControllerKind::StmrPursuit, ControllerKind::MaWfi, ControllerKind::Vicsek, ControllerKind::CuckerSmale];
+
+/// How a controller is named in figures and claims.
+#[must_use]
+pub fn label(kind: ControllerKind) -> &'static str {
+    match kind {
+        ControllerKind::StmrPursuit => "STMR",
+        ControllerKind::StmrCamouflage => "STMR camouflage",
+        ControllerKind::MaWfi => "MA-WFI",
+        ControllerKind::Vicsek => "Vicsek",
+        ControllerKind::CuckerSmale => "Cucker–Smale",
+        ControllerKind::None => "non-reactive",
+    }
+}
+
+/// The sensing of the simulated Turtlebot trials: trial r (0-based) sees its neighbours through
+/// Gaussian noise of 2 cm in position and 0.03 rad in heading, 50, 100 or 150 ms late (cycling
+/// with r), from noise stream r + 1. A 20 fps camera and on-board flow computation give delays of
+/// this order.
+pub const TRIAL_POSITION_NOISE: f64 = 0.02;
+pub const TRIAL_HEADING_NOISE: f64 = 0.03;
+
+#[must_use]
+pub fn trial_latency(trial: u64) -> f64 {
+    0.05 * (1 + trial % 3) as f64
+}
+
+/// The suite's sizes: the full one for people, `--quick` for the tests.
+#[derive(Debug, Clone, Copy)]
+pub struct Suite {
+    pub quick: bool,
+}
+
+impl Suite {
+    /// The initial conditions of Figs. sim1a–c (seeds).
+    #[must_use]
+    pub fn seeds(self) -> Vec<u64> {
+        if self.quick { vec![1, 2] } else { (1..=6).collect() }
+    }
+
+    /// Seed and agent of Fig. simexp2 ("the fifth agent of the bottom-centre axes").
+    #[must_use]
+    pub fn simexp2(self) -> (u64, u32) {
+        (if self.quick { 1 } else { 5 }, 4)
+    }
+
+    /// Trials per Turtlebot case.
+    #[must_use]
+    pub fn trials(self) -> u64 {
+        if self.quick { 4 } else { 15 }
+    }
+
+    /// `--set` overrides that shorten the long runs in the quick suite.
+    fn shorten(self) -> Vec<String> {
+        if self.quick { vec!["duration=20.0".to_owned()] } else { Vec::new() }
+    }
+
+    /// Figs. sim1a/b (dwell on) and sim1c (`dwell = false`): N = 20, seed `seed`.
+    pub fn sim1(self, seed: u64, dwell: bool) -> Result<Scenario, LoadError> {
+        let name = if dwell { "paper-sim-20" } else { "paper-sim-20-nodwell" };
+        scenarios::load(Some(name), &self.shorten(), Some(seed))
+    }
+
+    /// Fig. comp_a: agent 0 under `kind` with its heading offset, inside the non-reactive ring.
+    pub fn comp_a(self, kind: ControllerKind) -> Result<Scenario, LoadError> {
+        let mut s = scenarios::load(Some("paper-comp-a"), &self.shorten(), None)?;
+        for o in &mut s.overrides {
+            o.controller = Controller { kind, ..Controller::default() };
+        }
+        s.name = format!("paper-comp-a-{}", kind.name());
+        finish(s, "paper-comp-a")
+    }
+
+    /// Fig. compare: the same initial conditions, every agent under `kind`.
+    pub fn compare(self, kind: ControllerKind) -> Result<Scenario, LoadError> {
+        let mut s = scenarios::load(Some("paper-comp-a"), &self.shorten(), None)?;
+        s.overrides.clear();
+        s.controller = Controller { kind, ..Controller::default() };
+        s.name = format!("paper-compare-{}", kind.name());
+        finish(s, "paper-comp-a")
+    }
+
+    /// Figs. connectivity / connectivity2: N = 50 under `kind`.
+    pub fn connectivity(self, kind: ControllerKind) -> Result<Scenario, LoadError> {
+        let mut s = scenarios::load(Some("connectivity-50"), &self.shorten(), None)?;
+        s.controller = Controller { kind, ..Controller::default() };
+        s.name = format!("connectivity-50-{}", kind.name());
+        finish(s, "connectivity-50")
+    }
+
+    /// The Turtlebot experiment simulated: 5 agents, pursuit or camouflage, trial `trial` with
+    /// its own sensing noise and latency, the same initial conditions in every trial.
+    pub fn turtlebot(self, kind: ControllerKind, trial: u64) -> Result<Scenario, LoadError> {
+        let mut s = scenarios::load(Some("turtlebot-5"), &[], None)?;
+        s.controller = Controller { kind, ..Controller::default() };
+        s.sensing.position_noise = TRIAL_POSITION_NOISE;
+        s.sensing.heading_noise = TRIAL_HEADING_NOISE;
+        s.sensing.latency = trial_latency(trial);
+        s.sensing.seed = Some(trial + 1);
+        s.name = format!("turtlebot-5-{}-trial{}", kind.name(), trial + 1);
+        finish(s, "turtlebot-5")
+    }
+}
+
+/// Resolve the defaults of a scenario edited in code and validate it again.
+fn finish(mut s: Scenario, source: &str) -> Result<Scenario, LoadError> {
+    let checked = s.check();
+    s.resolve();
+    checked.map_err(|(field, message)| {
+        LoadError::Invalid(ScenarioError {
+            file: format!("{source} (as edited by stmr paper)"),
+            line: None,
+            field: Some(field.to_owned()),
+            message,
+        })
+    })?;
+    Ok(s)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn set_ups_state_the_papers_parameters() {
+        let full = Suite { quick: false };
+        assert_eq!(full.seeds(), vec![1, 2, 3, 4, 5, 6]);
+        assert_eq!(full.trials(), 15);
+        let s = full.sim1(3, false).unwrap();
+        assert_eq!((s.agents, s.seed, s.duration, s.dwell.enabled), (20, 3, 50.0, false));
+        let a = full.comp_a(ControllerKind::Vicsek).unwrap();
+        assert_eq!(a.controller_of(0).kind, ControllerKind::Vicsek);
+        assert_eq!(a.controller_of(0).gain(), ControllerKind::Vicsek.default_gain());
+        assert!((1..17).all(|i| a.controller_of(i).kind == ControllerKind::None));
+        assert_eq!(a.initial.poses[0].theta, 0.4);
+        assert!(a.initial.poses[1..].iter().all(|p| p.theta == 0.0 && (p.x.hypot(p.y) - 0.6).abs() < 1e-6));
+        let c = full.compare(ControllerKind::MaWfi).unwrap();
+        assert!((0..17).all(|i| c.controller_of(i).kind == ControllerKind::MaWfi));
+        assert_eq!(c.initial, a.initial);
+        let k = full.connectivity(ControllerKind::CuckerSmale).unwrap();
+        assert_eq!((k.agents, k.controller.gain()), (50, ControllerKind::CuckerSmale.default_gain()));
+        let t = full.turtlebot(ControllerKind::StmrCamouflage, 4).unwrap();
+        assert_eq!((t.agents, t.speed, t.duration, t.seed), (5, 0.11, 15.0, 1));
+        assert_eq!(t.controller.gain(), ControllerKind::StmrCamouflage.default_gain());
+        assert_eq!((t.sensing.latency, t.sensing.seed), (0.1, Some(5)));
+        let quick = Suite { quick: true };
+        assert_eq!(quick.sim1(1, true).unwrap().duration, 20.0);
+        assert_eq!(quick.turtlebot(ControllerKind::StmrPursuit, 0).unwrap().duration, 15.0);
+    }
+}

@@ -1,0 +1,530 @@
+//! Each claim of the paper's results section, measured on the suite's runs and judged by a
+//! criterion fixed in advance (written next to it here and in the table).
+
+use stmr_proto::wrap_angle;
+
+use super::claims::Claim;
+use super::measure::{
+    centroid, components, mean, mean_pairwise_distance, min_pairwise_distance, std_dev, swarm_radius, switch_ticks,
+    trial_spread, unwrap, worst_dwell_excess,
+};
+use super::setups::{COMPARED, label};
+use super::{RunData, Runs};
+
+/// Two agents closer than this are in the same group (m): about 1.5× the mean spacing of 20
+/// agents in the 3 m square the runs start from (3/√20 ≈ 0.67 m).
+pub const GROUP_LINK: f64 = 1.0;
+/// "Reaches θ* = 0": within this many radians.
+pub const HEADING_TOL: f64 = 0.05;
+/// λ₂ below this is zero (the eigen-solvers resolve 1e-12).
+pub const ZERO: f64 = 1e-9;
+
+/// Every claim, in paper order.
+#[must_use]
+pub fn all(runs: &Runs) -> Vec<Claim> {
+    let mut out = sim1(runs);
+    out.extend(simexp2(runs));
+    out.extend(comp_a(runs));
+    out.extend(compare(runs));
+    out.extend(connectivity(runs));
+    out.extend(turtlebot(runs));
+    out
+}
+
+fn fmt_list(v: &[f64], digits: usize) -> String {
+    v.iter().map(|x| format!("{x:.digits$}")).collect::<Vec<_>>().join(", ")
+}
+
+/// Switches per agent per second of a run.
+fn switch_rate(r: &RunData) -> f64 {
+    let n = r.agents();
+    let total: usize = (0..n).map(|i| switch_ticks(&r.signal(i)).len()).sum();
+    let span = r.t.last().copied().unwrap_or(0.0) - r.t.first().copied().unwrap_or(0.0);
+    if span > 0.0 { total as f64 / n as f64 / span } else { 0.0 }
+}
+
+fn final_polarisation(r: &RunData) -> f64 {
+    r.first_last().1.polarisation
+}
+
+fn sim1(runs: &Runs) -> Vec<Claim> {
+    let seeds = runs.suite.seeds();
+    let fig = "Figs. sim1a, sim1b";
+    let p_dwell: Vec<f64> = runs.dwell.iter().map(final_polarisation).collect();
+    let p_nodwell: Vec<f64> = runs.nodwell.iter().map(final_polarisation).collect();
+    let mut out = vec![Claim::new(
+        "sim1.directional-consensus",
+        fig,
+        "N = 20 with dwell time: the agents show general directional consensus for each initial condition.",
+        "mean final polarisation over the initial conditions ≥ 0.8",
+        format!("final polarisation per seed {:?}: {} (mean {:.3})", seeds, fmt_list(&p_dwell, 3), mean(&p_dwell)),
+        &[("mean_final_polarisation", mean(&p_dwell))],
+        mean(&p_dwell) >= 0.8,
+    )];
+
+    // Bounded orientations: no agent's heading runs away (a full turn or more from its start).
+    let turn = |r: &RunData| {
+        (0..r.agents())
+            .map(|i| {
+                let u = unwrap(&r.headings(i));
+                let start = u.first().copied().unwrap_or(0.0);
+                u.iter().map(|v| (v - start).abs()).fold(0.0, f64::max)
+            })
+            .fold(0.0, f64::max)
+    };
+    let turns: Vec<f64> = runs.dwell.iter().map(turn).collect();
+    let max_turn = turns.iter().copied().fold(0.0, f64::max);
+    out.push(Claim::new(
+        "sim1.bounded-headings",
+        fig,
+        "The orientations θᵢ stay bounded.",
+        "no agent's unwrapped heading moves more than 2π from its initial value, in any run",
+        format!("largest heading excursion per seed: {} rad", fmt_list(&turns, 2)),
+        &[("max_heading_excursion", max_turn)],
+        max_turn <= std::f64::consts::TAU,
+    ));
+
+    let growth = |r: &RunData| swarm_radius(&r.final_positions()) / swarm_radius(&r.positions(0)).max(1e-9);
+    let g: Vec<f64> = runs.dwell.iter().map(growth).collect();
+    let max_g = g.iter().copied().fold(0.0, f64::max);
+    out.push(Claim::new(
+        "sim1.bounded-states",
+        fig,
+        "The agents' states are bounded over time and group motion is achieved (Discussion).",
+        "final swarm radius (largest distance from the centroid) ≤ 2× the initial one, in every run",
+        format!("final / initial swarm radius per seed: {}", fmt_list(&g, 2)),
+        &[("max_radius_growth", max_g)],
+        max_g <= 2.0,
+    ));
+
+    let d = &runs.dwell.first().map(|r| r.scenario.dwell.clone()).unwrap_or_default();
+    let na = d.average_dwell_time();
+    let mut worst = f64::NEG_INFINITY;
+    let mut switches = 0usize;
+    for r in &runs.dwell {
+        for i in 0..r.agents() {
+            let s = switch_ticks(&r.signal(i));
+            switches += s.len();
+            if let Some(w) = worst_dwell_excess(&s, r.scenario.dt, r.scenario.dwell.n0, na) {
+                worst = worst.max(w);
+            }
+        }
+    }
+    out.push(Claim::new(
+        "sim1.dwell-bound",
+        "Fig. simexp2",
+        "Switching respects the average dwell time bound N_σ(t₀, t) ≤ N₀ + (t − t₀)/N̄ₐ.",
+        "every window of every agent's switching signal (read from the recorded targets) in every run with dwell time, excess ≤ 1e-9",
+        format!(
+            "{switches} switches checked over all windows; worst N_σ − (N₀ + Δt/N̄ₐ) = {worst:.3} (N₀ = {}, N̄ₐ = {na:.3} s)",
+            d.n0
+        ),
+        &[("worst_excess", worst), ("switches", switches as f64)],
+        worst <= 1e-9,
+    ));
+
+    let rates_d: Vec<f64> = runs.dwell.iter().map(switch_rate).collect();
+    let rates_n: Vec<f64> = runs.nodwell.iter().map(switch_rate).collect();
+    let ratio = mean(&rates_n) / mean(&rates_d).max(1e-12);
+    out.push(Claim::new(
+        "sim1c.switching-rate",
+        "Figs. simexp2, sim1c",
+        "Without the dwell time bound the agents switch at a much higher frequency.",
+        "mean switches per agent per second without dwell ≥ 5× with dwell",
+        format!("{:.3} /s without vs {:.3} /s with dwell ({ratio:.1}×)", mean(&rates_n), mean(&rates_d)),
+        &[("rate_nodwell", mean(&rates_n)), ("rate_dwell", mean(&rates_d)), ("ratio", ratio)],
+        ratio >= 5.0,
+    ));
+    out.push(Claim::new(
+        "sim1c.directional-consensus",
+        "Fig. sim1c",
+        "Without dwell time the agents still show general directional consensus over time.",
+        "mean final polarisation over the initial conditions ≥ 0.8",
+        format!("final polarisation per seed: {} (mean {:.3})", fmt_list(&p_nodwell, 3), mean(&p_nodwell)),
+        &[("mean_final_polarisation", mean(&p_nodwell))],
+        mean(&p_nodwell) >= 0.8,
+    ));
+    let groups = |rs: &[RunData]| -> Vec<f64> {
+        rs.iter().map(|r| components(&r.final_positions(), GROUP_LINK) as f64).collect()
+    };
+    let (gd, gn) = (groups(&runs.dwell), groups(&runs.nodwell));
+    out.push(Claim::new(
+        "sim1c.fragmentation",
+        "Fig. sim1c",
+        "Without dwell time the swarm fragments into smaller groups (more than with it).",
+        "fragmentation = connected components of the final proximity graph (link ≤ 1 m); mean without dwell > mean with dwell",
+        format!(
+            "groups per seed without dwell: {} (mean {:.2}); with dwell: {} (mean {:.2})",
+            fmt_list(&gn, 0),
+            mean(&gn),
+            fmt_list(&gd, 0),
+            mean(&gd)
+        ),
+        &[("groups_nodwell", mean(&gn)), ("groups_dwell", mean(&gd))],
+        mean(&gn) > mean(&gd),
+    ));
+    out
+}
+
+fn simexp2(runs: &Runs) -> Vec<Claim> {
+    // Before each switch k ≥ 2 of every agent, the average dwell time so far, t/(k − 1), is at least
+    // N̄ₐ (with N₀ = 1 this is the bound on the window [0, t]).
+    let mut worst = f64::INFINITY;
+    let mut count = 0;
+    for r in &runs.dwell {
+        let na = r.scenario.dwell.average_dwell_time();
+        for i in 0..r.agents() {
+            // Switch number k + 1 happens after k earlier ones.
+            for (k, &tick) in switch_ticks(&r.signal(i)).iter().enumerate().skip(1) {
+                worst = worst.min((r.t[tick] - r.t[0]) / k as f64 / na);
+                count += 1;
+            }
+        }
+    }
+    vec![Claim::new(
+        "simexp2.switch-above-minimum",
+        "Fig. simexp2",
+        "Switching between tracked agents occurs only when the agent's average dwell time is above the minimum N̄ₐ.",
+        "at every switch after the first, of every agent in every run with dwell, (time so far)/(earlier switches) ≥ N̄ₐ",
+        if count == 0 {
+            "no agent switched twice".to_owned()
+        } else {
+            format!("{count} switches; smallest (t / earlier switches) / N̄ₐ = {worst:.3}")
+        },
+        &[("min_ratio", if count == 0 { f64::NAN } else { worst })],
+        count > 0 && worst >= 1.0 - 1e-9,
+    )]
+}
+
+/// Heading of the controlled agent (0) and its distance from the formation's centroid at the end.
+fn controlled(r: &RunData) -> (Vec<f64>, f64) {
+    let theta: Vec<f64> = r.headings(0).into_iter().map(wrap_angle).collect();
+    let last = r.final_positions();
+    let ring = centroid(&last[1..]);
+    let me = last.first().copied().unwrap_or(ring);
+    (theta, (me.0 - ring.0).hypot(me.1 - ring.1))
+}
+
+fn by_kind(rs: &[RunData], kind: stmr_proto::scenario::ControllerKind) -> Option<&RunData> {
+    COMPARED.iter().position(|k| *k == kind).and_then(|i| rs.get(i))
+}
+
+fn comp_a(runs: &Runs) -> Vec<Claim> {
+    use stmr_proto::scenario::ControllerKind as K;
+    let fig = "Fig. comp_a";
+    let get = |k| by_kind(&runs.comp_a, k).map(controlled);
+    let (Some((wfi, _)), Some((vic, _)), Some((stmr, stmr_d)), Some((cs, _))) =
+        (get(K::MaWfi), get(K::Vicsek), get(K::StmrPursuit), get(K::CuckerSmale))
+    else {
+        return Vec::new();
+    };
+    let t = &runs.comp_a[0].t;
+    let last = |v: &[f64]| v.last().copied().unwrap_or(f64::NAN);
+    let settle = |v: &[f64]| super::measure::settling_time(t, v, HEADING_TOL);
+    let ring_radius = runs.comp_a[0].scenario.initial.poses.get(1).map_or(0.6, |p| p.x.hypot(p.y));
+    let offset = stmr.first().copied().unwrap_or(0.0);
+    let (sw, sv) = (settle(&wfi), settle(&vic));
+    let show = |s: Option<f64>| s.map_or("never".to_owned(), |x| format!("{x:.2} s"));
+    vec![
+        Claim::new(
+            "comp_a.ma-wfi-reaches-zero",
+            fig,
+            "One controlled agent in an established formation: the MA-WFI agent reaches θ* = 0 from its initial offset.",
+            "|θ| ≤ 0.05 rad at the end",
+            format!("θ from {offset:.2} rad to {:.4} rad (settled {})", last(&wfi), show(sw)),
+            &[("final_heading", last(&wfi))],
+            last(&wfi).abs() <= HEADING_TOL,
+        ),
+        Claim::new(
+            "comp_a.vicsek-faster",
+            fig,
+            "The Vicsek agent also reaches θ* = 0, faster than MA-WFI.",
+            "Vicsek settles within 0.05 rad for good, earlier than MA-WFI (which must settle too)",
+            format!("settling time Vicsek {}, MA-WFI {}", show(sv), show(sw)),
+            &[("settle_vicsek", sv.unwrap_or(f64::NAN)), ("settle_ma_wfi", sw.unwrap_or(f64::NAN))],
+            matches!((sv, sw), (Some(a), Some(b)) if a < b),
+        ),
+        Claim::new(
+            "comp_a.stmr-rejoins",
+            fig,
+            "The STMR agent does not reach θ* = 0 but returns towards the other agents and participates in the formation.",
+            "|θ| > 0.05 rad at the end, and the agent ends inside the ring (distance to the formation's centroid ≤ its radius)",
+            format!(
+                "final θ {:.3} rad (settled within 0.05 rad: {}); distance to the formation's centroid {stmr_d:.2} m (ring radius {ring_radius:.2} m)",
+                last(&stmr),
+                show(settle(&stmr))
+            ),
+            &[("final_heading", last(&stmr)), ("distance_to_formation", stmr_d)],
+            last(&stmr).abs() > HEADING_TOL && stmr_d <= ring_radius,
+        ),
+        Claim::new(
+            "comp_a.cucker-smale-inert",
+            fig,
+            "The Cucker–Smale agent does not participate in the motion (it keeps its initial offset).",
+            "|θ(end) − θ(0)| ≤ 0.05 rad",
+            format!("θ from {offset:.2} rad to {:.3} rad", last(&cs)),
+            &[("heading_change", last(&cs) - offset)],
+            (last(&cs) - offset).abs() <= HEADING_TOL,
+        ),
+    ]
+}
+
+fn compare(runs: &Runs) -> Vec<Claim> {
+    use stmr_proto::scenario::ControllerKind as K;
+    let fig = "Fig. compare";
+    let (Some(stmr), Some(wfi), Some(vic), Some(cs)) = (
+        by_kind(&runs.compare, K::StmrPursuit),
+        by_kind(&runs.compare, K::MaWfi),
+        by_kind(&runs.compare, K::Vicsek),
+        by_kind(&runs.compare, K::CuckerSmale),
+    ) else {
+        return Vec::new();
+    };
+    let growth = swarm_radius(&stmr.final_positions()) / swarm_radius(&stmr.positions(0)).max(1e-9);
+    let (v0, v1) = vic.first_last();
+    let drift = wrap_angle(v1.mean_heading - v0.mean_heading);
+    let velocity_spread = |r: &RunData| {
+        let last = r.poses.last().cloned().unwrap_or_default();
+        let vel: Vec<(f64, f64)> = last.iter().map(|p| (p.v * p.theta.cos(), p.v * p.theta.sin())).collect();
+        let m = centroid(&vel);
+        vel.iter().map(|v| (v.0 - m.0).hypot(v.1 - m.1)).fold(0.0, f64::max)
+    };
+    let cs_spread = velocity_spread(cs);
+    let p_wfi = final_polarisation(wfi);
+    vec![
+        Claim::new(
+            "compare.stmr-cohesion",
+            fig,
+            "All agents controlled: STMR agents show cohesion and group motion.",
+            "final swarm radius ≤ 2× the initial one",
+            format!("final / initial radius {growth:.2}; final polarisation {:.3}", final_polarisation(stmr)),
+            &[("radius_growth", growth)],
+            growth <= 2.0,
+        ),
+        Claim::new(
+            "compare.ma-wfi-no-convergence",
+            fig,
+            "MA-WFI, designed for one controlled agent, does not converge when all agents are controlled.",
+            "final polarisation < 0.9",
+            format!("final polarisation {p_wfi:.3}"),
+            &[("final_polarisation", p_wfi)],
+            p_wfi < 0.9,
+        ),
+        Claim::new(
+            "compare.vicsek-average-orientation",
+            fig,
+            "Vicsek agents converge to the average orientation of the group.",
+            "final polarisation ≥ 0.99 and mean heading within 0.1 rad of the initial mean heading",
+            format!("final polarisation {:.4}; mean heading moved {drift:.3} rad", v1.polarisation),
+            &[("final_polarisation", v1.polarisation), ("mean_heading_drift", drift)],
+            v1.polarisation >= 0.99 && drift.abs() <= 0.1,
+        ),
+        Claim::new(
+            "compare.cucker-smale-equilibrium",
+            fig,
+            "Cucker–Smale agents converge to an equilibrium velocity.",
+            "largest deviation of an agent's velocity from the mean velocity at the end ≤ 0.01 m/s",
+            format!("largest velocity deviation {cs_spread:.4} m/s"),
+            &[("velocity_spread", cs_spread)],
+            cs_spread <= 0.01,
+        ),
+    ]
+}
+
+fn connectivity(runs: &Runs) -> Vec<Claim> {
+    use stmr_proto::scenario::ControllerKind as K;
+    let fig = "Fig. connectivity";
+    let rs = &runs.connectivity;
+    let Some(stmr) = by_kind(rs, K::StmrPursuit) else {
+        return Vec::new();
+    };
+    let n = stmr.agents();
+    let max_l2 = stmr.metrics.iter().map(|m| m.lambda2).fold(0.0, f64::max);
+    let mut out = vec![Claim::new(
+        "connectivity.stmr-lambda2-zero",
+        fig,
+        "STMR's instantaneous algebraic connectivity λ₂(G) is zero at every instant (each agent attends to one other).",
+        "max over ticks of λ₂(G) ≤ 1e-9",
+        format!("N = {n}: max λ₂(G) = {max_l2:.2e} over {} ticks", stmr.metrics.len()),
+        &[("max_lambda2", max_l2)],
+        max_l2 <= ZERO,
+    )];
+    let others: Vec<(&str, f64, f64)> = COMPARED
+        .iter()
+        .zip(rs)
+        .filter(|(k, _)| **k != K::StmrPursuit)
+        .map(|(k, r)| {
+            let connected =
+                r.metrics.iter().filter(|m| m.lambda2 > ZERO).count() as f64 / r.metrics.len().max(1) as f64;
+            let min = r.metrics.iter().map(|m| m.lambda2).fold(f64::INFINITY, f64::min);
+            (label(*k), connected, min)
+        })
+        .collect();
+    let all_connected = others.iter().all(|(_, c, _)| *c >= 1.0);
+    out.push(Claim::new(
+        "connectivity.others-connected",
+        fig,
+        "The other models are connected at every instant (C-S and MA-WFI fully, Vicsek in subsets).",
+        "λ₂(G) > 1e-9 at every tick for each of MA-WFI, Vicsek, Cucker–Smale",
+        others
+            .iter()
+            .map(|(l, c, m)| format!("{l}: connected on {:.1} % of ticks (min λ₂ {m:.3})", c * 100.0))
+            .collect::<Vec<_>>()
+            .join("; "),
+        &others.iter().map(|(l, c, _)| (*l, *c)).collect::<Vec<_>>(),
+        all_connected,
+    ));
+    let lowest = rs
+        .iter()
+        .zip(COMPARED)
+        .filter(|(_, k)| *k != K::StmrPursuit)
+        .all(|(r, _)| stmr.metrics.iter().zip(&r.metrics).all(|(a, b)| a.lambda2 <= b.lambda2 + ZERO));
+    out.push(Claim::new(
+        "connectivity.stmr-lowest",
+        fig,
+        "At each instant STMR has the lowest connectivity of the four.",
+        "λ₂_STMR(t) ≤ λ₂_X(t) at every tick, for every other model X",
+        (if lowest { "holds at every tick" } else { "fails on some tick" }).to_owned(),
+        &[("holds", f64::from(u8::from(lowest)))],
+        lowest,
+    ));
+    let (s0, s1) = stmr.first_last();
+    out.push(Claim::new(
+        "connectivity.stmr-union-rises",
+        "Fig. connectivity (union)",
+        "STMR's union-graph connectivity λ₂(G∪) rises over time.",
+        "λ₂(G∪) at the end > 0 and > its value at the first tick (it never decreases: checked by the monitor's tests)",
+        format!("λ₂(G∪) from {:.4} to {:.4}", s0.lambda2_union, s1.lambda2_union),
+        &[("initial", s0.lambda2_union), ("final", s1.lambda2_union)],
+        s1.lambda2_union > ZERO && s1.lambda2_union > s0.lambda2_union,
+    ));
+    let works: Vec<(&str, f64)> =
+        COMPARED.iter().zip(rs).map(|(k, r)| (label(*k), r.first_last().1.attentional_work)).collect();
+    let w_stmr = works.first().map_or(0.0, |w| w.1);
+    let same_order = works.iter().skip(1).all(|(_, w)| {
+        let ratio = w_stmr / w.max(1e-12);
+        (0.1..=10.0).contains(&ratio)
+    });
+    out.push(Claim::new(
+        "connectivity.attentional-work",
+        "Fig. connectivity (union)",
+        "STMR achieves attentional work similar to the other approaches with very low instantaneous connectivity.",
+        "W_STMR / W_X within [0.1, 10] for every other model X",
+        works.iter().map(|(l, w)| format!("{l} W = {w:.2} s")).collect::<Vec<_>>().join("; "),
+        &works,
+        same_order,
+    ));
+    let fig2 = "Fig. connectivity2";
+    let finals = |k| by_kind(rs, k).map(|r| r.first_last().1);
+    if let (Some(v), Some(c)) = (finals(K::Vicsek), finals(K::CuckerSmale)) {
+        out.push(Claim::new(
+            "connectivity2.vicsek-cs-converge",
+            fig2,
+            "Vicsek and C-S agents converge to a common heading: polarisation reaches 1 and heading variance close to 0.",
+            "final polarisation ≥ 0.95 and heading variance ≤ 0.05 rad², for both",
+            format!(
+                "Vicsek P = {:.3}, var = {:.3}; Cucker–Smale P = {:.3}, var = {:.3}",
+                v.polarisation, v.heading_variance, c.polarisation, c.heading_variance
+            ),
+            &[
+                ("vicsek_polarisation", v.polarisation),
+                ("vicsek_variance", v.heading_variance),
+                ("cs_polarisation", c.polarisation),
+                ("cs_variance", c.heading_variance),
+            ],
+            [v, c].iter().all(|m| m.polarisation >= 0.95 && m.heading_variance <= 0.05),
+        ));
+    }
+    if let Some(w) = finals(K::MaWfi) {
+        out.push(Claim::new(
+            "connectivity2.ma-wfi-no-convergence",
+            fig2,
+            "MA-WFI agents (all controlled) show low polarisation and high heading variance: no convergence.",
+            "final polarisation < 0.9",
+            format!("final polarisation {:.3}, heading variance {:.3} rad²", w.polarisation, w.heading_variance),
+            &[("final_polarisation", w.polarisation), ("heading_variance", w.heading_variance)],
+            w.polarisation < 0.9,
+        ));
+    }
+    let half = stmr.metrics.len() / 2;
+    let p_late: Vec<f64> = stmr.metrics[half..].iter().map(|m| m.polarisation).collect();
+    let p_std = std_dev(&p_late);
+    out.push(Claim::new(
+        "connectivity2.stmr-milling",
+        fig2,
+        "STMR polarisation is continuously variable ('milling about') while the heading variance gradually decreases.",
+        "std of polarisation over the second half ≥ 0.02, and final heading variance < initial",
+        format!(
+            "polarisation std {p_std:.3} over the second half; heading variance from {:.3} to {:.3} rad²",
+            s0.heading_variance, s1.heading_variance
+        ),
+        &[
+            ("polarisation_std", p_std),
+            ("variance_initial", s0.heading_variance),
+            ("variance_final", s1.heading_variance),
+        ],
+        p_std >= 0.02 && s1.heading_variance < s0.heading_variance,
+    ));
+    out
+}
+
+fn turtlebot(runs: &Runs) -> Vec<Claim> {
+    let fig = "Fig. STMD_exp (Turtlebots, simulated)";
+    let trials = |rs: &[RunData]| -> Vec<Vec<Vec<(f64, f64)>>> {
+        rs.iter().map(|r| (0..r.poses.len()).map(|k| r.positions(k)).collect()).collect()
+    };
+    let spread_p = trial_spread(&trials(&runs.pursuit)).overall;
+    let spread_m = trial_spread(&trials(&runs.camouflage)).overall;
+    let shrink = |r: &RunData| mean_pairwise_distance(&r.final_positions()) / mean_pairwise_distance(&r.positions(0));
+    let shrink_p: Vec<f64> = runs.pursuit.iter().map(shrink).collect();
+    let footprint = runs.camouflage.first().map_or(0.2, |r| 2.0 * r.scenario.render.radius);
+    let closest = |rs: &[RunData]| {
+        rs.iter()
+            .flat_map(|r| (0..r.poses.len()).map(|k| min_pairwise_distance(&r.positions(k))))
+            .fold(f64::INFINITY, f64::min)
+    };
+    let (close_m, close_p) = (closest(&runs.camouflage), closest(&runs.pursuit));
+    let pol = |rs: &[RunData]| mean(&rs.iter().map(final_polarisation).collect::<Vec<_>>());
+    let (pol_p, pol_m) = (pol(&runs.pursuit), pol(&runs.camouflage));
+    let n = runs.pursuit.len();
+    vec![
+        Claim::new(
+            "turtlebot.pursuit-converges",
+            fig,
+            "With pure-pursuit STMR the agents converge towards each other.",
+            "mean pairwise distance at the end < at the start, on average over the trials",
+            format!("final / initial mean pairwise distance over {n} trials: mean {:.2}", mean(&shrink_p)),
+            &[("distance_ratio", mean(&shrink_p))],
+            mean(&shrink_p) < 1.0,
+        ),
+        Claim::new(
+            "turtlebot.camouflage-no-collision",
+            fig,
+            "With motion-camouflage STMR the agents do not converge on one point or collide.",
+            "closest approach of any two robots in any camouflage trial ≥ the 2ρ = 0.2 m footprint",
+            format!("closest approach: camouflage {close_m:.3} m, pursuit {close_p:.3} m"),
+            &[("closest_camouflage", close_m), ("closest_pursuit", close_p)],
+            close_m >= footprint,
+        ),
+        Claim::new(
+            "turtlebot.camouflage-less-variance",
+            fig,
+            "Camouflage trials consistently show lower variance of the trajectories than pursuit trials.",
+            "mean RMS deviation of the trials from their mean trajectory: camouflage < pursuit",
+            format!(
+                "camouflage {spread_m:.3} m vs pursuit {spread_p:.3} m ({n} trials each, sensing noise 2 cm / 0.03 rad, latency 50–150 ms)"
+            ),
+            &[("spread_camouflage", spread_m), ("spread_pursuit", spread_p)],
+            spread_m < spread_p,
+        ),
+        Claim::new(
+            "turtlebot.camouflage-polarisation",
+            fig,
+            "The camouflage group motion shows higher polarisation than pursuit.",
+            "mean final polarisation over the trials: camouflage > pursuit",
+            format!("camouflage {pol_m:.3} vs pursuit {pol_p:.3}"),
+            &[("polarisation_camouflage", pol_m), ("polarisation_pursuit", pol_p)],
+            pol_m > pol_p,
+        ),
+    ]
+}

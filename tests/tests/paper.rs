@@ -1,0 +1,181 @@
+//! `stmr paper --quick` end to end: every figure and the claims table are written, the claims'
+//! numbers agree with what is recomputed here, independently, from the run directories the suite
+//! leaves behind, the dwell bound (an invariant of the gate) is reproduced, and a second run gives
+//! a byte-identical claims table.
+#![allow(clippy::unwrap_used, clippy::expect_used)] // test code: a failed unwrap is a failed test
+
+use std::collections::BTreeMap;
+use std::path::Path;
+use std::process::Command;
+
+use serde_json::Value;
+use stmr_tests::bin;
+
+fn paper(out: &Path) -> String {
+    let o = Command::new(bin("stmr")).args(["paper", "--quick", "--out"]).arg(out).output().unwrap();
+    assert!(o.status.success(), "stmr paper failed: {}", String::from_utf8_lossy(&o.stderr));
+    String::from_utf8(o.stdout).unwrap()
+}
+
+/// Last tick's (x, y, theta) of every agent, from `trajectories.csv`.
+fn final_poses(dir: &Path) -> Vec<(f64, f64, f64)> {
+    let text = std::fs::read_to_string(dir.join("trajectories.csv")).unwrap();
+    let rows: Vec<Vec<String>> = text.lines().skip(1).map(|l| l.split(',').map(str::to_owned).collect()).collect();
+    let last = rows.last().unwrap()[0].clone();
+    rows.iter()
+        .filter(|r| r[0] == last)
+        .map(|r| (r[3].parse().unwrap(), r[4].parse().unwrap(), r[5].parse().unwrap()))
+        .collect()
+}
+
+/// Every agent's target column over time, from `trajectories.csv`.
+fn signals(dir: &Path) -> (Vec<Vec<Option<u32>>>, f64) {
+    let text = std::fs::read_to_string(dir.join("trajectories.csv")).unwrap();
+    let mut by_agent: BTreeMap<u32, Vec<Option<u32>>> = BTreeMap::new();
+    let mut dt = 0.0;
+    for l in text.lines().skip(1) {
+        let f: Vec<&str> = l.split(',').collect();
+        if f[0] == "1" {
+            dt = f[1].parse().unwrap();
+        }
+        by_agent.entry(f[2].parse().unwrap()).or_default().push((!f[8].is_empty()).then(|| f[8].parse().unwrap()));
+    }
+    (by_agent.into_values().collect(), dt)
+}
+
+fn last_metric(dir: &Path, column: &str) -> f64 {
+    let text = std::fs::read_to_string(dir.join("metrics.csv")).unwrap();
+    let header: Vec<&str> = text.lines().next().unwrap().split(',').collect();
+    let i = header.iter().position(|h| *h == column).unwrap();
+    text.lines().last().unwrap().split(',').nth(i).unwrap().parse().unwrap()
+}
+
+fn claim<'a>(table: &'a Value, id: &str) -> &'a Value {
+    table["claims"].as_array().unwrap().iter().find(|c| c["id"] == id).unwrap_or_else(|| panic!("no claim {id}"))
+}
+
+#[test]
+fn the_quick_paper_suite_writes_every_figure_and_a_claims_table_that_agrees_with_its_runs() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("a");
+    let stdout = paper(&out);
+    assert!(stdout.contains("claims reproduced"), "{stdout}");
+
+    // Every figure, as PNG and SVG, and referenced by paper.md.
+    let page = std::fs::read_to_string(out.join("paper.md")).unwrap();
+    for stem in [
+        "sim1a-trajectories",
+        "sim1b-headings",
+        "sim1c-trajectories-nodwell",
+        "simexp2-switching",
+        "comp_a-single-controlled",
+        "compare-all-controlled",
+        "connectivity-lambda2",
+        "connectivity2-headings",
+        "turtlebot-trials",
+    ] {
+        let png = std::fs::read(out.join("figures").join(format!("{stem}.png"))).unwrap();
+        assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n", "{stem}.png");
+        let svg = std::fs::read_to_string(out.join("figures").join(format!("{stem}.svg"))).unwrap();
+        assert!(svg.contains("<svg"), "{stem}.svg");
+        assert!(page.contains(&format!("figures/{stem}.png")), "paper.md lacks {stem}");
+    }
+
+    // The table: complete, consistent, every claim the issue names is there.
+    let table: Value = serde_json::from_str(&std::fs::read_to_string(out.join("claims.json")).unwrap()).unwrap();
+    let claims = table["claims"].as_array().unwrap();
+    assert_eq!(table["quick"], true);
+    assert_eq!(table["total"].as_u64().unwrap() as usize, claims.len());
+    let reproduced = claims.iter().filter(|c| c["reproduced"] == true).count();
+    assert_eq!(table["reproduced"].as_u64().unwrap() as usize, reproduced);
+    let md = std::fs::read_to_string(out.join("claims.md")).unwrap();
+    assert!(md.contains(&format!("{reproduced} of {} claims reproduced", claims.len())));
+    assert_eq!(md.matches("reproduced |").count(), claims.len(), "one row per claim");
+    for c in claims {
+        for field in ["figure", "claim", "criterion", "measured"] {
+            assert!(!c[field].as_str().unwrap().is_empty(), "{} has no {field}", c["id"]);
+        }
+    }
+    for id in [
+        "connectivity.stmr-lambda2-zero",
+        "connectivity.others-connected",
+        "connectivity.stmr-union-rises",
+        "connectivity.attentional-work",
+        "connectivity2.vicsek-cs-converge",
+        "connectivity2.ma-wfi-no-convergence",
+        "sim1.dwell-bound",
+        "sim1c.switching-rate",
+        "sim1c.fragmentation",
+        "comp_a.ma-wfi-reaches-zero",
+        "comp_a.vicsek-faster",
+        "comp_a.stmr-rejoins",
+        "comp_a.cucker-smale-inert",
+        "turtlebot.camouflage-less-variance",
+    ] {
+        claim(&table, id);
+    }
+
+    // The gate guarantees the dwell bound: the claim must hold, and it does on the recorded
+    // targets of every run with dwell time, checked here over every window.
+    assert_eq!(claim(&table, "sim1.dwell-bound")["reproduced"], true);
+    let runs = out.join("runs");
+    for seed in [1, 2] {
+        let dir = runs.join("sim1").join(format!("paper-sim-20-{seed}"));
+        let (signals, dt) = signals(&dir);
+        let na = 10f64.ln() / 0.7;
+        for s in &signals {
+            let switches: Vec<usize> =
+                (1..s.len()).filter(|&k| matches!((s[k - 1], s[k]), (Some(a), Some(b)) if a != b)).collect();
+            for i in 0..switches.len() {
+                for j in i..switches.len() {
+                    let span = (switches[j] - switches[i]) as f64 * dt;
+                    assert!((j - i + 1) as f64 <= 1.0 + span / na + 1e-9);
+                }
+            }
+        }
+    }
+
+    // Final polarisation of the runs with dwell, from the recorded headings.
+    let polarisation = |poses: &[(f64, f64, f64)]| {
+        let n = poses.len() as f64;
+        let (c, s) = poses.iter().fold((0.0, 0.0), |(c, s), p| (c + p.2.cos() / n, s + p.2.sin() / n));
+        c.hypot(s)
+    };
+    let mean_p = [1, 2]
+        .iter()
+        .map(|seed| polarisation(&final_poses(&runs.join("sim1").join(format!("paper-sim-20-{seed}")))))
+        .sum::<f64>()
+        / 2.0;
+    let c = claim(&table, "sim1.directional-consensus");
+    assert!((c["values"]["mean_final_polarisation"].as_f64().unwrap() - mean_p).abs() < 1e-9);
+    assert_eq!(c["reproduced"], mean_p >= 0.8);
+
+    // Attentional work of each controller, from each run's metrics.csv.
+    let w = claim(&table, "connectivity.attentional-work");
+    for (label, kind) in
+        [("STMR", "stmr-pursuit"), ("MA-WFI", "ma-wfi"), ("Vicsek", "vicsek"), ("Cucker–Smale", "cucker-smale")]
+    {
+        let dir = runs.join("connectivity").join(format!("connectivity-50-{kind}-1"));
+        let recorded = last_metric(&dir, "attentional_work");
+        assert!((w["values"][label].as_f64().unwrap() - recorded).abs() <= 1e-9 * recorded.max(1.0), "{label}");
+    }
+    // λ₂ of STMR's instantaneous graph, the largest recorded value.
+    let text = std::fs::read_to_string(runs.join("connectivity/connectivity-50-stmr-pursuit-1/metrics.csv")).unwrap();
+    let max_l2 = text.lines().skip(1).map(|l| l.split(',').nth(2).unwrap().parse::<f64>().unwrap()).fold(0.0, f64::max);
+    let z = claim(&table, "connectivity.stmr-lambda2-zero");
+    assert_eq!(z["values"]["max_lambda2"].as_f64().unwrap(), max_l2);
+    assert_eq!(z["reproduced"], max_l2 <= 1e-9);
+
+    // Every run directory can be re-reported from its log alone (it is a normal run directory).
+    let o = Command::new(bin("stmr-monitor"))
+        .arg("report")
+        .arg(runs.join("turtlebot/turtlebot-5-stmr-camouflage-trial1-1"))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+
+    // Deterministic: the same suite again gives the same table, byte for byte.
+    let again = tmp.path().join("b");
+    paper(&again);
+    assert_eq!(std::fs::read(out.join("claims.json")).unwrap(), std::fs::read(again.join("claims.json")).unwrap());
+}
