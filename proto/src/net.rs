@@ -176,15 +176,35 @@ pub fn payload(sample: &zenoh::sample::Sample) -> std::borrow::Cow<'_, [u8]> {
     sample.payload().to_bytes()
 }
 
-/// Log to stderr, filtered by `RUST_LOG` (default: `info` for STMR, `warn` for everything else).
-pub fn init_logging() {
-    let filter = tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| {
+fn log_filter() -> tracing_subscriber::EnvFilter {
+    tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| {
         tracing_subscriber::EnvFilter::new(
             "warn,stmr=info,stmr_agent=info,stmr_world=info,stmr_monitor=info,stmr_deploy=info",
         )
-    });
-    let _ =
-        tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).with_target(false).try_init();
+    })
+}
+
+/// Log to stderr, filtered by `RUST_LOG` (default: `info` for STMR, `warn` for everything else).
+pub fn init_logging() {
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(log_filter())
+        .with_writer(std::io::stderr)
+        .with_target(false)
+        .try_init();
+}
+
+/// Log without colour codes to `writer` (anything `tracing_subscriber` writes to, e.g. a closure
+/// returning an `io::Write`), filtered like [`init_logging`].
+pub fn init_logging_to<W>(writer: W)
+where
+    W: for<'a> tracing_subscriber::fmt::MakeWriter<'a> + Send + Sync + 'static,
+{
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(log_filter())
+        .with_writer(writer)
+        .with_ansi(false)
+        .with_target(false)
+        .try_init();
 }
 
 /// Fetch the run's scenario from the world's `world/scenario` queryable, retrying until

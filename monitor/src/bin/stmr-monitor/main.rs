@@ -1,6 +1,7 @@
-//! `stmr-monitor` (minimal live form): subscribes to the swarm's pose frames and attention
-//! reports, computes the monitor library's metrics for every complete tick, prints one line per
-//! second, and writes `metrics.csv` on exit.
+//! `stmr-monitor` (live): subscribes to the swarm's pose frames and attention reports, computes
+//! the monitor library's metrics for every complete tick, and shows them once per second — as a
+//! terminal dashboard when standard output is a terminal, as plain lines (or JSON) otherwise —
+//! and writes `metrics.csv` on exit.
 //!
 //! A tick is complete when the next tick's frame (or the world's `finished` clock) arrives: the
 //! world only moves on once it has every live agent's report, so by then they have all been
@@ -8,11 +9,11 @@
 
 use std::collections::BTreeMap;
 use std::fs::File;
-use std::io::BufWriter;
+use std::io::{BufWriter, IsTerminal};
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::sync::{Arc, Mutex, PoisonError};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use anyhow::{Context, anyhow};
 use clap::Parser;
@@ -20,15 +21,20 @@ use stmr_monitor::record::MetricsWriter;
 use stmr_monitor::{MetricsRow, Tracker};
 use stmr_proto::drops::SharedDrops;
 use stmr_proto::keys::{self, Key};
-use stmr_proto::net::{Mode, ZenohArgs, fetch_scenario, init_logging, payload, seconds, shutdown_signal};
+use stmr_proto::net::{
+    Mode, ZenohArgs, fetch_scenario, init_logging, init_logging_to, payload, seconds, shutdown_signal,
+};
 use stmr_proto::{AgentId, AttentionReport, ClockTick, PoseFrame, decode};
 use tracing::{info, warn};
+use view::View;
 use zenoh::Wait;
 use zenoh::handlers::RingChannel;
 use zenoh::sample::SampleKind;
 
 mod compare;
+mod dashboard;
 mod report;
+mod view;
 
 #[derive(Debug, Parser)]
 #[command(name = "stmr-monitor", version, about = "STMR swarm monitor: live, or a report from a recorded run")]
@@ -68,42 +74,32 @@ struct Args {
     /// queryable answers.
     #[arg(long)]
     json: bool,
+    /// Plain lines once per second even when standard output is a terminal (no dashboard).
+    #[arg(long)]
+    plain: bool,
     /// Stop when standard input closes (set by `stmr up`).
     #[arg(long, hide = true)]
     parent_watch: bool,
 }
 
-/// The metrics snapshot the monitor prints and serves on `monitor/report`.
-fn snapshot(
-    swarm: &str,
-    scenario: &stmr_proto::Scenario,
-    row: Option<&MetricsRow>,
-    live: usize,
-    switches_per_second: f64,
-    drops: u64,
-) -> serde_json::Value {
-    serde_json::json!({
-        "swarm": swarm,
-        "scenario": scenario.name,
-        "agents": scenario.agents,
-        "live_agents": live,
-        "tick": row.map(|r| r.tick),
-        "t": row.map(|r| r.t),
-        "lambda2": row.map(|r| r.lambda2),
-        "lambda2_union": row.map(|r| r.lambda2_union),
-        "attentional_work": row.map(|r| r.attentional_work),
-        "polarisation": row.map(|r| r.polarisation),
-        "mean_heading": row.map(|r| r.mean_heading),
-        "heading_variance": row.map(|r| r.heading_variance),
-        "circular_variance": row.map(|r| r.circular_variance),
-        "switches_per_second": switches_per_second,
-        "dropped": drops,
-    })
+impl Args {
+    /// Whether the live view is the terminal dashboard.
+    fn dashboard(&self) -> bool {
+        !(self.plain || self.json || self.once) && std::io::stdout().is_terminal()
+    }
 }
 
 fn main() -> ExitCode {
-    init_logging();
     let cli = Cli::parse();
+    // The dashboard owns the terminal: log lines go into it (and to stderr once it closes).
+    let logs = (cli.command.is_none() && cli.live.dashboard()).then(dashboard::LogBuffer::default);
+    match &logs {
+        Some(buffer) => {
+            let buffer = buffer.clone();
+            init_logging_to(move || buffer.writer());
+        }
+        None => init_logging(),
+    }
     match cli.command {
         Some(Command::Report(args)) => return report::main(&args),
         Some(Command::Compare(args)) => return compare::main(&args),
@@ -116,7 +112,13 @@ fn main() -> ExitCode {
             return ExitCode::FAILURE;
         }
     };
-    match runtime.block_on(run(cli.live)) {
+    let result = runtime.block_on(run(cli.live, logs.clone()));
+    if let Some(buffer) = logs {
+        for line in buffer.last(usize::MAX) {
+            eprintln!("{line}");
+        }
+    }
+    match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("stmr-monitor: error: {e:#}");
@@ -130,7 +132,7 @@ fn main() -> ExitCode {
 enum Item {
     Frame(PoseFrame),
     Attention(AttentionReport),
-    Finished(u64),
+    Clock(ClockTick),
 }
 
 /// Decode a sample of the swarm by its key; garbage is counted here, on Zenoh's thread, so it
@@ -162,7 +164,7 @@ fn decode_item(s: &zenoh::sample::Sample, drops: &SharedDrops) -> Option<Item> {
             }
         },
         Ok((_, Key::Clock)) => match decode::<ClockTick>(&bytes) {
-            Ok(c) => c.finished.then_some(Item::Finished(c.tick)),
+            Ok(c) => Some(Item::Clock(c)),
             Err(e) => {
                 what("clock", &e, e.label());
                 None
@@ -182,16 +184,51 @@ struct Pending {
     reports: Vec<AttentionReport>,
 }
 
-async fn run(args: Args) -> anyhow::Result<()> {
+/// Where the live view goes.
+enum Output {
+    Plain,
+    Json,
+    Dashboard(dashboard::Dashboard),
+}
+
+impl Output {
+    /// Show the view (once per second).
+    fn show(&mut self, view: &View) -> anyhow::Result<()> {
+        match self {
+            Self::Plain => {
+                if let Some(line) = view.line() {
+                    println!("{line}");
+                }
+            }
+            Self::Json => println!("{}", view.json()),
+            Self::Dashboard(d) => d.draw(view)?,
+        }
+        Ok(())
+    }
+}
+
+async fn run(args: Args, logs: Option<dashboard::LogBuffer>) -> anyhow::Result<()> {
     let swarm = args.zenoh.swarm()?;
     let session =
         zenoh::open(args.zenoh.config(Mode::Client)?).await.map_err(|e| anyhow!("opening zenoh session: {e}"))?;
+    let result = live(&args, &session, &swarm, logs).await;
+    session.close().await.map_err(|e| anyhow!("closing session: {e}"))?;
+    result
+}
+
+/// The live monitor on an open session.
+async fn live(
+    args: &Args,
+    session: &zenoh::Session,
+    swarm: &stmr_proto::keys::Swarm,
+    logs: Option<dashboard::LogBuffer>,
+) -> anyhow::Result<()> {
     let err = |e: zenoh::Error| anyhow!("zenoh: {e}");
     let shutdown = shutdown_signal(args.parent_watch);
     tokio::pin!(shutdown);
     let timeout = seconds("--scenario-timeout", args.scenario_timeout).map_err(|e| anyhow!(e))?;
     let scenario = tokio::select! {
-        s = fetch_scenario(&session, &swarm, timeout) => s.map_err(|e| anyhow!(e))?,
+        s = fetch_scenario(session, swarm, timeout) => s.map_err(|e| anyhow!(e))?,
         () = &mut shutdown => return Ok(()),
     };
     let ids: Vec<AgentId> = (0..scenario.agents).collect();
@@ -226,8 +263,9 @@ async fn run(args: Args) -> anyhow::Result<()> {
         .with(RingChannel::new(1024))
         .await
         .map_err(err)?;
+    let mut view = View::new(swarm.as_str(), &scenario);
     // The current snapshot, served to any Zenoh client on `monitor/report`.
-    let current = Arc::new(Mutex::new(snapshot(swarm.as_str(), &scenario, None, 0, 0.0, 0).to_string()));
+    let current = Arc::new(Mutex::new(view.json().to_string()));
     let served = current.clone();
     let _queryable = session
         .declare_queryable(swarm.key(Key::Report))
@@ -243,22 +281,40 @@ async fn run(args: Args) -> anyhow::Result<()> {
         .map_err(err)?;
     let _token = session.liveliness().declare_token(swarm.key(Key::AliveMonitor)).await.map_err(err)?;
     info!(swarm = %swarm, agents = scenario.agents, "monitor ready");
+
+    let (quit_tx, mut quit_rx) = tokio::sync::mpsc::unbounded_channel();
+    let mut output = match logs {
+        Some(logs) => Output::Dashboard(dashboard::Dashboard::start(logs, quit_tx)?),
+        None if args.json => Output::Json,
+        None => Output::Plain,
+    };
+    let mut refresh = tokio::time::interval(Duration::from_secs(1));
+    refresh.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
+    refresh.tick().await;
+    if let Output::Dashboard(d) = &mut output {
+        d.draw(&view)?;
+    }
+
     // (t, switches) of the ticks of the last simulated second.
     let mut recent: std::collections::VecDeque<(f64, u64)> = std::collections::VecDeque::new();
-
     let mut pending: BTreeMap<u64, Pending> = BTreeMap::new();
     let mut rows: Vec<MetricsRow> = Vec::new();
     let mut live = std::collections::BTreeSet::new();
-    let mut last_print = Instant::now();
     let mut done = false;
     while !done {
         tokio::select! {
             () = &mut shutdown => break,
+            _ = quit_rx.recv() => break,
+            _ = refresh.tick(), if !args.once => {
+                view.drops.insert("monitor".to_owned(), drops.snapshot().by_reason());
+                output.show(&view)?;
+            }
             s = alive.recv_async() => {
                 let Ok(s) = s else { break };
                 if let Ok((_, Key::AliveAgent(a))) = keys::parse(s.key_expr().as_str()) {
                     if s.kind() == SampleKind::Put { live.insert(a); } else { live.remove(&a); }
                 }
+                view.live = live.len();
             }
             item = rx.recv() => {
                 let Some(item) = item else { break };
@@ -270,70 +326,61 @@ async fn run(args: Args) -> anyhow::Result<()> {
                         pending.entry(tick).or_default().frame = Some(f);
                     }
                     Item::Attention(a) => pending.entry(a.tick).or_default().reports.push(a),
-                    Item::Finished(tick) => {
-                        complete_before = Some(tick + 1);
-                        done = args.exit_when_done;
-                    }
-                }
-                if let Some(limit) = complete_before {
-                    while let Some(entry) = pending.first_entry() {
-                        if *entry.key() >= limit { break; }
-                        let (tick, p) = entry.remove_entry();
-                        match p.frame {
-                            Some(f) => {
-                                // Tracker nodes are the scenario's ids; keep reports in id order.
-                                let mut reports = p.reports;
-                                reports.sort_by_key(|r| r.agent);
-                                reports.dedup_by_key(|r| r.agent);
-                                if rows.last().is_none_or(|r| r.tick < tick) {
-                                    let row = tracker.observe(tick, f.stamp, &f.poses, &reports);
-                                    let switched = reports.iter().filter(|r| r.stmd.is_some_and(|s| s.switched)).count() as u64;
-                                    recent.push_back((row.t, switched));
-                                    while recent.front().is_some_and(|&(t, _)| t <= row.t - 1.0) {
-                                        recent.pop_front();
-                                    }
-                                    let rate = recent.iter().map(|&(_, n)| n).sum::<u64>() as f64;
-                                    let snap = snapshot(swarm.as_str(), &scenario, Some(&row), live.len(), rate, drops.snapshot().total());
-                                    *current.lock().unwrap_or_else(PoisonError::into_inner) = snap.to_string();
-                                    rows.push(row);
-                                    if args.once {
-                                        done = true;
-                                    }
-                                }
-                            }
-                            None => {
-                                drops.count("tick", "no-frame");
-                            }
+                    Item::Clock(c) => {
+                        view.mode = Some(c.mode);
+                        view.ticks = c.ticks;
+                        if c.finished {
+                            view.finished = true;
+                            complete_before = Some(c.tick + 1);
+                            done = args.exit_when_done;
                         }
                     }
                 }
-                if last_print.elapsed() >= Duration::from_secs(1) && !args.once {
-                    last_print = Instant::now();
-                    if args.json {
-                        println!("{}", current.lock().unwrap_or_else(PoisonError::into_inner));
-                    } else if let Some(r) = rows.last() {
-                        println!(
-                            "tick {:>6}  t {:>8.2} s  live {:>4}  lambda2 {:>8.4}  lambda2_union {:>8.4}  work {:>10.3}  polarisation {:.3}  drops {}",
-                            r.tick, r.t, live.len(), r.lambda2, r.lambda2_union, r.attentional_work, r.polarisation, drops.snapshot().total()
-                        );
+                let Some(limit) = complete_before else { continue };
+                while let Some(entry) = pending.first_entry() {
+                    if *entry.key() >= limit { break; }
+                    let (tick, p) = entry.remove_entry();
+                    let Some(f) = p.frame else {
+                        drops.count("tick", "no-frame");
+                        continue;
+                    };
+                    if rows.last().is_some_and(|r| r.tick >= tick) {
+                        continue;
+                    }
+                    // Tracker nodes are the scenario's ids; keep reports in id order.
+                    let mut reports = p.reports;
+                    reports.sort_by_key(|r| r.agent);
+                    reports.dedup_by_key(|r| r.agent);
+                    let row = tracker.observe(tick, f.stamp, &f.poses, &reports);
+                    let switched = reports.iter().filter(|r| r.stmd.is_some_and(|s| s.switched)).count() as u64;
+                    recent.push_back((row.t, switched));
+                    while recent.front().is_some_and(|&(t, _)| t <= row.t - 1.0) {
+                        recent.pop_front();
+                    }
+                    view.switches_per_second = recent.iter().map(|&(_, n)| n).sum::<u64>() as f64;
+                    view.row = Some(row);
+                    view.history.push(&row);
+                    view.drops.insert("monitor".to_owned(), drops.snapshot().by_reason());
+                    *current.lock().unwrap_or_else(PoisonError::into_inner) = view.json().to_string();
+                    rows.push(row);
+                    if args.once {
+                        done = true;
                     }
                 }
             }
         }
     }
+    view.drops.insert("monitor".to_owned(), drops.snapshot().by_reason());
+    drop(output); // restores the terminal before the last words
     if args.once || args.json {
-        println!("{}", current.lock().unwrap_or_else(PoisonError::into_inner));
-    } else if let Some(r) = rows.last() {
-        println!(
-            "final tick {}  t {:.2} s  lambda2 {:.4}  lambda2_union {:.4}  work {:.3}  polarisation {:.3}  drops {}",
-            r.tick,
-            r.t,
-            r.lambda2,
-            r.lambda2_union,
-            r.attentional_work,
-            r.polarisation,
-            drops.snapshot().total()
-        );
+        println!("{}", view.json());
+    } else {
+        if let Some(line) = view.line() {
+            println!("final {line}");
+        }
+        for line in view.drop_lines() {
+            println!("{line}");
+        }
     }
     if let Some(path) = &args.out {
         let file = File::create(path).with_context(|| format!("creating {}", path.display()))?;
@@ -343,6 +390,5 @@ async fn run(args: Args) -> anyhow::Result<()> {
         }
         w.finish().with_context(|| path.display().to_string())?;
     }
-    session.close().await.map_err(|e| anyhow!("closing session: {e}"))?;
     Ok(())
 }
