@@ -11,7 +11,7 @@ use clap::Parser;
 use stmr_agent::{Agent, AgentError};
 use stmr_proto::drops::SharedDrops;
 use stmr_proto::keys::Key;
-use stmr_proto::net::{Mode, ZenohArgs, fetch_scenario, init_logging, payload, seconds, shutdown_signal};
+use stmr_proto::net::{Mode, ZenohArgs, fetch_scenario, init_logging, payload, seconds, serve_drops, shutdown_signal};
 use stmr_proto::{PoseFrame, Scenario, VelocityCommand, decode, encode};
 use tracing::{info, warn};
 use zenoh::Wait;
@@ -142,6 +142,10 @@ async fn run(args: Args) -> anyhow::Result<()> {
         })
         .await
         .map_err(|e| anyhow!("subscribing to frames: {e}"))?;
+    // Its drop counters, for the world's summary and the monitor.
+    let drops_q = serve_drops(&session, &swarm, Key::AgentDrops(id), drops.clone())
+        .await
+        .map_err(|e| anyhow!("declaring the drops queryable: {e}"))?;
     // Presence is announced only once the agent can hear frames: the world starts (or waits for
     // it) as soon as the token appears, and the declarations reach the router in this order.
     let token = session
@@ -152,6 +156,7 @@ async fn run(args: Args) -> anyhow::Result<()> {
     info!(agent = id, scenario = %scenario.name, "agent ready");
     shutdown.await;
     drop(frames);
+    drop(drops_q);
     {
         let core = core.lock().unwrap_or_else(PoisonError::into_inner);
         let stop = VelocityCommand::stop(id, core.last_tick.map_or(0, |t| t + 1));

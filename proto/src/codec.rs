@@ -5,7 +5,7 @@
 use serde::Serialize;
 use serde::de::DeserializeOwned;
 
-use crate::msg::{AttentionReport, ClockTick, Pose, PoseFrame, VelocityCommand};
+use crate::msg::{AttentionReport, ClockTick, DropCounts, Pose, PoseFrame, VelocityCommand};
 use crate::scenario::Scenario;
 
 /// Version byte that starts every payload.
@@ -186,6 +186,30 @@ impl Message for ClockTick {
     }
 }
 
+impl Message for DropCounts {
+    const KIND: &'static str = "drops";
+    fn validate(&self) -> Result<(), Invalid> {
+        if self.counts.len() > Self::MAX_COUNTERS {
+            return Err(Invalid::new(
+                "counts",
+                format!("{} counters, at most {}", self.counts.len(), Self::MAX_COUNTERS),
+            ));
+        }
+        let name_ok = |n: &str| {
+            !n.is_empty()
+                && n.len() <= Self::MAX_NAME
+                && n.bytes().all(|b| b.is_ascii_alphanumeric() || matches!(b, b'/' | b'-' | b'_'))
+        };
+        if let Some((n, _)) = self.counts.iter().find(|(n, _)| !name_ok(n)) {
+            return Err(Invalid::new("counts", format!("bad counter name {n:?}")));
+        }
+        if self.counts.windows(2).any(|w| w[0].0 >= w[1].0) {
+            return Err(Invalid::new("counts", "not sorted by name, or a duplicate name"));
+        }
+        Ok(())
+    }
+}
+
 impl Message for Scenario {
     const KIND: &'static str = "scenario";
     fn validate(&self) -> Result<(), Invalid> {
@@ -302,6 +326,9 @@ mod tests {
             let _ = decode::<Pose>(&bytes);
             let _ = decode::<VelocityCommand>(&bytes);
             let _ = decode::<ClockTick>(&bytes);
+            if let Ok(d) = decode::<DropCounts>(&bytes) {
+                assert!(d.validate().is_ok());
+            }
             let _ = decode::<Scenario>(&bytes);
         }
     }
@@ -343,6 +370,36 @@ mod tests {
         let mut raw = vec![PROTOCOL_VERSION];
         raw.extend(bincode::serde::encode_to_vec(&f, config()).unwrap());
         assert!(matches!(decode::<PoseFrame>(&raw), Err(CodecError::Invalid { field: "poses", .. })));
+    }
+
+    #[test]
+    fn drop_counts_round_trip_and_bad_ones_are_rejected() {
+        let mut d = crate::drops::Drops::default();
+        d.count("frame", "decode");
+        d.count("frame", "decode");
+        d.count("attention", "id-mismatch");
+        let c = DropCounts::from(&d);
+        assert_eq!(c.counts, [("attention/id-mismatch".to_owned(), 1), ("frame/decode".to_owned(), 2)]);
+        assert_eq!(decode::<DropCounts>(&encode(&c).unwrap()).unwrap(), c);
+        assert_eq!(decode::<DropCounts>(&encode(&DropCounts::default()).unwrap()).unwrap(), DropCounts::default());
+        let raw = |c: &DropCounts| {
+            let mut b = vec![PROTOCOL_VERSION];
+            b.extend(bincode::serde::encode_to_vec(c, config()).unwrap());
+            b
+        };
+        let bad = [
+            DropCounts { counts: vec![("b".into(), 1), ("a".into(), 1)] },
+            DropCounts { counts: vec![("a".into(), 1), ("a".into(), 2)] },
+            DropCounts { counts: vec![(String::new(), 1)] },
+            DropCounts { counts: vec![("x y".into(), 1)] },
+            DropCounts { counts: vec![("\u{1b}[2J".into(), 1)] },
+            DropCounts { counts: vec![("x".repeat(65), 1)] },
+            DropCounts { counts: (0..257).map(|i| (format!("k{i:04}"), 1)).collect() },
+        ];
+        for c in &bad {
+            assert!(encode(c).is_err(), "{c:?}");
+            assert!(matches!(decode::<DropCounts>(&raw(c)), Err(CodecError::Invalid { field: "counts", .. })), "{c:?}");
+        }
     }
 
     #[test]

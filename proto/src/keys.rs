@@ -32,6 +32,26 @@ pub enum Key {
     Scenario,
     /// `monitor/report`: queryable serving the current metrics snapshot (JSON).
     Report,
+    /// `drops/world`: queryable serving the world's drop counters ([`crate::DropCounts`]).
+    WorldDrops,
+    /// `drops/agent/<id>`: queryable serving an agent's drop counters.
+    AgentDrops(AgentId),
+    /// `drops/monitor`: queryable serving the monitor's drop counters.
+    MonitorDrops,
+}
+
+impl Key {
+    /// The process a `drops/…` key belongs to, as run summaries name it: `world`, `agent/<id>`,
+    /// `monitor`; `None` for every other key.
+    #[must_use]
+    pub fn drops_process(self) -> Option<String> {
+        match self {
+            Self::WorldDrops => Some("world".to_owned()),
+            Self::AgentDrops(id) => Some(format!("agent/{id}")),
+            Self::MonitorDrops => Some("monitor".to_owned()),
+            _ => None,
+        }
+    }
 }
 
 /// A swarm name: non-empty, ASCII letters, digits, `-` and `_` only (so it never contains key
@@ -81,9 +101,16 @@ impl Swarm {
             Key::Cmd(_) => "cmd/*",
             Key::Attention(_) => "attention/*",
             Key::AliveAgent(_) => "alive/agent/*",
+            Key::AgentDrops(_) => "drops/agent/*",
             other => return self.key(other),
         };
         format!("{ROOT}/{}/{family}", self.0)
+    }
+
+    /// Every process's drop-counter queryable (`drops/**`).
+    #[must_use]
+    pub fn all_drops(&self) -> String {
+        format!("{ROOT}/{}/drops/**", self.0)
     }
 
     /// Everything of this swarm.
@@ -118,6 +145,9 @@ impl fmt::Display for Key {
             Self::AliveMonitor => f.write_str("alive/monitor"),
             Self::Scenario => f.write_str("world/scenario"),
             Self::Report => f.write_str("monitor/report"),
+            Self::WorldDrops => f.write_str("drops/world"),
+            Self::AgentDrops(id) => write!(f, "drops/agent/{id}"),
+            Self::MonitorDrops => f.write_str("drops/monitor"),
         }
     }
 }
@@ -148,6 +178,9 @@ pub fn parse(full: &str) -> Result<(Swarm, Key), KeyError> {
         ["alive", "monitor"] => Key::AliveMonitor,
         ["world", "scenario"] => Key::Scenario,
         ["monitor", "report"] => Key::Report,
+        ["drops", "world"] => Key::WorldDrops,
+        ["drops", "agent", id] => Key::AgentDrops(parse_id(id, full)?),
+        ["drops", "monitor"] => Key::MonitorDrops,
         _ => return Err(KeyError::Unknown(full.to_owned())),
     };
     Ok((swarm, key))
@@ -170,6 +203,9 @@ mod tests {
             Just(Key::AliveMonitor),
             Just(Key::Scenario),
             Just(Key::Report),
+            Just(Key::WorldDrops),
+            any::<u32>().prop_map(Key::AgentDrops),
+            Just(Key::MonitorDrops),
         ]
     }
 
@@ -193,6 +229,13 @@ mod tests {
         assert_eq!(s.key(Key::AliveAgent(0)), "stmr/default/alive/agent/0");
         assert_eq!(s.wildcard(Key::Attention(0)), "stmr/default/attention/*");
         assert_eq!(s.wildcard(Key::Frame), "stmr/default/frame");
+        assert_eq!(s.key(Key::AgentDrops(3)), "stmr/default/drops/agent/3");
+        assert_eq!(s.wildcard(Key::AgentDrops(0)), "stmr/default/drops/agent/*");
+        assert_eq!(s.all_drops(), "stmr/default/drops/**");
+        assert_eq!(Key::AgentDrops(3).drops_process().as_deref(), Some("agent/3"));
+        assert_eq!(Key::WorldDrops.drops_process().as_deref(), Some("world"));
+        assert_eq!(Key::MonitorDrops.drops_process().as_deref(), Some("monitor"));
+        assert_eq!(Key::Frame.drops_process(), None);
         for bad in ["", "a/b", "*", "x$y", "a b", &"x".repeat(65)] {
             assert!(Swarm::new(bad).is_err(), "{bad:?}");
         }
@@ -206,6 +249,8 @@ mod tests {
             "other/default/cmd/1",
             "stmr/de*/cmd/1",
             "stmr/default",
+            "stmr/default/drops/agent/01",
+            "stmr/default/drops/nobody",
         ] {
             assert!(parse(bad).is_err(), "{bad:?}");
         }

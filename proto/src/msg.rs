@@ -110,3 +110,30 @@ pub struct ClockTick {
     /// True on the last message of a run.
     pub finished: bool,
 }
+
+/// A process's drop counters (SPEC §3, §9): how many inbound samples it could not use, by
+/// `key/reason` (e.g. `frame/decode`), sorted by name, names unique. Served by every process on
+/// its `drops/<process>` queryable; the world records them in the run log and `summary.json`.
+#[derive(Debug, Clone, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub struct DropCounts {
+    pub counts: Vec<(String, u64)>,
+}
+
+impl DropCounts {
+    /// Most counters a report may carry.
+    pub const MAX_COUNTERS: usize = 256;
+    /// Longest counter name (bytes).
+    pub const MAX_NAME: usize = 64;
+
+    /// The counters as a map.
+    #[must_use]
+    pub fn to_map(&self) -> std::collections::BTreeMap<String, u64> {
+        self.counts.iter().cloned().collect()
+    }
+}
+
+impl From<&crate::drops::Drops> for DropCounts {
+    fn from(d: &crate::drops::Drops) -> Self {
+        Self { counts: d.by_reason().into_iter().collect() }
+    }
+}

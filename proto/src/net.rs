@@ -4,9 +4,14 @@
 //! Defaults follow SPEC §3: multicast scouting off, explicit endpoints, clients that retry their
 //! connection (so a process may start before its router, and survives a router restart).
 
+use std::collections::BTreeMap;
 use std::path::PathBuf;
 
-use crate::keys::{KeyError, Swarm};
+use zenoh::Wait;
+
+use crate::drops::SharedDrops;
+use crate::keys::{Key, KeyError, Swarm};
+use crate::msg::{AgentId, DropCounts};
 
 /// Default router endpoint on this machine.
 pub const DEFAULT_ENDPOINT: &str = "tcp/127.0.0.1:7447";
@@ -237,6 +242,89 @@ pub async fn fetch_scenario(
         tokio::time::sleep(std::time::Duration::from_millis(100)).await;
     }
     Err(format!("no scenario from {key} within {timeout:?}: {last_error}"))
+}
+
+/// Declare the drop-counter queryable `key` (a `drops/…` key of `swarm`): every query is answered
+/// with the current counters of `drops`, as [`DropCounts`] under `key` itself.
+pub async fn serve_drops(
+    session: &zenoh::Session,
+    swarm: &Swarm,
+    key: Key,
+    drops: SharedDrops,
+) -> zenoh::Result<zenoh::query::Queryable<()>> {
+    let full = swarm.key(key);
+    let reply_key = full.clone();
+    session
+        .declare_queryable(full)
+        .callback(move |q| {
+            let result = crate::encode(&DropCounts::from(&drops.snapshot()))
+                .map_err(|e| e.to_string())
+                .and_then(|bytes| q.reply(reply_key.as_str(), bytes).wait().map_err(|e| e.to_string()));
+            if let Err(e) = result
+                && drops.count("drops", "reply")
+            {
+                tracing::warn!(error = %e, "could not answer a drops query (further failures counted)");
+            }
+        })
+        .await
+}
+
+/// Drop counters by process name (`world`, `monitor`, `agent/<id>`), then by `key/reason`.
+pub type DropTable = BTreeMap<String, BTreeMap<String, u64>>;
+
+/// Ask every other process of `swarm` for its drop counters (`drops/**`; this session's own
+/// queryables are not asked: the caller has its own counters at hand), waiting at most `timeout`
+/// for the answers. A reply that cannot be used (bad key, an agent id outside `0..agents`, an
+/// undecodable or invalid payload, an error reply) is counted in `bad` as `drops/<reason>`; a
+/// second reply for the same process as `drops/duplicate` (the first is kept).
+pub async fn collect_drops(
+    session: &zenoh::Session,
+    swarm: &Swarm,
+    agents: AgentId,
+    timeout: std::time::Duration,
+    bad: &SharedDrops,
+) -> DropTable {
+    let mut table = DropTable::new();
+    let replies = match session
+        .get(swarm.all_drops())
+        .target(zenoh::query::QueryTarget::All)
+        .consolidation(zenoh::query::ConsolidationMode::None)
+        .allowed_destination(zenoh::sample::Locality::Remote)
+        .timeout(timeout)
+        .await
+    {
+        Ok(r) => r,
+        Err(e) => {
+            if bad.count("drops", "query") {
+                tracing::warn!(error = %e, "could not query the drop counters");
+            }
+            return table;
+        }
+    };
+    while let Ok(reply) = replies.recv_async().await {
+        let why = match reply.result() {
+            Err(_) => "error-reply",
+            Ok(sample) => match crate::keys::parse(sample.key_expr().as_str()) {
+                Ok((s, k)) if &s == swarm => match (k, k.drops_process()) {
+                    (Key::AgentDrops(id), _) if id >= agents => "unknown-agent",
+                    (_, None) => "key",
+                    (_, Some(process)) => match crate::decode::<DropCounts>(&payload(sample)) {
+                        Err(e) => e.label(),
+                        Ok(_) if table.contains_key(&process) => "duplicate",
+                        Ok(c) => {
+                            table.insert(process, c.to_map());
+                            continue;
+                        }
+                    },
+                },
+                _ => "key",
+            },
+        };
+        if bad.count("drops", why) {
+            tracing::warn!(why, "dropped a drop-counter reply (further ones counted, logged at most every 5 s)");
+        }
+    }
+    table
 }
 
 /// A duration from a user-given number of seconds: an error, not a panic, when it is negative,

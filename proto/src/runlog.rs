@@ -32,10 +32,14 @@ pub enum Record {
     Tick { t: f64, frame: PoseFrame, commands: Vec<VelocityCommand>, reports: Vec<AttentionReport> },
     /// Something that happened to an agent (lost, joined, rejoined, watchdog, …).
     Event { tick: u64, agent: AgentId, kind: String, detail: String },
-    /// Inbound samples dropped so far, by `key/reason` (written at the end).
+    /// Inbound samples the world dropped, by `key/reason` (written at the end).
     Drops { counts: Vec<(String, u64)> },
     /// The run ended normally after `ticks` steps.
     End { ticks: u64, wall_seconds: f64 },
+    /// Inbound samples another process (`monitor`, `agent/<id>`) dropped, by `key/reason`, as it
+    /// answered the world at the end of the run (written before [`Record::End`]). Appended to
+    /// version 1 later: logs without it read as before; a reader older than it stops there.
+    ProcessDrops { process: String, counts: Vec<(String, u64)> },
 }
 
 /// CRC-32 (IEEE 802.3, reflected, as zlib and PNG use).

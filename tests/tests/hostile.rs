@@ -1,7 +1,8 @@
 //! Hostile input on every key of a running swarm: random bytes, truncated and oversized payloads,
 //! other protocol versions, trailing bytes, NaN numbers, ids that do not match their key. No
-//! process dies, the lockstep run stays bit-identical to the in-process simulator, and the world
-//! counts what it dropped.
+//! process dies, the lockstep run stays bit-identical to the in-process simulator, and every
+//! process counts what it dropped: the world's, the agents' and the monitor's counts all reach
+//! `summary.json` and the run log.
 #![allow(clippy::unwrap_used, clippy::expect_used)] // test code: a failed unwrap is a failed test
 
 use std::time::Duration;
@@ -128,7 +129,14 @@ async fn garbage_on_every_key_is_counted_and_changes_nothing() {
     assert!(events.is_empty(), "agents were disturbed: {events:?}");
     assert_same_run(&out, &local);
     let drops = &s["runtime"]["drops"];
-    assert!(s["runtime"]["dropped_total"].as_u64().unwrap() > 100, "{drops}");
+    let total: u64 = drops
+        .as_object()
+        .unwrap()
+        .values()
+        .flat_map(|counts| counts.as_object().unwrap().values().map(|n| n.as_u64().unwrap()))
+        .sum();
+    assert_eq!(s["runtime"]["dropped_total"].as_u64(), Some(total), "{drops}");
+    assert!(total > 100, "{drops}");
     for reason in [
         "cmd/decode",
         "cmd/version",
@@ -140,6 +148,23 @@ async fn garbage_on_every_key_is_counted_and_changes_nothing() {
         "attention/unknown-neighbour",
         "alive/unknown-agent",
     ] {
-        assert!(drops[reason].as_u64().is_some_and(|n| n > 0), "no {reason} drop counted: {drops}");
+        assert!(drops["world"][reason].as_u64().is_some_and(|n| n > 0), "no {reason} drop counted: {drops}");
     }
+    // Only agents and the monitor hear the frame key; only the monitor (of those two) hears
+    // attention. Every round sent 21 payloads with a wrong version byte to the frame key.
+    let on_frame = u64::from(rounds) * 21;
+    for process in (0..5).map(|k| format!("agent/{k}")).chain(["monitor".to_owned()]) {
+        for reason in ["frame/version", "frame/decode"] {
+            let n = drops[&process][reason].as_u64().unwrap_or(0);
+            assert!(n > 0, "{process} counted no {reason}: {drops}");
+        }
+        let n = drops[&process]["frame/version"].as_u64().unwrap();
+        assert!(n <= on_frame, "{process}: {n} frame/version drops of {on_frame} sent");
+    }
+    assert!(drops["monitor"]["attention/decode"].as_u64().is_some_and(|n| n > 0), "{drops}");
+    assert!(drops["world"].get("frame/version").is_none(), "the world does not hear frames: {drops}");
+    // The run log has them too: the report recomputed from it lists the agents' drops.
+    let report = std::fs::read_to_string(out.join("report/report.md")).unwrap();
+    assert!(report.contains("- agent/3: frame/version: "), "{report}");
+    assert!(report.contains("- world: cmd/decode: "), "{report}");
 }

@@ -72,8 +72,10 @@ pub struct Latency {
 pub struct RuntimeSummary {
     pub mode: ClockMode,
     pub events: Vec<Event>,
-    /// Dropped inbound samples by `key/reason`.
-    pub drops: BTreeMap<String, u64>,
+    /// Dropped inbound samples by process (`world`, `monitor`, `agent/<id>`: every process that
+    /// answered the world's query at the end of the run), then by `key/reason`.
+    pub drops: BTreeMap<String, BTreeMap<String, u64>>,
+    /// All of them added up.
     pub dropped_total: u64,
     pub latency: Option<Latency>,
 }
@@ -184,8 +186,15 @@ impl Recorder {
     ) -> Result<Summary, RunDirError> {
         let mut log = self.log;
         if let Some(rt) = &runtime {
-            let counts = rt.drops.iter().map(|(k, v)| (k.clone(), *v)).collect();
-            log.write(&Record::Drops { counts }).map_err(io(&self.lpath))?;
+            for (process, counts) in &rt.drops {
+                let counts = counts.iter().map(|(k, v)| (k.clone(), *v)).collect();
+                let record = if process == "world" {
+                    Record::Drops { counts }
+                } else {
+                    Record::ProcessDrops { process: process.clone(), counts }
+                };
+                log.write(&record).map_err(io(&self.lpath))?;
+            }
         }
         log.write(&Record::End { ticks: self.last.map_or(0, |r| r.tick), wall_seconds }).map_err(io(&self.lpath))?;
         self.traj.finish().map_err(io(&self.tpath))?;

@@ -22,7 +22,8 @@ use stmr_monitor::{MetricsRow, Tracker};
 use stmr_proto::drops::SharedDrops;
 use stmr_proto::keys::{self, Key};
 use stmr_proto::net::{
-    Mode, ZenohArgs, fetch_scenario, init_logging, init_logging_to, payload, seconds, shutdown_signal,
+    Mode, ZenohArgs, collect_drops, fetch_scenario, init_logging, init_logging_to, payload, seconds, serve_drops,
+    shutdown_signal,
 };
 use stmr_proto::{AgentId, AttentionReport, ClockTick, PoseFrame, decode};
 use tracing::{info, warn};
@@ -279,8 +280,27 @@ async fn live(
         })
         .await
         .map_err(err)?;
+    let _drops_q = serve_drops(session, swarm, Key::MonitorDrops, drops.clone()).await.map_err(err)?;
     let _token = session.liveliness().declare_token(swarm.key(Key::AliveMonitor)).await.map_err(err)?;
     info!(swarm = %swarm, agents = scenario.agents, "monitor ready");
+    // Every other process's drop counters, asked for once per second.
+    let others = Arc::new(Mutex::new(view::DropTable::new()));
+    let poll = {
+        let (session, swarm, others, bad) = (session.clone(), swarm.clone(), others.clone(), drops.clone());
+        let agents = scenario.agents;
+        tokio::spawn(async move {
+            loop {
+                let table = collect_drops(&session, &swarm, agents, Duration::from_millis(500), &bad).await;
+                *others.lock().unwrap_or_else(PoisonError::into_inner) = table;
+                tokio::time::sleep(Duration::from_secs(1)).await;
+            }
+        })
+    };
+    let update_drops = |view: &mut View| {
+        let mut table = others.lock().unwrap_or_else(PoisonError::into_inner).clone();
+        table.insert("monitor".to_owned(), drops.snapshot().by_reason());
+        view.drops = table;
+    };
 
     let (quit_tx, mut quit_rx) = tokio::sync::mpsc::unbounded_channel();
     let mut output = match logs {
@@ -306,7 +326,8 @@ async fn live(
             () = &mut shutdown => break,
             _ = quit_rx.recv() => break,
             _ = refresh.tick(), if !args.once => {
-                view.drops.insert("monitor".to_owned(), drops.snapshot().by_reason());
+                update_drops(&mut view);
+                *current.lock().unwrap_or_else(PoisonError::into_inner) = view.json().to_string();
                 output.show(&view)?;
             }
             s = alive.recv_async() => {
@@ -360,7 +381,7 @@ async fn live(
                     view.switches_per_second = recent.iter().map(|&(_, n)| n).sum::<u64>() as f64;
                     view.row = Some(row);
                     view.history.push(&row);
-                    view.drops.insert("monitor".to_owned(), drops.snapshot().by_reason());
+                    update_drops(&mut view);
                     *current.lock().unwrap_or_else(PoisonError::into_inner) = view.json().to_string();
                     rows.push(row);
                     if args.once {
@@ -370,7 +391,8 @@ async fn live(
             }
         }
     }
-    view.drops.insert("monitor".to_owned(), drops.snapshot().by_reason());
+    poll.abort();
+    update_drops(&mut view);
     drop(output); // restores the terminal before the last words
     if args.once || args.json {
         println!("{}", view.json());

@@ -63,7 +63,8 @@ pub(crate) struct Recomputed {
     /// Tick at which the tracked target of `--agent` changed, with the new target.
     signal: Vec<(f64, Option<AgentId>)>,
     events: Vec<(u64, AgentId, String, String)>,
-    drops: Vec<(String, u64)>,
+    /// (process, key/reason, count).
+    drops: Vec<(String, String, u64)>,
     ended: bool,
 }
 
@@ -105,7 +106,10 @@ pub(crate) fn recompute(records: Vec<Record>, agent: AgentId) -> anyhow::Result<
                 }
             }
             Record::Event { tick, agent, kind, detail } => out.events.push((tick, agent, kind, detail)),
-            Record::Drops { counts } => out.drops = counts,
+            Record::Drops { counts } => out.drops.extend(counts.into_iter().map(|(k, n)| ("world".to_owned(), k, n))),
+            Record::ProcessDrops { process, counts } => {
+                out.drops.extend(counts.into_iter().map(|(k, n)| (process.clone(), k, n)));
+            }
             Record::End { .. } => out.ended = true,
             Record::Header { .. } => anyhow::bail!("a second header record"),
         }
@@ -316,8 +320,8 @@ fn markdown(r: &Recomputed, args: &ReportArgs, damage: Option<&LogError>) -> Str
     if r.drops.is_empty() {
         let _ = writeln!(md, "None recorded.");
     }
-    for (k, n) in &r.drops {
-        let _ = writeln!(md, "- {k}: {n}");
+    for (process, k, n) in &r.drops {
+        let _ = writeln!(md, "- {process}: {k}: {n}");
     }
     md
 }
@@ -349,7 +353,7 @@ fn json(r: &Recomputed, damage: Option<&LogError>) -> String {
         })),
         "agents": agents,
         "events": events,
-        "drops": r.drops.iter().map(|(k, n)| json!({"key": k, "count": n})).collect::<Vec<_>>(),
+        "drops": r.drops.iter().map(|(p, k, n)| json!({"process": p, "key": k, "count": n})).collect::<Vec<_>>(),
     });
     serde_json::to_string_pretty(&value).unwrap_or_else(|e| format!("{{\"error\": {:?}}}", e.to_string()))
 }

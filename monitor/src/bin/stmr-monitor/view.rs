@@ -7,8 +7,7 @@ use std::collections::{BTreeMap, VecDeque};
 use stmr_monitor::MetricsRow;
 use stmr_proto::ClockMode;
 
-/// Drop counters by process (`world`, `monitor`, `agent/<id>`), then by `key/reason`.
-pub type DropTable = BTreeMap<String, BTreeMap<String, u64>>;
+pub use stmr_proto::net::DropTable;
 
 /// The last values of the two sparkline series, one point per observed tick.
 #[derive(Debug, Clone)]

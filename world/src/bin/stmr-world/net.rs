@@ -6,7 +6,7 @@ use std::time::Instant;
 
 use stmr_proto::drops::SharedDrops;
 use stmr_proto::keys::{self, Key, Swarm};
-use stmr_proto::net::payload;
+use stmr_proto::net::{payload, serve_drops};
 use stmr_proto::{AgentId, AttentionReport, Message, Scenario, VelocityCommand, decode, encode};
 use tokio::sync::mpsc::UnboundedSender;
 use tracing::warn;
@@ -59,6 +59,7 @@ pub struct Inputs {
     _agents: zenoh::pubsub::Subscriber<()>,
     _monitor: zenoh::pubsub::Subscriber<()>,
     _scenario: zenoh::query::Queryable<()>,
+    _drops: zenoh::query::Queryable<()>,
 }
 
 pub async fn declare(
@@ -148,5 +149,14 @@ pub async fn declare(
         .await
         .map_err(err)?;
 
-    Ok(Inputs { _cmd: cmd, _attention: attention, _agents: agents, _monitor: monitor, _scenario: scenario_q })
+    let drops_q = serve_drops(session, swarm, Key::WorldDrops, drops.clone()).await.map_err(err)?;
+
+    Ok(Inputs {
+        _cmd: cmd,
+        _attention: attention,
+        _agents: agents,
+        _monitor: monitor,
+        _scenario: scenario_q,
+        _drops: drops_q,
+    })
 }

@@ -8,7 +8,7 @@ use std::time::Instant;
 
 use anyhow::anyhow;
 use stmr_proto::keys::{Key, Swarm};
-use stmr_proto::net::{seconds, shutdown_signal};
+use stmr_proto::net::{collect_drops, seconds, shutdown_signal};
 use stmr_proto::{AgentId, AttentionReport, ClockMode, ClockTick, Scenario, VelocityCommand, encode};
 use stmr_world::World;
 use stmr_world::rundir::{Event, Latency, Recorder, RuntimeSummary};
@@ -21,6 +21,9 @@ use crate::Args;
 use stmr_proto::drops::SharedDrops;
 
 use crate::net::{Inbound, declare};
+
+/// How long the world waits at the end of a run for every process's drop counters.
+const DROPS_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(2);
 
 /// Presence of the agents as the world sees it.
 #[derive(Debug, Default)]
@@ -155,10 +158,13 @@ pub async fn run(args: &Args, session: &Session, swarm: &Swarm, scenario: &Scena
             None
         }
     };
+    // Every process's drop counters, asked for while they are all still up (they stop once the
+    // world has gone); the world's own are taken last, so they include bad replies.
+    let mut drops_by = collect_drops(session, swarm, scenario.agents, DROPS_TIMEOUT, &drops).await;
+    drops_by.insert("world".to_owned(), drops.snapshot().by_reason());
     outputs.finished(&world, mode, scenario.ticks(), scenario.dt).await?;
-    let d = drops.snapshot();
-    let runtime =
-        RuntimeSummary { mode, events: presence.events, drops: d.by_reason(), dropped_total: d.total(), latency };
+    let dropped_total = drops_by.values().flat_map(BTreeMap::values).sum();
+    let runtime = RuntimeSummary { mode, events: presence.events, drops: drops_by, dropped_total, latency };
     let summary = recorder.finish(scenario, start.elapsed().as_secs_f64(), Some(runtime))?;
     info!(ticks = summary.ticks, wall = summary.wall_seconds, "world finished");
     Ok(())
