@@ -12,7 +12,7 @@ use rand_chacha::ChaCha8Rng;
 use stmr_proto::codec::{MAX_PAYLOAD, PROTOCOL_VERSION};
 use stmr_proto::keys::{Key, Swarm};
 use stmr_proto::net::ZenohArgs;
-use stmr_proto::{AttentionEdge, AttentionReport, VelocityCommand, encode};
+use stmr_proto::{AttentionEdge, AttentionReport, DropCounts, VelocityCommand, encode};
 use stmr_tests::{Reaped, assert_same_run, free_port, sim, summary};
 
 /// Payloads that must all be rejected, whatever key they land on.
@@ -92,6 +92,25 @@ async fn garbage_on_every_key_is_counted_and_changes_nothing() {
     let huge = vec![PROTOCOL_VERSION; MAX_PAYLOAD + 1];
     // An agent id outside the swarm announcing itself.
     let _intruder = session.liveliness().declare_token(swarm.key(Key::AliveAgent(42))).await.unwrap();
+    // Lying drop counters: garbage for a real agent, well-formed counts for an agent that does not
+    // exist. The world and the monitor count both and keep the real agent's own answer.
+    let garbage_key = swarm.key(Key::AgentDrops(1));
+    let _fake_drops = session
+        .declare_queryable(garbage_key.clone())
+        .callback(move |q| {
+            let _ = zenoh::Wait::wait(q.reply(garbage_key.as_str(), vec![PROTOCOL_VERSION + 3, 1, 2]));
+        })
+        .await
+        .unwrap();
+    let ghost_key = swarm.key(Key::AgentDrops(77));
+    let ghost_counts = encode(&DropCounts { counts: vec![("frame/decode".into(), 1_000_000)] }).unwrap();
+    let _ghost_drops = session
+        .declare_queryable(ghost_key.clone())
+        .callback(move |q| {
+            let _ = zenoh::Wait::wait(q.reply(ghost_key.as_str(), ghost_counts.clone()));
+        })
+        .await
+        .unwrap();
     let mut rng = ChaCha8Rng::seed_from_u64(99);
     let mut sent = 0u64;
     let mut rounds = 0u32;
@@ -147,6 +166,8 @@ async fn garbage_on_every_key_is_counted_and_changes_nothing() {
         "attention/decode",
         "attention/unknown-neighbour",
         "alive/unknown-agent",
+        "drops/version",
+        "drops/unknown-agent",
     ] {
         assert!(drops["world"][reason].as_u64().is_some_and(|n| n > 0), "no {reason} drop counted: {drops}");
     }
@@ -163,6 +184,8 @@ async fn garbage_on_every_key_is_counted_and_changes_nothing() {
     }
     assert!(drops["monitor"]["attention/decode"].as_u64().is_some_and(|n| n > 0), "{drops}");
     assert!(drops["world"].get("frame/version").is_none(), "the world does not hear frames: {drops}");
+    assert!(drops.get("agent/77").is_none(), "{drops}");
+    assert!(total < 1_000_000, "the ghost's counts were taken: {drops}");
     // The run log has them too: the report recomputed from it lists the agents' drops.
     let report = std::fs::read_to_string(out.join("report/report.md")).unwrap();
     assert!(report.contains("- agent/3: frame/version: "), "{report}");

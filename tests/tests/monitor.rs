@@ -48,18 +48,37 @@ fn the_monitor_answers_python_and_survives_being_killed_and_restarted() {
     assert!(snap["tick"].as_u64().is_some() && snap["lambda2_union"].as_f64().is_some(), "{snap}");
 
     // The queryable, from Python.
-    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/python/query_report.py");
-    let o = Command::new("python3").arg(script).arg(&endpoint).output().unwrap();
-    assert!(
-        o.status.success(),
-        "python client: {}{}",
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    );
-    let py: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let python = || {
+        let script = concat!(env!("CARGO_MANIFEST_DIR"), "/python/query_report.py");
+        let o = Command::new("python3").arg(script).arg(&endpoint).output().unwrap();
+        assert!(
+            o.status.success(),
+            "python client: {}{}",
+            String::from_utf8_lossy(&o.stdout),
+            String::from_utf8_lossy(&o.stderr)
+        );
+        serde_json::from_slice::<serde_json::Value>(&o.stdout).unwrap()
+    };
+    let py = python();
     assert_eq!(py["swarm"], "default");
     assert_eq!(py["live_agents"], 5, "{py}");
     assert!(py["polarisation"].as_f64().is_some_and(|p| (0.0..=1.0).contains(&p)), "{py}");
+    // The monitor asks every process for its drop counters once a second: soon the world and all
+    // five agents have answered.
+    let mut py = py;
+    let everyone = |py: &serde_json::Value| {
+        ["world", "monitor", "agent/0", "agent/1", "agent/2", "agent/3", "agent/4"]
+            .iter()
+            .all(|p| py["drops"][p].is_object())
+    };
+    assert!(
+        wait_until(Duration::from_secs(10), || {
+            py = python();
+            everyone(&py)
+        }),
+        "{py}"
+    );
+    assert_eq!(py["dropped"], 0, "{py}");
 
     // Kill the monitor; start another; it picks the live view up again.
     let before = snap["tick"].as_u64().unwrap();
