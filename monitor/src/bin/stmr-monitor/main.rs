@@ -185,24 +185,27 @@ struct Pending {
     reports: Vec<AttentionReport>,
 }
 
-/// Where the live view goes.
+/// Where the live view goes. Plain and JSON output skip a line equal to the one before (a
+/// finished or stalled run does not repeat itself every second).
 enum Output {
-    Plain,
-    Json,
+    Plain(String),
+    Json(String),
     Dashboard(dashboard::Dashboard),
 }
 
 impl Output {
     /// Show the view (once per second).
     fn show(&mut self, view: &View) -> anyhow::Result<()> {
-        match self {
-            Self::Plain => {
-                if let Some(line) = view.line() {
-                    println!("{line}");
-                }
-            }
-            Self::Json => println!("{}", view.json()),
-            Self::Dashboard(d) => d.draw(view)?,
+        let (last, line) = match self {
+            Self::Plain(last) => (last, view.line()),
+            Self::Json(last) => (last, Some(view.json().to_string())),
+            Self::Dashboard(d) => return d.draw(view),
+        };
+        if let Some(line) = line
+            && line != *last
+        {
+            println!("{line}");
+            *last = line;
         }
         Ok(())
     }
@@ -305,8 +308,8 @@ async fn live(
     let (quit_tx, mut quit_rx) = tokio::sync::mpsc::unbounded_channel();
     let mut output = match logs {
         Some(logs) => Output::Dashboard(dashboard::Dashboard::start(logs, quit_tx)?),
-        None if args.json => Output::Json,
-        None => Output::Plain,
+        None if args.json => Output::Json(String::new()),
+        None => Output::Plain(String::new()),
     };
     let mut refresh = tokio::time::interval(Duration::from_secs(1));
     refresh.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
