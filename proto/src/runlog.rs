@@ -37,8 +37,7 @@ pub enum Record {
     /// The run ended normally after `ticks` steps.
     End { ticks: u64, wall_seconds: f64 },
     /// Inbound samples another process (`monitor`, `agent/<id>`) dropped, by `key/reason`, as it
-    /// answered the world at the end of the run (written before [`Record::End`]). Appended to
-    /// version 1 later: logs without it read as before; a reader older than it stops there.
+    /// answered the world at the end of the run (written before [`Record::End`]).
     ProcessDrops { process: String, counts: Vec<(String, u64)> },
 }
 

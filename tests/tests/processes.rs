@@ -25,14 +25,20 @@ fn finish(mut p: Reaped, log: &Path, timeout: Duration) {
 fn lockstep_processes_are_bit_identical_to_the_in_process_simulator() {
     let _serial = serial();
     let tmp = tempfile::tempdir().unwrap();
-    for (scenario, seconds, seed) in [("turtlebot-5", "15", "2"), ("paper-sim-20", "10", "1")] {
+    // The Turtlebot case also perceives through noise and latency (the agents' sensing), which
+    // must be just as deterministic in the agent processes as in the simulator.
+    let noisy: &[&str] =
+        &["--set", "sensing.position_noise=0.02", "--set", "sensing.latency=0.1", "--set", "sensing.seed=3"];
+    for (scenario, seconds, seed, extra) in [("turtlebot-5", "15", "2", noisy), ("paper-sim-20", "10", "1", &[][..])] {
         let (dist, local) = (tmp.path().join(format!("{scenario}-up")), tmp.path().join(format!("{scenario}-sim")));
         let log = tmp.path().join(format!("{scenario}.log"));
         // A loaded CI machine must not make an agent miss the 1 s default deadline: identity
         // needs every agent to answer every tick, however slowly.
-        let p = up(&[scenario, "--seconds", seconds, "--seed", seed, "--deadline-ms", "20000"], &dist, &log);
+        let args = [&[scenario, "--seconds", seconds, "--seed", seed, "--deadline-ms", "20000"][..], extra].concat();
+        let p = up(&args, &dist, &log);
         finish(p, &log, Duration::from_secs(120));
-        sim(&[scenario, "--set", &format!("duration={seconds}"), "--seed", seed], &local);
+        let duration = format!("duration={seconds}");
+        sim(&[&[scenario, "--set", &duration, "--seed", seed][..], extra].concat(), &local);
         assert_same_run(&dist, &local);
         // The live monitor saw exactly what the world recorded…
         assert_eq!(
