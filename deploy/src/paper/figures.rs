@@ -21,27 +21,28 @@ fn paths(r: &RunData) -> Vec<Trajectory> {
     (0..r.agents()).map(|i| Trajectory { label: format!("agent {i}"), points: r.path(i), band: Vec::new() }).collect()
 }
 
-fn trajectories_grid(title: &str, runs: &[RunData], file: &Path) -> Result<(), PlotError> {
-    let panels: Vec<Panel> = runs
-        .iter()
+/// One trajectory panel per initial condition.
+fn trajectory_panels(runs: &[RunData]) -> Vec<Panel> {
+    runs.iter()
         .map(|r| Panel::Trajectories { title: format!("initial condition {}", r.scenario.seed), paths: paths(r) })
-        .collect();
-    grid_plot(title, &panels, 3, &file.with_extension("png"), &file.with_extension("svg"))
+        .collect()
 }
 
 /// Draw every figure into `dir`; returns the PNG paths in paper order.
 pub fn draw_all(runs: &Runs, dir: &Path) -> Result<Vec<PathBuf>, PlotError> {
     let mut out = Vec::new();
-    let mut file = |stem: &str| {
+    // Draw `panels` as `dir/<stem>.png|svg` and note the PNG.
+    let mut save = |stem: &str, title: &str, panels: &[Panel], columns: usize| {
         let p = dir.join(stem);
         out.push(p.with_extension("png"));
-        p
+        grid_plot(title, panels, columns, &p.with_extension("png"), &p.with_extension("svg"))
     };
 
-    trajectories_grid(
+    save(
+        "sim1a-trajectories",
         "Fig. sim1a — trajectories of 20 STMR agents with the dwell-time bound (○ start, ● end)",
-        &runs.dwell,
-        &file("sim1a-trajectories"),
+        &trajectory_panels(&runs.dwell),
+        3,
     )?;
 
     let headings: Vec<Panel> = runs
@@ -57,19 +58,13 @@ pub fn draw_all(runs: &Runs, dir: &Path) -> Result<Vec<PathBuf>, PlotError> {
             Panel::Line(line(&format!("initial condition {}", r.scenario.seed), "heading θ (rad, unwrapped)", series))
         })
         .collect();
-    let f = file("sim1b-headings");
-    grid_plot(
-        "Fig. sim1b — orientations of the 20 agents with the dwell-time bound",
-        &headings,
-        3,
-        &f.with_extension("png"),
-        &f.with_extension("svg"),
-    )?;
+    save("sim1b-headings", "Fig. sim1b — orientations of the 20 agents with the dwell-time bound", &headings, 3)?;
 
-    trajectories_grid(
+    save(
+        "sim1c-trajectories-nodwell",
         "Fig. sim1c — trajectories without the dwell-time bound (same initial conditions)",
-        &runs.nodwell,
-        &file("sim1c-trajectories-nodwell"),
+        &trajectory_panels(&runs.nodwell),
+        3,
     )?;
 
     let (seed, agent) = runs.suite.simexp2();
@@ -110,14 +105,7 @@ pub fn draw_all(runs: &Runs, dir: &Path) -> Result<Vec<PathBuf>, PlotError> {
                 vec![adt(&with, "with dwell time"), adt(&without, "without dwell time"), bound],
             )),
         ];
-        let f = file("simexp2-switching");
-        grid_plot(
-            "Fig. simexp2 — switching signal and average dwell time of one agent",
-            &panels,
-            1,
-            &f.with_extension("png"),
-            &f.with_extension("svg"),
-        )?;
+        save("simexp2-switching", "Fig. simexp2 — switching signal and average dwell time of one agent", &panels, 1)?;
     }
 
     let controlled = |rs: &[RunData], what: fn(&RunData) -> Vec<f64>| -> Vec<Series> {
@@ -144,13 +132,11 @@ pub fn draw_all(runs: &Runs, dir: &Path) -> Result<Vec<PathBuf>, PlotError> {
         Panel::Line(line("Heading of the controlled agent", "heading θ (rad)", heading)),
         Panel::Line(line("Distance of the controlled agent from the formation's centre", "distance (m)", distance)),
     ];
-    let f = file("comp_a-single-controlled");
-    grid_plot(
+    save(
+        "comp_a-single-controlled",
         "Fig. comp_a — one controlled agent (offset 0.4 rad) in a formation of 16 non-reactive agents",
         &panels,
         2,
-        &f.with_extension("png"),
-        &f.with_extension("svg"),
     )?;
 
     let panels: Vec<Panel> = COMPARED
@@ -158,13 +144,11 @@ pub fn draw_all(runs: &Runs, dir: &Path) -> Result<Vec<PathBuf>, PlotError> {
         .zip(&runs.compare)
         .map(|(k, r)| Panel::Trajectories { title: label(*k).to_owned(), paths: paths(r) })
         .collect();
-    let f = file("compare-all-controlled");
-    grid_plot(
+    save(
+        "compare-all-controlled",
         "Fig. compare — every agent controlled, same initial conditions (○ start, ● end)",
         &panels,
         2,
-        &f.with_extension("png"),
-        &f.with_extension("svg"),
     )?;
 
     type Field = fn(&MetricsRow) -> f64;
@@ -185,26 +169,22 @@ pub fn draw_all(runs: &Runs, dir: &Path) -> Result<Vec<PathBuf>, PlotError> {
         metric("Union graph over time", "λ₂(G∪)", |m| m.lambda2_union),
         metric("Attentional work", "W = ∫ λ₂(G∪) dt (s)", |m| m.attentional_work),
     ];
-    let f = file("connectivity-lambda2");
-    grid_plot(
+    save(
+        "connectivity-lambda2",
         &format!("Fig. connectivity — algebraic connectivity of the interaction graphs, N = {n}"),
         &panels,
         3,
-        &f.with_extension("png"),
-        &f.with_extension("svg"),
     )?;
     let panels = [
         metric("Polarisation", "polarisation", |m| m.polarisation),
         metric("Mean heading", "mean heading (rad)", |m| m.mean_heading),
         metric("Heading variance", "heading variance (rad²)", |m| m.heading_variance),
     ];
-    let f = file("connectivity2-headings");
-    grid_plot(
+    save(
+        "connectivity2-headings",
         &format!("Fig. connectivity2 — polarisation, mean heading and heading variance, N = {n}"),
         &panels,
         3,
-        &f.with_extension("png"),
-        &f.with_extension("svg"),
     )?;
 
     let banded = |rs: &[RunData], title: &str| {
@@ -221,13 +201,11 @@ pub fn draw_all(runs: &Runs, dir: &Path) -> Result<Vec<PathBuf>, PlotError> {
         Panel::Trajectories { title: format!("{title} ({} trials)", rs.len()), paths }
     };
     let panels = [banded(&runs.pursuit, "Pure pursuit"), banded(&runs.camouflage, "Motion camouflage")];
-    let f = file("turtlebot-trials");
-    grid_plot(
+    save(
+        "turtlebot-trials",
         "Turtlebot experiment, simulated — mean trajectories, grey: RMS spread over the trials",
         &panels,
         2,
-        &f.with_extension("png"),
-        &f.with_extension("svg"),
     )?;
     Ok(out)
 }
