@@ -9,6 +9,7 @@ pub mod keys;
 pub mod msg;
 #[cfg(feature = "zenoh")]
 pub mod net;
+pub mod ros;
 pub mod runlog;
 pub mod scenario;
 
