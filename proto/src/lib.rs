@@ -5,6 +5,7 @@
 
 pub mod codec;
 pub mod drops;
+pub mod fleet;
 pub mod keys;
 pub mod msg;
 #[cfg(feature = "zenoh")]

@@ -519,7 +519,7 @@ impl Scenario {
 }
 
 /// Turn a toml error into one that names file, line and field.
-fn toml_error(text: &str, source: &str, e: &toml::de::Error) -> ScenarioError {
+pub(crate) fn toml_error(text: &str, source: &str, e: &toml::de::Error) -> ScenarioError {
     let offset = e.span().map(|s| s.start);
     let line = offset.map(|o| line_of_offset(text, o));
     let mut field = field_in_message(e.message());
@@ -552,7 +552,7 @@ fn line_of_offset(text: &str, offset: usize) -> usize {
 }
 
 /// Header of a `[table]` line, if it is one.
-fn header(line: &str) -> Option<String> {
+pub(crate) fn header(line: &str) -> Option<String> {
     let t = line.trim();
     let inner = t
         .strip_prefix("[[")
@@ -562,7 +562,7 @@ fn header(line: &str) -> Option<String> {
 }
 
 /// Key of a `key = value` line, if it is one.
-fn key_of(line: &str) -> Option<String> {
+pub(crate) fn key_of(line: &str) -> Option<String> {
     let t = line.trim_start();
     if t.starts_with('#') || t.starts_with('[') {
         return None;
@@ -588,7 +588,7 @@ fn table_and_key_at(text: &str, offset: usize) -> (String, Option<String>) {
 }
 
 /// 1-based line where dotted `field` is defined (or its table, or its nearest parent).
-fn line_of_field(text: &str, field: &str) -> Option<usize> {
+pub(crate) fn line_of_field(text: &str, field: &str) -> Option<usize> {
     let mut table = String::new();
     let mut table_line = None;
     for (i, line) in text.lines().enumerate() {
