@@ -2,8 +2,10 @@
 //! agent's command. No I/O; the `stmr-world` process and the in-process simulator share it.
 
 pub mod initial;
+pub mod fake;
 pub mod kinematics;
 pub mod record;
+pub mod relay;
 #[cfg(feature = "rundir")]
 pub mod rundir;
 
