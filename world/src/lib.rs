@@ -1,8 +1,8 @@
 //! The world: unicycle kinematics, seeded initial conditions, and the step that applies every
 //! agent's command. No I/O; the `stmr-world` process and the in-process simulator share it.
 
-pub mod initial;
 pub mod fake;
+pub mod initial;
 pub mod kinematics;
 pub mod record;
 pub mod relay;

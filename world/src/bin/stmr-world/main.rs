@@ -6,8 +6,15 @@
 //!   deadline), integrate, next tick. Deterministic: bit-identical to `stmr sim`.
 //! - real time (`--realtime`): fixed-rate integration against the wall clock with each agent's
 //!   latest command; a command older than the watchdog becomes a stop.
+//! - `stmr-world relay --fleet FLEET.toml`: real robots. Their ROS 2 odometry arrives through
+//!   Zenoh, is mapped into the arena and published as the agents' frames; the agents' commands go
+//!   back to the robots as CDR `cmd_vel`, under a watchdog.
+//! - `stmr-world fake-robots --fleet FLEET.toml`: N simulated Turtlebots behind a pretend
+//!   zenoh-bridge-ros2dds, for testing the relay on one machine.
 
+mod fake;
 mod net;
+mod relay;
 mod run;
 
 use std::path::PathBuf;
@@ -20,11 +27,33 @@ use stmr_proto::Scenario;
 use stmr_proto::net::{Mode, ZenohArgs, init_logging};
 
 #[derive(Debug, Parser)]
-#[command(name = "stmr-world", version, about = "The STMR world process (simulated unicycles)")]
+#[command(
+    name = "stmr-world",
+    version,
+    about = "The STMR world process (simulated unicycles, or the relay for real robots)",
+    args_conflicts_with_subcommands = true,
+    subcommand_negates_reqs = true
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Option<Sub>,
+    #[command(flatten)]
+    run: Args,
+}
+
+#[derive(Debug, clap::Subcommand)]
+enum Sub {
+    /// Relay real robots: ROS 2 odometry in, agents' commands out as CDR cmd_vel (real time).
+    Relay(relay::RelayArgs),
+    /// Simulated Turtlebots behind a pretend zenoh-bridge-ros2dds (for tests).
+    FakeRobots(fake::FakeArgs),
+}
+
+#[derive(Debug, clap::Args)]
 pub struct Args {
     /// Scenario file (TOML).
-    #[arg(long)]
-    scenario: PathBuf,
+    #[arg(long, required = true)]
+    scenario: Option<PathBuf>,
     /// Override a scenario value (KEY=VALUE).
     #[arg(long = "set", value_name = "KEY=VALUE")]
     set: Vec<String>,
@@ -67,7 +96,7 @@ impl Args {
 
 fn main() -> ExitCode {
     init_logging();
-    let args = Args::parse();
+    let cli = Cli::parse();
     let runtime = match tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build() {
         Ok(r) => r,
         Err(e) => {
@@ -75,7 +104,12 @@ fn main() -> ExitCode {
             return ExitCode::FAILURE;
         }
     };
-    match runtime.block_on(start(args)) {
+    let result = match cli.command {
+        None => runtime.block_on(start(cli.run)),
+        Some(Sub::Relay(a)) => runtime.block_on(relay::main(a)),
+        Some(Sub::FakeRobots(a)) => runtime.block_on(fake::main(a)),
+    };
+    match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("stmr-world: error: {e:#}");
@@ -85,9 +119,9 @@ fn main() -> ExitCode {
 }
 
 async fn start(args: Args) -> anyhow::Result<()> {
-    let text =
-        std::fs::read_to_string(&args.scenario).with_context(|| format!("reading {}", args.scenario.display()))?;
-    let mut scenario = Scenario::from_toml_with_overrides(&text, &args.scenario.display().to_string(), &args.set)?;
+    let path = args.scenario.clone().ok_or_else(|| anyhow!("--scenario is required"))?;
+    let text = std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
+    let mut scenario = Scenario::from_toml_with_overrides(&text, &path.display().to_string(), &args.set)?;
     if let Some(seed) = args.seed {
         scenario.seed = seed;
     }
