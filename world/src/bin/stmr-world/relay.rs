@@ -243,8 +243,9 @@ struct RobotState {
     out: CmdOut,
     watchdog: Watchdog,
     odom: Option<Box<Odometry>>,
-    /// Why it is held, when it is.
-    hold: Option<Hold>,
+    /// Why it is held, when it is, and whether that hold was reported (the wait for a first
+    /// command, at the start of every run, is not).
+    hold: Option<(Hold, bool)>,
 }
 
 struct Relay<'a> {
@@ -292,16 +293,18 @@ impl Relay<'_> {
             let (check, never_commanded) = (w.check(now, self.watchdog, self.odom_timeout), w.last_cmd.is_none());
             match check {
                 Ok(()) => {
-                    if let Some(h) = self.robots[i].hold.take() {
+                    if let Some((h, true)) = self.robots[i].hold.take() {
                         let id = self.robots[i].out.robot.id;
                         self.event(k, id, "resumed", format!("was held ({})", h.kind()));
                     }
                 }
                 Err(h) => {
-                    let was = self.robots[i].hold.replace(h);
+                    let was = self.robots[i].hold;
                     // Never having commanded it yet is no event: that is how every run starts.
-                    let first = was.is_none() && never_commanded && h == Hold::NoAgent;
-                    if was != Some(h) && !first {
+                    let quiet = never_commanded && h == Hold::NoAgent && was.is_none_or(|(_, told)| !told);
+                    let announce = !quiet && was.is_none_or(|(w, _)| w != h);
+                    self.robots[i].hold = Some((h, announce || was.is_some_and(|(w, told)| w == h && told)));
+                    if announce {
                         let id = self.robots[i].out.robot.id;
                         let detail = match h {
                             Hold::AgentSilent => {
@@ -523,7 +526,7 @@ async fn run(
                             if !up {
                                 // Stop it now rather than at the next watchdog check.
                                 r.watchdog.last_cmd = None;
-                                r.hold = Some(Hold::NoAgent);
+                                r.hold = Some((Hold::NoAgent, true));
                                 relay.event(k, agent, "lost", "liveliness token gone; stopped".into());
                                 relay.stop(i).await;
                             }

@@ -1,0 +1,244 @@
+//! Real-robot path end to end on one machine: `stmr-world fake-robots` (five simulated Turtlebots
+//! behind a pretend zenoh-bridge-ros2dds and rmw_zenoh) ↔ `stmr-world relay` ↔ five `stmr-agent`
+//! processes, through a `stmr router` on its own loopback port (multicast scouting off). The
+//! fake robots record what they really did; the tests hold the relay's run directory against it.
+#![allow(clippy::unwrap_used, clippy::expect_used)] // test code: a failed unwrap is a failed test
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::time::{Duration, SystemTime, UNIX_EPOCH};
+
+use stmr_proto::fleet::Fleet;
+use stmr_tests::{Reaped, bin, free_port, serial, summary, wait_until};
+
+/// The shipped 5-Turtlebot fleet on a loopback router; robots 3 and 4 speak rmw_zenoh with
+/// `TwistStamped` (Jazzy), the others zenoh-bridge-ros2dds with `Twist` (Humble).
+fn fleet_file(dir: &Path, port: u16, seconds: f64) -> PathBuf {
+    let text = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("../deploy/fleets/turtlebot-5.toml"))
+        .unwrap()
+        .replace("tcp/192.168.1.10:7447", &format!("tcp/127.0.0.1:{port}"))
+        .replace(
+            "scenario = \"turtlebot-5\"",
+            &format!("scenario = \"turtlebot-5\"\nset = [\"duration={seconds:?}\"]"),
+        );
+    let mut text = text;
+    for ns in ["/tb3", "/tb4"] {
+        text = text.replace(
+            &format!("namespace = \"{ns}\""),
+            &format!("namespace = \"{ns}\"\nmapping = \"rmw-zenoh\"\ncmd_vel = \"twist-stamped\""),
+        );
+    }
+    let path = dir.join("fleet.toml");
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+fn unix_now() -> f64 {
+    SystemTime::now().duration_since(UNIX_EPOCH).unwrap().as_secs_f64()
+}
+
+/// Rows of a CSV file as f64 columns (the header skipped; empty fields are NaN).
+fn rows(path: &Path) -> Vec<Vec<f64>> {
+    let text = std::fs::read_to_string(path).unwrap_or_default();
+    text.lines()
+        .skip(1)
+        .filter(|l| !l.is_empty())
+        .map(|l| l.split(',').map(|f| f.parse().unwrap_or(f64::NAN)).collect())
+        .collect()
+}
+
+/// Router, fake robots, relay and agents of one test.
+struct Site {
+    _router: Reaped,
+    fake: Reaped,
+    relay: Reaped,
+    agents: Vec<Reaped>,
+    dir: PathBuf,
+    fleet: PathBuf,
+}
+
+fn site(tmp: &Path, seconds: f64, fake_args: &[&str]) -> Site {
+    let port = free_port();
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let dir = tmp.to_path_buf();
+    let router = Reaped::spawn("stmr", &["router", "--listen", &endpoint], Some(&dir.join("router.log")));
+    let fleet = fleet_file(&dir, port, seconds);
+    let f = fleet.to_str().unwrap();
+    let fake_out = dir.join("fake");
+    let mut a = vec!["fake-robots", "--fleet", f, "--out", fake_out.to_str().unwrap()];
+    a.extend_from_slice(fake_args);
+    let fake = Reaped::spawn("stmr-world", &a, Some(&dir.join("fake.log")));
+    let run = dir.join("run");
+    let relay = Reaped::spawn(
+        "stmr-world",
+        &["relay", "--fleet", f, "--out", run.to_str().unwrap(), "--start-timeout", "60"],
+        Some(&dir.join("relay.log")),
+    );
+    let agents = (0..5)
+        .map(|i| {
+            let id = i.to_string();
+            Reaped::spawn(
+                "stmr-agent",
+                &["--id", &id, "--connect", &endpoint, "--swarm", "turtlebot"],
+                Some(&dir.join(format!("agent-{i}.log"))),
+            )
+        })
+        .collect();
+    Site { _router: router, fake, relay, agents, dir, fleet }
+}
+
+impl Site {
+    fn log(&self, name: &str) -> String {
+        std::fs::read_to_string(self.dir.join(name)).unwrap_or_default()
+    }
+    fn commands(&self) -> Vec<Vec<f64>> {
+        rows(&self.dir.join("fake/commands.csv"))
+    }
+    /// Commands robot `id` received at or after unix time `t`.
+    fn commands_of(&self, id: u32, t: f64) -> Vec<(f64, f64, f64)> {
+        self.commands().iter().filter(|r| r[1] == f64::from(id) && r[0] >= t).map(|r| (r[0], r[2], r[3])).collect()
+    }
+    fn moving(&self, id: u32, t: f64) -> bool {
+        self.commands_of(id, t).iter().any(|c| c.1 != 0.0)
+    }
+}
+
+#[test]
+fn agents_steer_fake_turtlebots_through_the_relay_and_the_record_matches_their_odometry() {
+    let _serial = serial();
+    let tmp = tempfile::tempdir().unwrap();
+    let (sigma, latency) = (0.002, "30");
+    let mut s = site(tmp.path(), 6.0, &["--noise-xy", "0.002", "--noise-theta", "0.002", "--odom-latency-ms", latency]);
+    let status = s.relay.wait_for(Duration::from_secs(120));
+    assert!(status.is_some_and(|st| st.success()), "relay failed ({status:?}):\n{}", s.log("relay.log"));
+    let run = s.dir.join("run");
+    let sum = summary(&run);
+    assert_eq!(sum["runtime"]["mode"], "relay");
+    assert_eq!(sum["ticks"], 120);
+    assert_eq!(sum["runtime"]["dropped_total"], 0, "{}", sum["runtime"]);
+    let events = sum["runtime"]["events"].as_array().unwrap();
+    assert!(events.is_empty(), "nothing went wrong, yet: {events:?}");
+
+    let fleet = Fleet::from_toml_str(&std::fs::read_to_string(&s.fleet).unwrap(), "fleet.toml").unwrap();
+    let traj = rows(&run.join("trajectories.csv"));
+    let odom = rows(&s.dir.join("fake/odom.csv"));
+    let truth = rows(&s.dir.join("fake/truth.csv"));
+    assert_eq!(traj.len(), 121 * 5);
+    for r in &fleet.robots {
+        let id = f64::from(r.id);
+        let o = r.offset;
+        // The agents steered it: it received non-zero commands and moved.
+        assert!(s.moving(r.id, 0.0), "robot {} never got a non-zero command", r.id);
+        let mine: Vec<&Vec<f64>> = traj.iter().filter(|t| t[2] == id).collect();
+        let (first, last) = (mine[0], mine[mine.len() - 1]);
+        let travelled = (last[3] - first[3]).hypot(last[4] - first[4]);
+        assert!(travelled > 0.3, "robot {} moved only {travelled} m", r.id);
+        // Every recorded pose is one of the robot's own odometry samples, mapped by its offset
+        // (computed here, independently of the relay).
+        let mapped: Vec<(f64, f64, f64)> = odom
+            .iter()
+            .filter(|s| s[1] == id)
+            .map(|s| {
+                let (c, sn) = (o.theta.cos(), o.theta.sin());
+                (o.x + c * s[2] - sn * s[3], o.y + sn * s[2] + c * s[3], o.theta + s[4])
+            })
+            .collect();
+        let wrap = |a: f64| (a + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI;
+        for t in &mine {
+            let hit = mapped
+                .iter()
+                .any(|m| (m.0 - t[3]).abs() < 1e-9 && (m.1 - t[4]).abs() < 1e-9 && wrap(m.2 - t[5]).abs() < 1e-9);
+            assert!(
+                hit,
+                "robot {} tick {}: ({}, {}, {}) is none of its odometry samples",
+                r.id, t[0], t[3], t[4], t[5]
+            );
+            // …and lies on the robot's true path, within the odometry noise.
+            let near = truth
+                .iter()
+                .filter(|u| u[1] == id)
+                .map(|u| (u[2] - t[3]).hypot(u[3] - t[4]))
+                .fold(f64::INFINITY, f64::min);
+            assert!(near < 6.0 * sigma, "robot {} tick {}: {near} m from its true path", r.id, t[0]);
+        }
+    }
+    // The report works on a relay run.
+    let o = Command::new(bin("stmr-monitor")).arg("report").arg(&run).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(run.join("report/report.md").is_file());
+    // After the run every robot was told to stop, and stopped.
+    for r in &fleet.robots {
+        let cmds = s.commands_of(r.id, 0.0);
+        assert_eq!(cmds.last().map(|c| (c.1, c.2)), Some((0.0, 0.0)), "robot {} left moving", r.id);
+    }
+    s.fake.signal("TERM");
+    let status = s.fake.wait_for(Duration::from_secs(10));
+    assert!(status.is_some_and(|st| st.success()), "{}", s.log("fake.log"));
+}
+
+#[test]
+fn a_killed_agent_stops_its_robot_within_the_watchdog_and_a_killed_relay_stops_every_robot() {
+    let _serial = serial();
+    let tmp = tempfile::tempdir().unwrap();
+    let mut s = site(tmp.path(), 120.0, &[]);
+    assert!(
+        wait_until(Duration::from_secs(60), || (0..5).all(|i| s.moving(i, 0.0))),
+        "robots never all moved:\n{}",
+        s.log("relay.log")
+    );
+    std::thread::sleep(Duration::from_secs(1));
+    // kill -9 agent 2: no stop command from it, only the relay can stop its robot.
+    let killed = unix_now();
+    s.agents[2].signal("KILL");
+    std::thread::sleep(Duration::from_millis(2000));
+    let watchdog = 0.5;
+    let zero_at = s.commands_of(2, killed).iter().find(|c| (c.1, c.2) == (0.0, 0.0)).map(|c| c.0);
+    let zero_at = zero_at.unwrap_or_else(|| panic!("robot 2 never got zero velocity:\n{}", s.log("relay.log")));
+    assert!(zero_at - killed <= watchdog + 0.25, "robot 2 stopped {} s after its agent died", zero_at - killed);
+    assert!(!s.moving(2, zero_at + 1e-6), "robot 2 was moved again after being stopped");
+    for i in [0, 1, 3, 4] {
+        assert!(s.moving(i, killed + 1.0), "robot {i} stopped too");
+    }
+    // SIGTERM to the relay: every robot gets zero velocity, and keeps it.
+    let term = unix_now();
+    s.relay.signal("TERM");
+    let status = s.relay.wait_for(Duration::from_secs(20)).expect("relay did not exit");
+    assert!(!status.success(), "an interrupted relay run is not a success");
+    std::thread::sleep(Duration::from_millis(500));
+    for i in 0..5 {
+        let after = s.commands_of(i, term);
+        assert!(after.iter().any(|c| (c.1, c.2) == (0.0, 0.0)), "robot {i} got no zero velocity after SIGTERM");
+        assert_eq!(after.last().map(|c| (c.1, c.2)), Some((0.0, 0.0)), "robot {i} left moving");
+    }
+    let sum = summary(&s.dir.join("run"));
+    let events = sum["runtime"]["events"].as_array().unwrap();
+    assert!(events.iter().any(|e| e["agent"] == 2 && e["kind"] == "lost"), "{events:?}");
+    let truth = rows(&s.dir.join("fake/truth.csv"));
+    for i in 0..5u32 {
+        let last = truth.iter().rev().find(|r| r[1] == f64::from(i)).unwrap();
+        assert_eq!((last[5], last[6]), (0.0, 0.0), "robot {i} still moving at the end");
+    }
+}
+
+#[test]
+fn a_fleet_with_a_duplicate_id_or_namespace_is_refused_with_file_line_and_field() {
+    let tmp = tempfile::tempdir().unwrap();
+    let good = fleet_file(tmp.path(), 1, 1.0);
+    let text = std::fs::read_to_string(&good).unwrap();
+    for (from, to, field) in [
+        ("id = 3\n", "id = 1\n", "robots[3].id"),
+        ("namespace = \"/tb2\"", "namespace = \"tb1\"", "robots[2].namespace"),
+    ] {
+        let bad = tmp.path().join("bad.toml");
+        let bad_text = text.replacen(from, to, 1);
+        std::fs::write(&bad, &bad_text).unwrap();
+        let line = text[..text.find(from).unwrap()].matches('\n').count() + 1;
+        for args in [vec!["relay", "--fleet"], vec!["fake-robots", "--fleet"]] {
+            let o = Command::new(bin("stmr-world")).args(&args).arg(&bad).output().unwrap();
+            let err = String::from_utf8_lossy(&o.stderr);
+            assert!(!o.status.success());
+            let want = format!("{}:{line}: field `{field}`", bad.display());
+            assert!(err.contains(&want), "{args:?}: expected {want:?} in:\n{err}");
+        }
+    }
+}
