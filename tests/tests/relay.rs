@@ -55,6 +55,7 @@ struct Site {
     agents: Vec<Reaped>,
     dir: PathBuf,
     fleet: PathBuf,
+    endpoint: String,
 }
 
 fn site(tmp: &Path, seconds: f64, fake_args: &[&str]) -> Site {
@@ -84,7 +85,7 @@ fn site(tmp: &Path, seconds: f64, fake_args: &[&str]) -> Site {
             )
         })
         .collect();
-    Site { _router: router, fake, relay, agents, dir, fleet }
+    Site { _router: router, fake, relay, agents, dir, fleet, endpoint }
 }
 
 impl Site {
@@ -97,6 +98,13 @@ impl Site {
     /// Commands robot `id` received at or after unix time `t`.
     fn commands_of(&self, id: u32, t: f64) -> Vec<(f64, f64, f64)> {
         self.commands().iter().filter(|r| r[1] == f64::from(id) && r[0] >= t).map(|r| (r[0], r[2], r[3])).collect()
+    }
+    /// Whether the last command robot `id` received is zero velocity, waiting up to 2 s (the fake
+    /// robots flush their records every odometry tick).
+    fn stopped(&self, id: u32) -> bool {
+        wait_until(Duration::from_secs(2), || {
+            self.commands_of(id, 0.0).last().is_some_and(|c| (c.1, c.2) == (0.0, 0.0))
+        })
     }
     fn moving(&self, id: u32, t: f64) -> bool {
         self.commands_of(id, t).iter().any(|c| c.1 != 0.0)
@@ -168,8 +176,7 @@ fn agents_steer_fake_turtlebots_through_the_relay_and_the_record_matches_their_o
     assert!(run.join("report/report.md").is_file());
     // After the run every robot was told to stop, and stopped.
     for r in &fleet.robots {
-        let cmds = s.commands_of(r.id, 0.0);
-        assert_eq!(cmds.last().map(|c| (c.1, c.2)), Some((0.0, 0.0)), "robot {} left moving", r.id);
+        assert!(s.stopped(r.id), "robot {} left moving", r.id);
     }
     s.fake.signal("TERM");
     let status = s.fake.wait_for(Duration::from_secs(10));
@@ -194,6 +201,7 @@ fn a_killed_agent_stops_its_robot_within_the_watchdog_and_a_killed_relay_stops_e
     let watchdog = 0.5;
     let zero_at = s.commands_of(2, killed).iter().find(|c| (c.1, c.2) == (0.0, 0.0)).map(|c| c.0);
     let zero_at = zero_at.unwrap_or_else(|| panic!("robot 2 never got zero velocity:\n{}", s.log("relay.log")));
+    eprintln!("robot 2 got zero velocity {:.3} s after its agent was killed", zero_at - killed);
     assert!(zero_at - killed <= watchdog + 0.25, "robot 2 stopped {} s after its agent died", zero_at - killed);
     assert!(!s.moving(2, zero_at + 1e-6), "robot 2 was moved again after being stopped");
     for i in [0, 1, 3, 4] {
@@ -204,12 +212,12 @@ fn a_killed_agent_stops_its_robot_within_the_watchdog_and_a_killed_relay_stops_e
     s.relay.signal("TERM");
     let status = s.relay.wait_for(Duration::from_secs(20)).expect("relay did not exit");
     assert!(!status.success(), "an interrupted relay run is not a success");
-    std::thread::sleep(Duration::from_millis(500));
     for i in 0..5 {
+        assert!(s.stopped(i), "robot {i} left moving");
         let after = s.commands_of(i, term);
         assert!(after.iter().any(|c| (c.1, c.2) == (0.0, 0.0)), "robot {i} got no zero velocity after SIGTERM");
-        assert_eq!(after.last().map(|c| (c.1, c.2)), Some((0.0, 0.0)), "robot {i} left moving");
     }
+    std::thread::sleep(Duration::from_millis(300));
     let sum = summary(&s.dir.join("run"));
     let events = sum["runtime"]["events"].as_array().unwrap();
     assert!(events.iter().any(|e| e["agent"] == 2 && e["kind"] == "lost"), "{events:?}");
@@ -241,4 +249,69 @@ fn a_fleet_with_a_duplicate_id_or_namespace_is_refused_with_file_line_and_field(
             assert!(err.contains(&want), "{args:?}: expected {want:?} in:\n{err}");
         }
     }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn bad_odometry_and_unknown_namespaces_are_counted_drops_and_no_robot_is_left_moving() {
+    use stmr_proto::ros::{self, Odometry, Quaternion};
+    let _serial = serial();
+    let tmp = tempfile::tempdir().unwrap();
+    let mut s = site(tmp.path(), 5.0, &[]);
+    let session = zenoh::open(
+        stmr_proto::net::ZenohArgs::client(&s.endpoint, "turtlebot").config(stmr_proto::net::Mode::Client).unwrap(),
+    )
+    .await
+    .unwrap();
+    let good = ros::encode_cdr(&Odometry::default()).unwrap();
+    // NaN in the position, written past the encoder's validation.
+    let mut nan = good.clone();
+    let x_at = good.len() - 2 * 36 * 8 - 6 * 8 - 7 * 8;
+    nan[x_at..x_at + 8].copy_from_slice(&f64::NAN.to_le_bytes());
+    // A frame_id claiming 4 GiB.
+    let mut hostile = good.clone();
+    hostile[12..16].copy_from_slice(&u32::MAX.to_le_bytes());
+    let mut header = good.clone();
+    header[1] = 9;
+    let mut far = Odometry::default();
+    far.pose.pose.position.x = 100.0;
+    far.pose.pose.orientation = Quaternion::from_yaw(1.0);
+    let unknown = ros::encode_cdr(&far).unwrap();
+    let rmw_unknown = "0/tb7/odom/nav_msgs::msg::dds_::Odometry_/RIHS01_00";
+    let garbage: Vec<(&str, Vec<u8>)> = vec![
+        ("tb0/odom", nan),
+        ("tb1/odom", good[..good.len() - 5].to_vec()),
+        ("tb2/odom", hostile),
+        ("tb2/odom", header),
+        ("tb2/odom", Vec::new()),
+        ("tb9/odom", unknown.clone()),
+        (rmw_unknown, unknown),
+    ];
+    assert!(wait_until(Duration::from_secs(60), || (0..5).all(|i| s.moving(i, 0.0))), "{}", s.log("relay.log"));
+    for _ in 0..10 {
+        for (key, bytes) in &garbage {
+            session.put(*key, bytes.clone()).await.unwrap();
+        }
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
+    let status = s.relay.wait_for(Duration::from_secs(60));
+    assert!(status.is_some_and(|st| st.success()), "relay failed ({status:?}):\n{}", s.log("relay.log"));
+    let sum = summary(&s.dir.join("run"));
+    let drops = &sum["runtime"]["drops"];
+    for reason in ["odom/invalid", "odom/truncated", "odom/header", "odom/no-header", "odom/unknown-namespace"] {
+        assert!(drops[reason].as_u64().unwrap_or(0) >= 10, "{reason}: {drops}");
+    }
+    assert_eq!(sum["ticks"], 100);
+    // Nobody was disturbed: no robot lost its odometry, the agents are still running, and every
+    // recorded pose is near its robot's start circle (the far-away unknown robot never got in).
+    assert!(sum["runtime"]["events"].as_array().unwrap().is_empty(), "{}", sum["runtime"]["events"]);
+    for a in &mut s.agents {
+        assert!(a.0.try_wait().unwrap().is_none(), "an agent died");
+    }
+    let traj = rows(&s.dir.join("run/trajectories.csv"));
+    assert!(traj.iter().all(|t| t[3].hypot(t[4]) < 3.0), "a garbage pose reached the record");
+    assert_eq!(traj.len(), 101 * 5);
+    for i in 0..5 {
+        assert!(s.stopped(i), "robot {i} left moving");
+    }
+    session.close().await.unwrap();
 }
