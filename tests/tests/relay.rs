@@ -251,10 +251,16 @@ fn a_fleet_with_a_duplicate_id_or_namespace_is_refused_with_file_line_and_field(
     }
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn bad_odometry_and_unknown_namespaces_are_counted_drops_and_no_robot_is_left_moving() {
-    use stmr_proto::ros::{self, Odometry, Quaternion};
+#[test]
+fn bad_odometry_and_unknown_namespaces_are_counted_drops_and_no_robot_is_left_moving() {
     let _serial = serial();
+    // zenoh needs a multi-thread runtime.
+    let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build().unwrap();
+    rt.block_on(bad_input());
+}
+
+async fn bad_input() {
+    use stmr_proto::ros::{self, Odometry, Quaternion};
     let tmp = tempfile::tempdir().unwrap();
     let mut s = site(tmp.path(), 5.0, &[]);
     let session = zenoh::open(
