@@ -2,6 +2,7 @@
 //! run directories. The binary in `main.rs` only parses arguments and prints.
 
 pub mod bench;
+pub mod render;
 pub mod run;
 pub mod scenarios;
 pub mod sim;

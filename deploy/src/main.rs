@@ -31,6 +31,25 @@ enum Command {
     Bench(BenchArgs),
     /// List the built-in scenarios.
     Scenarios,
+    /// Real robots: render the deployment files of a fleet.
+    #[command(subcommand)]
+    Deploy(DeployCommand),
+}
+
+#[derive(Debug, Subcommand)]
+enum DeployCommand {
+    /// Write, from a fleet file, every robot's agent config, systemd unit, Zenoh client config and
+    /// zenoh-bridge-ros2dds config, and the base station's router and relay configs and units.
+    Render(RenderArgs),
+}
+
+#[derive(Debug, clap::Args)]
+struct RenderArgs {
+    /// Fleet file (TOML), e.g. deploy/fleets/turtlebot-5.toml.
+    fleet: PathBuf,
+    /// Output directory (created; existing files are overwritten).
+    #[arg(long)]
+    out: PathBuf,
 }
 
 #[derive(Debug, clap::Args)]
@@ -136,6 +155,7 @@ fn main() -> std::process::ExitCode {
         Command::Up(args) => tokio_main(up_cmd(args)),
         Command::Router(args) => tokio_main(router(&args.listen, stmr_proto::net::shutdown_signal(false))),
         Command::Bench(args) => tokio_main(bench_cmd(args)),
+        Command::Deploy(DeployCommand::Render(args)) => render(&args),
         Command::Scenarios => {
             for (name, text) in scenarios::BUILTIN {
                 let description =
@@ -152,6 +172,27 @@ fn main() -> std::process::ExitCode {
             std::process::ExitCode::FAILURE
         }
     }
+}
+
+fn render(args: &RenderArgs) -> anyhow::Result<()> {
+    let text = std::fs::read_to_string(&args.fleet).with_context(|| format!("reading {}", args.fleet.display()))?;
+    let fleet = stmr_proto::fleet::Fleet::from_toml_str(&text, &args.fleet.display().to_string())?;
+    let files = stmr_deploy::render::render(&fleet, &text);
+    for (path, contents) in &files {
+        let path = args.out.join(path);
+        if let Some(dir) = path.parent() {
+            std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+        }
+        std::fs::write(&path, contents).with_context(|| format!("writing {}", path.display()))?;
+    }
+    println!(
+        "wrote {} files for {} robots into {} (see {}/INSTALL.md)",
+        files.len(),
+        fleet.robots.len(),
+        args.out.display(),
+        args.out.display()
+    );
+    Ok(())
 }
 
 /// Write `RUN_DIR/report/` with `stmr-monitor report` (next to this binary).

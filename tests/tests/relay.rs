@@ -241,13 +241,26 @@ fn a_fleet_with_a_duplicate_id_or_namespace_is_refused_with_file_line_and_field(
         let bad_text = text.replacen(from, to, 1);
         std::fs::write(&bad, &bad_text).unwrap();
         let line = text[..text.find(from).unwrap()].matches('\n').count() + 1;
-        for args in [vec!["relay", "--fleet"], vec!["fake-robots", "--fleet"]] {
-            let o = Command::new(bin("stmr-world")).args(&args).arg(&bad).output().unwrap();
+        let out = tmp.path().join("deploy");
+        for (exe, args) in [
+            ("stmr-world", vec!["relay", "--fleet"]),
+            ("stmr-world", vec!["fake-robots", "--fleet"]),
+            ("stmr", vec!["deploy", "render", "--out", out.to_str().unwrap()]),
+        ] {
+            let o = Command::new(bin(exe)).args(&args).arg(&bad).output().unwrap();
             let err = String::from_utf8_lossy(&o.stderr);
             assert!(!o.status.success());
             let want = format!("{}:{line}: field `{field}`", bad.display());
             assert!(err.contains(&want), "{args:?}: expected {want:?} in:\n{err}");
         }
+        assert!(!out.exists(), "nothing is rendered from a bad fleet");
+    }
+    // The good fleet renders.
+    let out = tmp.path().join("deploy");
+    let o = Command::new(bin("stmr")).args(["deploy", "render"]).arg(&good).arg("--out").arg(&out).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    for f in ["base/stmr-relay.service", "robot-0/zenoh-bridge-ros2dds.json5", "robot-3/rmw-zenoh.env", "INSTALL.md"] {
+        assert!(out.join(f).is_file(), "{f} missing");
     }
 }
 
