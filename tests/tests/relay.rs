@@ -117,8 +117,18 @@ fn agents_steer_fake_turtlebots_through_the_relay_and_the_record_matches_their_o
     let tmp = tempfile::tempdir().unwrap();
     let (sigma, latency) = (0.002, "30");
     let mut s = site(tmp.path(), 6.0, &["--noise-xy", "0.002", "--noise-theta", "0.002", "--odom-latency-ms", latency]);
+    let live = s.dir.join("live-metrics.csv");
+    let mut monitor = Reaped::spawn(
+        "stmr-monitor",
+        &["--connect", &s.endpoint, "--swarm", "turtlebot", "--out", live.to_str().unwrap(), "--exit-when-done"],
+        Some(&s.dir.join("monitor.log")),
+    );
     let status = s.relay.wait_for(Duration::from_secs(120));
     assert!(status.is_some_and(|st| st.success()), "relay failed ({status:?}):\n{}", s.log("relay.log"));
+    // The live monitor followed the relay run to its end.
+    let status = monitor.wait_for(Duration::from_secs(30));
+    assert!(status.is_some_and(|st| st.success()), "monitor: {status:?}\n{}", s.log("monitor.log"));
+    assert!(rows(&live).len() >= 100, "the monitor saw {} ticks", rows(&live).len());
     let run = s.dir.join("run");
     let sum = summary(&run);
     assert_eq!(sum["runtime"]["mode"], "relay");
