@@ -217,6 +217,23 @@ fn a_killed_agent_stops_its_robot_within_the_watchdog_and_a_killed_relay_stops_e
     for i in [0, 1, 3, 4] {
         assert!(s.moving(i, killed + 1.0), "robot {i} stopped too");
     }
+    // SIGSTOP agent 1: its liveliness token stays (the Zenoh lease is 10 s) but its commands stop,
+    // so only the watchdog can stop its robot.
+    let frozen = unix_now();
+    s.agents[1].signal("STOP");
+    std::thread::sleep(Duration::from_millis(1500));
+    let zero_at = s.commands_of(1, frozen).iter().find(|c| (c.1, c.2) == (0.0, 0.0)).map(|c| c.0);
+    let zero_at = zero_at.unwrap_or_else(|| panic!("robot 1 never got zero velocity:\n{}", s.log("relay.log")));
+    eprintln!("robot 1 got zero velocity {:.3} s after its agent froze", zero_at - frozen);
+    assert!(zero_at - frozen <= watchdog + 0.5, "robot 1 stopped {} s after its agent froze", zero_at - frozen);
+    assert!(zero_at - frozen >= watchdog - 0.1, "robot 1 was stopped before the watchdog limit");
+    assert!(!s.moving(1, zero_at + 1e-6), "robot 1 was moved while its agent was frozen");
+    let thawed = unix_now();
+    s.agents[1].signal("CONT");
+    assert!(wait_until(Duration::from_secs(5), || s.moving(1, thawed)), "robot 1 never moved again");
+    for i in [0, 3, 4] {
+        assert!(s.moving(i, frozen + 1.0), "robot {i} stopped too");
+    }
     // SIGTERM to the relay: every robot gets zero velocity, and keeps it.
     let term = unix_now();
     s.relay.signal("TERM");
@@ -231,6 +248,8 @@ fn a_killed_agent_stops_its_robot_within_the_watchdog_and_a_killed_relay_stops_e
     let sum = summary(&s.dir.join("run"));
     let events = sum["runtime"]["events"].as_array().unwrap();
     assert!(events.iter().any(|e| e["agent"] == 2 && e["kind"] == "lost"), "{events:?}");
+    assert!(events.iter().any(|e| e["agent"] == 1 && e["kind"] == "watchdog"), "{events:?}");
+    assert!(events.iter().any(|e| e["agent"] == 1 && e["kind"] == "resumed"), "{events:?}");
     let truth = rows(&s.dir.join("fake/truth.csv"));
     for i in 0..5u32 {
         let last = truth.iter().rev().find(|r| r[1] == f64::from(i)).unwrap();
