@@ -12,7 +12,7 @@ use stmr_agent::{Agent, AgentError};
 use stmr_proto::drops::SharedDrops;
 use stmr_proto::keys::Key;
 use stmr_proto::net::{Mode, ZenohArgs, fetch_scenario, init_logging, payload, seconds, shutdown_signal};
-use stmr_proto::{PoseFrame, Scenario, VelocityCommand, decode, encode};
+use stmr_proto::{ClockTick, PoseFrame, Scenario, VelocityCommand, decode, encode};
 use tracing::{info, warn};
 use zenoh::Wait;
 use zenoh::qos::CongestionControl;
@@ -34,6 +34,10 @@ struct Args {
     /// How long to wait for the world's scenario (s).
     #[arg(long, default_value_t = 60.0)]
     scenario_timeout: f64,
+    /// Exit when the world announces the end of its run (for agents that a service manager
+    /// restarts for the next run, as on real robots: a new run starts again at tick 0).
+    #[arg(long)]
+    exit_when_done: bool,
     /// Stop when standard input closes (set by `stmr up`, which holds the other end).
     #[arg(long, hide = true)]
     parent_watch: bool,
@@ -149,8 +153,28 @@ async fn run(args: Args) -> anyhow::Result<()> {
         .declare_token(swarm.key(Key::AliveAgent(id)))
         .await
         .map_err(|e| anyhow!("liveliness: {e}"))?;
+    // With --exit-when-done, the world's last clock message ends the agent too.
+    let done = std::sync::Arc::new(tokio::sync::Notify::new());
+    let _clock = if args.exit_when_done {
+        let n = done.clone();
+        let sub = session
+            .declare_subscriber(swarm.key(Key::Clock))
+            .callback(move |s| {
+                if decode::<ClockTick>(&payload(&s)).is_ok_and(|c| c.finished) {
+                    n.notify_one();
+                }
+            })
+            .await
+            .map_err(|e| anyhow!("subscribing to the clock: {e}"))?;
+        Some(sub)
+    } else {
+        None
+    };
     info!(agent = id, scenario = %scenario.name, "agent ready");
-    shutdown.await;
+    tokio::select! {
+        () = &mut shutdown => {}
+        () = done.notified() => info!(agent = id, "the world finished its run"),
+    }
     drop(frames);
     {
         let core = core.lock().unwrap_or_else(PoisonError::into_inner);

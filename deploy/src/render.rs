@@ -94,9 +94,10 @@ fn agent_unit(r: &Robot) -> String {
     format!(
         "[Unit]\nDescription=STMR agent {id} (robot {ns})\nAfter=network-online.target{after}\n\
          Wants=network-online.target\n\n[Service]\nEnvironmentFile={ETC}/agent.env\n\
-         # The agent fetches the run's scenario from the relay and waits for it as long as needed.\n\
+         # The agent fetches the run's scenario from the relay (waiting for it as long as needed) and\n\
+         # exits when the relay's run ends; systemd restarts it for the next run.\n\
          ExecStart={BIN}/stmr-agent --id ${{STMR_ID}} --connect ${{STMR_CONNECT}} --swarm ${{STMR_SWARM}} \
-         --config {ETC}/zenoh-client.json5 --scenario-timeout 86400\nRestart=always\nRestartSec=1\n\n\
+         --config {ETC}/zenoh-client.json5 --scenario-timeout 86400 --exit-when-done\nRestart=always\nRestartSec=1\n\n\
          [Install]\nWantedBy=multi-user.target\n",
         id = r.id,
         ns = r.ros_namespace()

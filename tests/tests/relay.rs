@@ -80,7 +80,7 @@ fn site(tmp: &Path, seconds: f64, fake_args: &[&str]) -> Site {
             let id = i.to_string();
             Reaped::spawn(
                 "stmr-agent",
-                &["--id", &id, "--connect", &endpoint, "--swarm", "turtlebot"],
+                &["--id", &id, "--connect", &endpoint, "--swarm", "turtlebot", "--exit-when-done"],
                 Some(&dir.join(format!("agent-{i}.log"))),
             )
         })
@@ -129,6 +129,11 @@ fn agents_steer_fake_turtlebots_through_the_relay_and_the_record_matches_their_o
     let status = monitor.wait_for(Duration::from_secs(30));
     assert!(status.is_some_and(|st| st.success()), "monitor: {status:?}\n{}", s.log("monitor.log"));
     assert!(rows(&live).len() >= 100, "the monitor saw {} ticks", rows(&live).len());
+    // The agents end with the run (`--exit-when-done`, for a service manager to restart them).
+    for (i, a) in s.agents.iter_mut().enumerate() {
+        let status = a.wait_for(Duration::from_secs(10));
+        assert!(status.is_some_and(|st| st.success()), "agent {i}: {status:?}");
+    }
     let run = s.dir.join("run");
     let sum = summary(&run);
     assert_eq!(sum["runtime"]["mode"], "relay");
@@ -352,8 +357,10 @@ async fn bad_input() {
     // Nobody was disturbed: no robot lost its odometry, the agents are still running, and every
     // recorded pose is near its robot's start circle (the far-away unknown robot never got in).
     assert!(sum["runtime"]["events"].as_array().unwrap().is_empty(), "{}", sum["runtime"]["events"]);
-    for a in &mut s.agents {
-        assert!(a.0.try_wait().unwrap().is_none(), "an agent died");
+    // No agent died of it: each ran to the end of the run and left cleanly.
+    for (i, a) in s.agents.iter_mut().enumerate() {
+        let status = a.wait_for(Duration::from_secs(10));
+        assert!(status.is_some_and(|st| st.success()), "agent {i}: {status:?}");
     }
     let traj = rows(&s.dir.join("run/trajectories.csv"));
     assert!(traj.iter().all(|t| t[3].hypot(t[4]) < 3.0), "a garbage pose reached the record");
