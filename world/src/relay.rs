@@ -2,7 +2,9 @@
 //! arena frame, an agent's command into the CDR the robot takes, and the watchdog that decides
 //! when a robot must be stopped. The `stmr-world relay` process only moves bytes.
 
-use stmr_proto::fleet::{CmdVelType, Robot};
+use std::collections::{BTreeMap, BTreeSet};
+
+use stmr_proto::fleet::{CmdVelType, Fleet, KeyMapping, Robot};
 use stmr_proto::ros::{self, Header, Odometry, RosError, Time, Twist, TwistStamped};
 use stmr_proto::{AgentId, Pose};
 
@@ -44,6 +46,52 @@ pub fn decode_cmd_vel(robot: &Robot, bytes: &[u8]) -> Result<(f64, f64), RosErro
         CmdVelType::TwistStamped => ros::decode_cdr::<TwistStamped>(bytes)?.twist,
     };
     Ok((t.linear.x, t.angular.z))
+}
+
+/// Key → robot index, for both mappings (rmw_zenoh keys are matched without their hash).
+#[derive(Debug, Clone, Default)]
+pub struct OdomRoutes {
+    exact: BTreeMap<String, usize>,
+    unhashed: BTreeMap<String, usize>,
+}
+
+impl OdomRoutes {
+    #[must_use]
+    pub fn new(fleet: &Fleet) -> Self {
+        let mut r = Self::default();
+        for (i, robot) in fleet.robots.iter().enumerate() {
+            match robot.mapping {
+                KeyMapping::Ros2dds => r.exact.insert(robot.odom_key(), i),
+                KeyMapping::RmwZenoh => {
+                    let sub = robot.odom_subscription();
+                    r.unhashed.insert(sub.trim_end_matches("/*").to_owned(), i)
+                }
+            };
+        }
+        r
+    }
+
+    /// The index (in `fleet.robots`) of the robot whose odometry arrives on `key`.
+    #[must_use]
+    pub fn robot(&self, key: &str) -> Option<usize> {
+        self.exact.get(key).copied().or_else(|| key.rsplit_once('/').and_then(|(k, _)| self.unhashed.get(k).copied()))
+    }
+
+    /// Subscriptions that hear every robot of the fleet, and odometry of robots it does not
+    /// know (counted as `odom/unknown-namespace`).
+    #[must_use]
+    pub fn subscriptions(fleet: &Fleet) -> BTreeSet<String> {
+        fleet
+            .robots
+            .iter()
+            .map(|r| match r.mapping {
+                KeyMapping::Ros2dds => format!("**/{}", r.odom_topic),
+                KeyMapping::RmwZenoh => {
+                    format!("{}/**/{}/{}/*", r.domain_id, r.odom_topic, stmr_proto::ros::ODOMETRY_DDS)
+                }
+            })
+            .collect()
+    }
 }
 
 /// Why a robot is held still.
@@ -134,6 +182,24 @@ mod tests {
         let twist = cmd_vel_payload(&f.robots[0], 0.1, 0.0, 0.0).unwrap();
         assert_eq!(twist.len(), 52);
         assert!(decode_cmd_vel(&f.robots[1], &twist).is_err(), "a Twist is not a TwistStamped");
+    }
+
+    #[test]
+    fn odometry_keys_route_to_their_robot_and_nothing_else() {
+        let text = "router = \"tcp/127.0.0.1:7447\"\nscenario = \"x\"\n[[robots]]\nid = 0\nnamespace = \"tb0\"\n[[robots]]\nid = 1\nnamespace = \"/lab/tb1\"\nmapping = \"rmw-zenoh\"\ndomain_id = 3\n[[robots]]\nid = 2\nnamespace = \"\"\n";
+        let f = Fleet::from_toml_str(text, "f.toml").unwrap();
+        let r = OdomRoutes::new(&f);
+        assert_eq!(r.robot("tb0/odom"), Some(0));
+        assert_eq!(r.robot("odom"), Some(2));
+        assert_eq!(r.robot("3/lab/tb1/odom/nav_msgs::msg::dds_::Odometry_/RIHS01_abc"), Some(1));
+        assert_eq!(r.robot(&f.robots[1].odom_key()), Some(1));
+        for unknown in
+            ["tb9/odom", "tb0/odom/x", "0/lab/tb1/odom/nav_msgs::msg::dds_::Odometry_/RIHS01_abc", "lab/tb1/odom"]
+        {
+            assert_eq!(r.robot(unknown), None, "{unknown}");
+        }
+        let subs: Vec<String> = OdomRoutes::subscriptions(&f).into_iter().collect();
+        assert_eq!(subs, vec!["**/odom".to_owned(), "3/**/odom/nav_msgs::msg::dds_::Odometry_/*".to_owned()]);
     }
 
     #[test]

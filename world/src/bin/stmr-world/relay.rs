@@ -6,7 +6,7 @@
 //! leaves, or whose odometry stops is sent zero velocity every tick until it recovers; and when
 //! the relay stops, for whatever reason, every robot is sent zero velocity first.
 
-use std::collections::{BTreeMap, BTreeSet};
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::{Instant, SystemTime, UNIX_EPOCH};
 
@@ -17,7 +17,7 @@ use stmr_proto::keys::{Key, Swarm};
 use stmr_proto::net::{Mode, ZenohArgs, payload, seconds, shutdown_signal};
 use stmr_proto::ros::{GID_SIZE, Odometry, RmwAttachment, decode_cdr};
 use stmr_proto::{AgentId, AttentionReport, ClockMode, ClockTick, Pose, PoseFrame, Scenario, VelocityCommand, encode};
-use stmr_world::relay::{Hold, Watchdog, arena_pose, cmd_vel_payload, saturate};
+use stmr_world::relay::{Hold, OdomRoutes, Watchdog, arena_pose, cmd_vel_payload, saturate};
 use stmr_world::rundir::{Event, Latency, Recorder, RuntimeSummary};
 use tokio::sync::mpsc::{UnboundedSender, unbounded_channel};
 use tracing::{info, warn};
@@ -129,48 +129,6 @@ struct OdomIn {
     robot: usize,
     odom: Box<Odometry>,
     at: Instant,
-}
-
-/// Key → robot index, for both mappings (rmw_zenoh keys are matched without their hash).
-#[derive(Debug, Clone, Default)]
-struct OdomRoutes {
-    exact: BTreeMap<String, usize>,
-    unhashed: BTreeMap<String, usize>,
-}
-
-impl OdomRoutes {
-    fn new(fleet: &Fleet) -> Self {
-        let mut r = Self::default();
-        for (i, robot) in fleet.robots.iter().enumerate() {
-            match robot.mapping {
-                KeyMapping::Ros2dds => r.exact.insert(robot.odom_key(), i),
-                KeyMapping::RmwZenoh => {
-                    let sub = robot.odom_subscription();
-                    r.unhashed.insert(sub.trim_end_matches("/*").to_owned(), i)
-                }
-            };
-        }
-        r
-    }
-
-    fn robot(&self, key: &str) -> Option<usize> {
-        self.exact.get(key).copied().or_else(|| key.rsplit_once('/').and_then(|(k, _)| self.unhashed.get(k).copied()))
-    }
-
-    /// Subscriptions that hear every robot of the fleet, and odometry of robots it does not
-    /// know (counted as `odom/unknown-namespace`).
-    fn subscriptions(fleet: &Fleet) -> BTreeSet<String> {
-        fleet
-            .robots
-            .iter()
-            .map(|r| match r.mapping {
-                KeyMapping::Ros2dds => format!("**/{}", r.odom_topic),
-                KeyMapping::RmwZenoh => {
-                    format!("{}/**/{}/{}/*", r.domain_id, r.odom_topic, stmr_proto::ros::ODOMETRY_DDS)
-                }
-            })
-            .collect()
-    }
 }
 
 async fn subscribe_odometry(
