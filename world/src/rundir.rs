@@ -49,7 +49,8 @@ pub struct Event {
     pub tick: u64,
     pub agent: AgentId,
     /// `lost` (liveliness gone or deadline missed: the agent is stopped), `joined`, `rejoined`,
-    /// `watchdog` (real time: its command went stale and it was stopped), `left`.
+    /// `watchdog` (real time: its command went stale and it was stopped), `left`; the relay adds
+    /// `odometry-lost` (its robot's odometry stopped: stopped) and `resumed` (moving again).
     pub kind: String,
     pub detail: String,
 }

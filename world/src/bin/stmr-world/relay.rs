@@ -455,8 +455,11 @@ async fn run(
                     Some(Inbound::Cmd { cmd, at }) => {
                         let i = cmd.agent as usize;
                         let Some(r) = relay.robots.get_mut(i) else { continue };
-                        if forwarded.get(&cmd.agent).is_some_and(|c| cmd.tick < c.tick) {
-                            dropped(&drops, "cmd", "stale", &format!("agent {} tick {}", cmd.agent, cmd.tick));
+                        // Older than the last one forwarded, or decided on a frame older than the
+                        // watchdog limit (an agent catching up after a stall): not worth driving on.
+                        let behind = k.saturating_sub(cmd.tick) as f64 * dt;
+                        if forwarded.get(&cmd.agent).is_some_and(|c| cmd.tick < c.tick) || behind > relay.watchdog {
+                            dropped(&drops, "cmd", "stale", &format!("agent {} tick {} at tick {k}", cmd.agent, cmd.tick));
                             continue;
                         }
                         r.watchdog.last_cmd = Some(at.saturating_duration_since(started).as_secs_f64());
