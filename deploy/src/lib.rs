@@ -3,6 +3,7 @@
 
 pub mod bench;
 pub mod paper;
+pub mod render;
 pub mod run;
 pub mod scenarios;
 pub mod sim;

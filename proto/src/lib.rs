@@ -5,10 +5,12 @@
 
 pub mod codec;
 pub mod drops;
+pub mod fleet;
 pub mod keys;
 pub mod msg;
 #[cfg(feature = "zenoh")]
 pub mod net;
+pub mod ros;
 pub mod runlog;
 pub mod scenario;
 

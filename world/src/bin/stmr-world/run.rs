@@ -23,7 +23,7 @@ use stmr_proto::drops::SharedDrops;
 use crate::net::{Inbound, declare};
 
 /// How long the world waits at the end of a run for every process's drop counters.
-const DROPS_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(2);
+pub const DROPS_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(2);
 
 /// Presence of the agents as the world sees it.
 #[derive(Debug, Default)]
