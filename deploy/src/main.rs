@@ -439,11 +439,11 @@ fn print_table(s: &Value, dir: &std::path::Path) {
         let events = rt["events"].as_array().cloned().unwrap_or_default();
         let count = |kind: &str| events.iter().filter(|e| e["kind"] == kind).count();
         println!("{:<28} {:>12}", "agents lost / rejoined", format!("{} / {}", count("lost"), count("rejoined")));
-        println!("{:<28} {:>12}", "dropped inbound samples", rt["dropped_total"]);
+        println!("{:<28} {:>12}", "dropped inbound samples", rt["dropped_total"].to_string());
         if let Some(l) = rt["latency"].as_object() {
             println!("{:<28} {:>12.3}", "pose-to-command p50 (ms)", l["p50_ms"].as_f64().unwrap_or(f64::NAN));
             println!("{:<28} {:>12.3}", "pose-to-command p99 (ms)", l["p99_ms"].as_f64().unwrap_or(f64::NAN));
-            println!("{:<28} {:>12}", "missed agent-ticks", l["missed_ticks"]);
+            println!("{:<28} {:>12}", "missed agent-ticks", l["missed_ticks"].to_string());
         }
     }
     println!();
