@@ -3,6 +3,9 @@
 //! arrived), with every neighbour's position and heading perturbed by independent Gaussian noise
 //! from a seeded per-agent stream. The agent's own pose is delayed but not perturbed: an agent
 //! knows its own motion (odometry), but sees its neighbours late and imprecisely.
+//!
+//! The delay counts frames received: in lockstep (and in process) that is exactly L ticks; a
+//! real-time agent that misses frames sees correspondingly older ones.
 
 use std::collections::VecDeque;
 
