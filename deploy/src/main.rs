@@ -12,6 +12,15 @@ use stmr_deploy::run::{default_dir, simulate_to_dir};
 use stmr_deploy::scenarios;
 use stmr_deploy::up::{UpOptions, router, up};
 
+/// `println!` that stops quietly when stdout is closed (`stmr scenarios | head`): the command
+/// still finishes its work (a run directory, a report), it just has no one to tell.
+macro_rules! out {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stdout(), $($arg)*);
+    }};
+}
+
 #[derive(Debug, Parser)]
 #[command(name = "stmr", version, about = "Small-target motion reactive (STMR) robot swarm")]
 struct Cli {
@@ -176,7 +185,7 @@ fn main() -> std::process::ExitCode {
             for (name, text) in scenarios::BUILTIN {
                 let description =
                     stmr_proto::Scenario::from_toml_str(text, name).map(|s| s.description).unwrap_or_default();
-                println!("{name:<22} {description}");
+                out!("{name:<22} {description}");
             }
             Ok(())
         }
@@ -201,7 +210,7 @@ fn render(args: &RenderArgs) -> anyhow::Result<()> {
         }
         std::fs::write(&path, contents).with_context(|| format!("writing {}", path.display()))?;
     }
-    println!(
+    out!(
         "wrote {} files for {} robots into {} (see {}/INSTALL.md)",
         files.len(),
         fleet.robots.len(),
@@ -280,14 +289,14 @@ async fn up_cmd(args: UpArgs) -> anyhow::Result<()> {
         && let Ok(summary) = serde_json::from_str::<Value>(&text)
     {
         if args.json {
-            println!("{}", serde_json::to_string_pretty(&summary)?);
+            out!("{}", serde_json::to_string_pretty(&summary)?);
         } else {
             print_table(&summary, &out);
         }
     }
     if !args.no_report && outcome.summary.is_file() {
         match write_report(&out) {
-            Ok(()) if !args.json => println!("report in {}/report/report.md", out.display()),
+            Ok(()) if !args.json => out!("report in {}/report/report.md", out.display()),
             Ok(()) => {}
             Err(e) => eprintln!("warning: {e:#}"),
         }
@@ -316,18 +325,13 @@ async fn bench_cmd(args: BenchArgs) -> anyhow::Result<()> {
     };
     let json = args.json;
     let report =
-        stmr_deploy::bench::bench(&opts, |line| if json { eprintln!("{line}") } else { println!("{line}") }).await?;
+        stmr_deploy::bench::bench(&opts, |line| if json { eprintln!("{line}") } else { out!("{line}") }).await?;
     let text = serde_json::to_string_pretty(&report)?;
     std::fs::write(args.out.join("bench.json"), format!("{text}\n")).context("writing bench.json")?;
     if json {
-        println!("{text}");
+        out!("{text}");
     } else {
-        println!(
-            "machine: {} ({} cores); JSON in {}",
-            report.machine,
-            report.cores,
-            args.out.join("bench.json").display()
-        );
+        out!("machine: {} ({} cores); JSON in {}", report.machine, report.cores, args.out.join("bench.json").display());
     }
     Ok(())
 }
@@ -341,15 +345,15 @@ fn paper_cmd(args: &PaperArgs) -> anyhow::Result<()> {
     })
     .with_context(|| format!("regenerating the paper into {}", args.out.display()))?;
     if args.json {
-        println!("{}", serde_json::to_string_pretty(&out.table)?);
+        out!("{}", serde_json::to_string_pretty(&out.table)?);
         return Ok(());
     }
-    println!("{:<3} {:<40} measured", "", "claim");
+    out!("{:<3} {:<40} measured", "", "claim");
     for c in &out.table.claims {
-        println!("{:<3} {:<40} {}", if c.reproduced { "ok" } else { "NO" }, c.id, c.measured);
+        out!("{:<3} {:<40} {}", if c.reproduced { "ok" } else { "NO" }, c.id, c.measured);
     }
-    println!();
-    println!(
+    out!();
+    out!(
         "{} of {} claims reproduced; {} runs and {} figures in {:.1} s",
         out.table.reproduced,
         out.table.total,
@@ -357,7 +361,7 @@ fn paper_cmd(args: &PaperArgs) -> anyhow::Result<()> {
         out.figures.len(),
         out.wall_seconds
     );
-    println!("wrote {}/{{paper.md,claims.md,claims.json,figures/,runs/}}", args.out.display());
+    out!("wrote {}/{{paper.md,claims.md,claims.json,figures/,runs/}}", args.out.display());
     Ok(())
 }
 
@@ -374,13 +378,13 @@ fn sim(args: &SimArgs) -> anyhow::Result<()> {
     bar.finish_and_clear();
     let summary = serde_json::to_value(&summary)?;
     if args.json {
-        println!("{}", serde_json::to_string_pretty(&summary)?);
+        out!("{}", serde_json::to_string_pretty(&summary)?);
     } else {
         print_table(&summary, &dir);
     }
     if !args.no_report {
         match write_report(&dir) {
-            Ok(()) if !args.json => println!("report in {}/report/report.md", dir.display()),
+            Ok(()) if !args.json => out!("report in {}/report/report.md", dir.display()),
             Ok(()) => {}
             Err(e) => eprintln!("warning: {e:#}"),
         }
@@ -399,21 +403,21 @@ fn print_table(s: &Value, dir: &std::path::Path) {
     let min_dwell = agents.iter().filter_map(|a| a["average_dwell_time"].as_f64()).fold(f64::INFINITY, f64::min);
     let max_switches = agents.iter().filter_map(|a| a["switches"].as_u64()).max().unwrap_or(0);
     let mode = s["runtime"]["mode"].as_str().unwrap_or("in-process");
-    println!(
+    out!(
         "run        {} (seed {}), {} agents, {ticks} ticks of {dt} s, {mode}",
         sc["name"].as_str().unwrap_or("?"),
         s["seed"],
         s["n"]
     );
-    println!(
+    out!(
         "controller {} (gain {}), render {}",
         sc["controller"]["kind"].as_str().unwrap_or("?"),
         sc["controller"]["gain"],
         sc["render"]["model"].as_str().unwrap_or("?")
     );
-    println!("wall       {wall:.3} s for {sim_seconds} s simulated ({:.0}x real time)", sim_seconds / wall.max(1e-9));
-    println!();
-    println!("{:<28} {:>12}", "final metric", "value");
+    out!("wall       {wall:.3} s for {sim_seconds} s simulated ({:.0}x real time)", sim_seconds / wall.max(1e-9));
+    out!();
+    out!("{:<28} {:>12}", "final metric", "value");
     for (label, key) in [
         ("lambda2(G)", "lambda2"),
         ("lambda2(G union)", "lambda2_union"),
@@ -423,29 +427,29 @@ fn print_table(s: &Value, dir: &std::path::Path) {
         ("heading variance (rad^2)", "heading_variance"),
         ("circular variance", "circular_variance"),
     ] {
-        println!("{label:<28} {:>12.6}", f(&m[key]));
+        out!("{label:<28} {:>12.6}", f(&m[key]));
     }
-    println!("{:<28} {:>12}", "switches (total / max)", format!("{} / {max_switches}", s["total_switches"]));
+    out!("{:<28} {:>12}", "switches (total / max)", format!("{} / {max_switches}", s["total_switches"]));
     if sc["dwell"]["enabled"].as_bool().unwrap_or(false) {
-        println!("{:<28} {:>12.3}", "dwell bound Na (s)", f(&s["average_dwell_time_bound"]));
+        out!("{:<28} {:>12.3}", "dwell bound Na (s)", f(&s["average_dwell_time_bound"]));
     } else {
-        println!("{:<28} {:>12}", "dwell bound Na (s)", "off");
+        out!("{:<28} {:>12}", "dwell bound Na (s)", "off");
     }
     if min_dwell.is_finite() {
-        println!("{:<28} {:>12.3}", "min average dwell (s)", min_dwell);
+        out!("{:<28} {:>12.3}", "min average dwell (s)", min_dwell);
     }
     let rt = &s["runtime"];
     if rt.is_object() {
         let events = rt["events"].as_array().cloned().unwrap_or_default();
         let count = |kind: &str| events.iter().filter(|e| e["kind"] == kind).count();
-        println!("{:<28} {:>12}", "agents lost / rejoined", format!("{} / {}", count("lost"), count("rejoined")));
-        println!("{:<28} {:>12}", "dropped inbound samples", rt["dropped_total"].to_string());
+        out!("{:<28} {:>12}", "agents lost / rejoined", format!("{} / {}", count("lost"), count("rejoined")));
+        out!("{:<28} {:>12}", "dropped inbound samples", rt["dropped_total"].to_string());
         if let Some(l) = rt["latency"].as_object() {
-            println!("{:<28} {:>12.3}", "pose-to-command p50 (ms)", l["p50_ms"].as_f64().unwrap_or(f64::NAN));
-            println!("{:<28} {:>12.3}", "pose-to-command p99 (ms)", l["p99_ms"].as_f64().unwrap_or(f64::NAN));
-            println!("{:<28} {:>12}", "missed agent-ticks", l["missed_ticks"].to_string());
+            out!("{:<28} {:>12.3}", "pose-to-command p50 (ms)", l["p50_ms"].as_f64().unwrap_or(f64::NAN));
+            out!("{:<28} {:>12.3}", "pose-to-command p99 (ms)", l["p99_ms"].as_f64().unwrap_or(f64::NAN));
+            out!("{:<28} {:>12}", "missed agent-ticks", l["missed_ticks"].to_string());
         }
     }
-    println!();
-    println!("wrote {}/{{trajectories.csv,metrics.csv,summary.json}}", dir.display());
+    out!();
+    out!("wrote {}/{{trajectories.csv,metrics.csv,summary.json}}", dir.display());
 }

@@ -293,3 +293,17 @@ fn compare_overlays_several_runs() {
         assert!(svg.contains("cucker-smale"), "{stem}.svg has no legend entry for the second run");
     }
 }
+
+#[test]
+fn a_closed_stdout_is_not_a_crash() {
+    // `stmr scenarios | head -0`: the reader is gone before stmr writes a byte.
+    let mut child = Command::new(bin("stmr"))
+        .arg("scenarios")
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    drop(child.stdout.take());
+    let o = child.wait_with_output().unwrap();
+    assert!(o.status.success(), "{:?}: {}", o.status, String::from_utf8_lossy(&o.stderr));
+}
