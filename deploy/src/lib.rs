@@ -7,4 +7,5 @@ pub mod render;
 pub mod run;
 pub mod scenarios;
 pub mod sim;
+pub mod tls;
 pub mod up;

@@ -52,6 +52,17 @@ struct RenderArgs {
     /// Output directory (created; existing files are overwritten).
     #[arg(long)]
     out: PathBuf,
+    /// Secured deployment (SPEC §9): TLS with a certificate per process, signed by a site CA
+    /// (made in OUT/ca/, or reused from there), and access control on the router.
+    #[arg(long)]
+    tls: bool,
+    /// Another name or address of the router in its certificate (besides the fleet's router host),
+    /// e.g. `--tls-san localhost --tls-san 127.0.0.1`.
+    #[arg(long, value_name = "NAME", requires = "tls")]
+    tls_san: Vec<String>,
+    /// Validity of the process certificates, in days (a new CA gets ten times this).
+    #[arg(long, value_name = "DAYS", default_value_t = 365, requires = "tls", value_parser = clap::value_parser!(u32).range(1..=36500))]
+    tls_days: u32,
 }
 
 #[derive(Debug, clap::Args)]
@@ -157,9 +168,13 @@ struct BenchArgs {
 
 #[derive(Debug, clap::Args)]
 struct RouterArgs {
-    /// Endpoint(s) to listen on.
-    #[arg(long, default_value = "tcp/0.0.0.0:7447")]
+    /// Endpoint(s) to listen on [default: the config file's, or tcp/0.0.0.0:7447].
+    #[arg(long)]
     listen: Vec<String>,
+    /// A Zenoh JSON5 configuration file, applied first (TLS, access control; e.g. the
+    /// `base/zenoh-router.json5` of `stmr deploy render --tls`).
+    #[arg(long, value_name = "FILE")]
+    config: Option<PathBuf>,
 }
 
 fn main() -> std::process::ExitCode {
@@ -168,7 +183,9 @@ fn main() -> std::process::ExitCode {
     let result = match cli.command {
         Command::Sim(args) => sim(&args),
         Command::Up(args) => tokio_main(up_cmd(args)),
-        Command::Router(args) => tokio_main(router(&args.listen, stmr_proto::net::shutdown_signal(false))),
+        Command::Router(args) => {
+            tokio_main(router(&args.listen, args.config.as_deref(), stmr_proto::net::shutdown_signal(false)))
+        }
         Command::Bench(args) => tokio_main(bench_cmd(args)),
         Command::Paper(args) => paper_cmd(&args),
         Command::Deploy(DeployCommand::Render(args)) => render(&args),
@@ -193,13 +210,16 @@ fn main() -> std::process::ExitCode {
 fn render(args: &RenderArgs) -> anyhow::Result<()> {
     let text = std::fs::read_to_string(&args.fleet).with_context(|| format!("reading {}", args.fleet.display()))?;
     let fleet = stmr_proto::fleet::Fleet::from_toml_str(&text, &args.fleet.display().to_string())?;
-    let files = stmr_deploy::render::render(&fleet, &text);
-    for (path, contents) in &files {
-        let path = args.out.join(path);
-        if let Some(dir) = path.parent() {
-            std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-        }
-        std::fs::write(&path, contents).with_context(|| format!("writing {}", path.display()))?;
+    let tls = if args.tls { Some(site_credentials(args, &fleet)?) } else { None };
+    let files = stmr_deploy::render::render(&fleet, &text, tls.as_ref());
+    for f in &files {
+        write_rendered(&args.out, f)?;
+    }
+    // A directory that holds a private key is its owner's only.
+    for dir in files.iter().filter(|f| f.private).filter_map(|f| args.out.join(&f.path).parent().map(PathBuf::from)) {
+        use std::os::unix::fs::PermissionsExt as _;
+        std::fs::set_permissions(&dir, std::fs::Permissions::from_mode(0o700))
+            .with_context(|| format!("chmod {}", dir.display()))?;
     }
     println!(
         "wrote {} files for {} robots into {} (see {}/INSTALL.md)",
@@ -208,6 +228,45 @@ fn render(args: &RenderArgs) -> anyhow::Result<()> {
         args.out.display(),
         args.out.display()
     );
+    Ok(())
+}
+
+/// The site CA of `OUT/ca/` when there is one (so that re-rendering keeps every installed
+/// certificate valid), a new one otherwise; and fresh certificates for every process.
+fn site_credentials(args: &RenderArgs, fleet: &stmr_proto::fleet::Fleet) -> anyhow::Result<stmr_deploy::render::Tls> {
+    use stmr_deploy::tls::SiteCa;
+    let (cert, key) = (args.out.join("ca/ca.pem"), args.out.join("ca/ca-key.pem"));
+    let ca = if cert.is_file() && key.is_file() {
+        let read = |p: &std::path::Path| std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()));
+        let ca = SiteCa::load(&read(&cert)?, &read(&key)?)
+            .with_context(|| format!("loading the site CA in {}", cert.display()))?;
+        println!("signing with the existing site CA {}", cert.display());
+        ca
+    } else {
+        SiteCa::generate(args.tls_days.saturating_mul(10))?
+    };
+    Ok(stmr_deploy::render::Tls::issue(fleet, ca, &args.tls_san, args.tls_days)?)
+}
+
+/// Write one rendered file under `out`; a private key readable by its owner only.
+fn write_rendered(out: &std::path::Path, f: &stmr_deploy::render::Rendered) -> anyhow::Result<()> {
+    use std::io::Write as _;
+    use std::os::unix::fs::{OpenOptionsExt as _, PermissionsExt as _};
+    let path = out.join(&f.path);
+    if let Some(dir) = path.parent() {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
+    let mode = if f.private { 0o600 } else { 0o644 };
+    let mut file = std::fs::OpenOptions::new()
+        .write(true)
+        .create(true)
+        .truncate(true)
+        .mode(mode)
+        .open(&path)
+        .with_context(|| format!("writing {}", path.display()))?;
+    // An existing file keeps its old mode on open: set it.
+    file.set_permissions(std::fs::Permissions::from_mode(mode)).with_context(|| format!("chmod {}", path.display()))?;
+    file.write_all(f.contents.as_bytes()).with_context(|| format!("writing {}", path.display()))?;
     Ok(())
 }
 

@@ -1,18 +1,30 @@
 //! `stmr deploy render`: every file a site needs, from its fleet file. Pure: [`render`] returns
-//! (relative path, contents) pairs; the binary writes them.
+//! the files (relative path, contents, whether private); the binary writes them.
 //!
 //! ```text
-//! OUT/base/         fleet.toml, zenoh-router.json5, stmr-router.service, stmr-relay.service
+//! OUT/base/         fleet.toml, zenoh-router.json5, zenoh-client.json5, stmr-router.service,
+//!                   stmr-relay.service
 //! OUT/robot-<id>/   agent.env, stmr-agent.service, zenoh-client.json5, and either
 //!                   zenoh-bridge-ros2dds.json5 + zenoh-bridge-ros2dds.service (mapping ros2dds)
 //!                   or rmw-zenoh.env + zenoh-router-rmw.json5 (mapping rmw-zenoh)
 //! OUT/INSTALL.md    where each file goes
+//! ```
+//!
+//! With TLS ([`Tls`], `--tls`) every link is `tls/…` with mutual authentication, the router
+//! enforces [`crate::tls::access_control`], and the credentials are added:
+//!
+//! ```text
+//! OUT/ca/           ca.pem, ca-key.pem: the site CA (keep it off the robots)
+//! OUT/base/         zenoh-monitor.json5; tls/ca.pem, router*.pem, relay*.pem, monitor*.pem
+//! OUT/robot-<id>/   tls/ca.pem, robot-<id>.pem, robot-<id>-key.pem, bridge-<id>.pem, bridge-<id>-key.pem
 //! ```
 
 use std::fmt::Write as _;
 use std::path::PathBuf;
 
 use stmr_proto::fleet::{CmdVelType, Fleet, KeyMapping, Robot};
+
+use crate::tls::{Credential, MONITOR_CN, RELAY_CN, SiteCa, TlsError, bridge_cn, endpoint_host, robot_cn};
 
 /// Where the rendered files are installed on each machine.
 pub const ETC: &str = "/etc/stmr";
@@ -31,43 +43,149 @@ fn json_list(items: &[String]) -> String {
     format!("[{}]", quoted.join(", "))
 }
 
-fn client_config(fleet: &Fleet) -> String {
+/// The credentials of a secured deployment (`stmr deploy render --tls`).
+#[derive(Debug)]
+pub struct Tls {
+    pub ca: SiteCa,
+    pub router: Credential,
+    /// Every client identity: `relay`, `monitor`, then `robot-<k>` and `bridge-<k>` of each robot.
+    pub clients: Vec<Credential>,
+    /// The router endpoint every client connects to: the fleet's, as `tls/host:port`.
+    pub endpoint: String,
+}
+
+impl Tls {
+    /// Certificates for every identity of `fleet`, signed by `ca`, valid for `days`. The router's
+    /// certificate names the fleet's router host and every name in `extra_sans` (e.g. `localhost`,
+    /// `127.0.0.1`, another address of the base station).
+    pub fn issue(fleet: &Fleet, ca: SiteCa, extra_sans: &[String], days: u32) -> Result<Self, TlsError> {
+        let host = endpoint_host(&fleet.router)?;
+        let (_, port) = split_endpoint(&fleet.router);
+        let endpoint = if host.contains(':') { format!("tls/[{host}]:{port}") } else { format!("tls/{host}:{port}") };
+        let mut sans = vec![host];
+        for s in extra_sans {
+            if !sans.contains(s) {
+                sans.push(s.clone());
+            }
+        }
+        let router = ca.server(&sans, days)?;
+        let mut clients = vec![ca.client(RELAY_CN, days)?, ca.client(MONITOR_CN, days)?];
+        for r in &fleet.robots {
+            clients.push(ca.client(&robot_cn(r.id), days)?);
+            clients.push(ca.client(&bridge_cn(r.id), days)?);
+        }
+        Ok(Self { ca, router, clients, endpoint })
+    }
+
+    fn client(&self, cn: &str) -> Option<&Credential> {
+        self.clients.iter().find(|c| c.cn == cn)
+    }
+}
+
+/// One rendered file.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Rendered {
+    /// Relative to the output directory.
+    pub path: PathBuf,
+    pub contents: String,
+    /// A private key: written with mode 0600.
+    pub private: bool,
+}
+
+fn file(path: PathBuf, contents: String) -> Rendered {
+    Rendered { path, contents, private: false }
+}
+
+/// Where a certificate or key is installed.
+fn tls_path(name: &str) -> String {
+    format!("{ETC}/tls/{name}")
+}
+
+/// The `transport.link.tls` section of a client identified by `cn`.
+fn client_tls(cn: &str) -> String {
     format!(
-        "// Zenoh client configuration of an STMR process: it talks to the site router only.\n\
-         // For TLS, change the endpoint to tls/… and add transport.link.tls (see deploy/README.md).\n\
+        "  transport: {{\n    link: {{\n      tls: {{\n        root_ca_certificate: \"{ca}\",\n        \
+         enable_mtls: true,\n        connect_certificate: \"{cert}\",\n        connect_private_key: \"{key}\",\n        \
+         verify_name_on_connect: true,\n      }},\n    }},\n  }},\n",
+        ca = tls_path("ca.pem"),
+        cert = tls_path(&format!("{cn}.pem")),
+        key = tls_path(&format!("{cn}-key.pem")),
+    )
+}
+
+/// The router endpoint clients connect to, and the TLS section of identity `cn` (TLS only).
+fn link(fleet: &Fleet, tls: Option<&Tls>, cn: &str) -> (String, String) {
+    match tls {
+        Some(t) => (t.endpoint.clone(), client_tls(cn)),
+        None => (fleet.router.clone(), String::new()),
+    }
+}
+
+fn client_config(fleet: &Fleet, tls: Option<&Tls>, cn: &str) -> String {
+    let (endpoint, tls_section) = link(fleet, tls, cn);
+    let who = if tls.is_some() {
+        format!(
+            "// Its identity is certificate CN `{cn}`: the router's access control allows it only what `{cn}` needs.\n"
+        )
+    } else {
+        "// Secured deployments: render with `--tls` (see deploy/README.md).\n".to_owned()
+    };
+    format!(
+        "// Zenoh client configuration of an STMR process: it talks to the site router only.\n{who}\
          {{\n  mode: \"client\",\n  connect: {{\n    endpoints: {},\n    timeout_ms: 30000,\n  }},\n  \
-         scouting: {{ multicast: {{ enabled: false }} }},\n}}\n",
-        json_list(std::slice::from_ref(&fleet.router))
+         scouting: {{ multicast: {{ enabled: false }} }},\n{tls_section}}}\n",
+        json_list(std::slice::from_ref(&endpoint))
     )
 }
 
-fn router_config(fleet: &Fleet) -> String {
+fn router_config(fleet: &Fleet, tls: Option<&Tls>) -> String {
     let (proto, port) = split_endpoint(&fleet.router);
+    if tls.is_none() {
+        return format!(
+            "// The site's Zenoh router (one per site). Every robot and the base station connect to it.\n\
+             {{\n  mode: \"router\",\n  listen: {{ endpoints: [\"{proto}/0.0.0.0:{port}\"] }},\n  \
+             scouting: {{ multicast: {{ enabled: false }}, delay: 0 }},\n}}\n"
+        );
+    }
+    let acl = serde_json::to_string_pretty(&crate::tls::access_control(fleet)).unwrap_or_default();
+    let acl = acl.replace('\n', "\n  ");
     format!(
-        "// The site's Zenoh router (one per site). Every robot and the base station connect to it.\n\
-         {{\n  mode: \"router\",\n  listen: {{ endpoints: [\"{proto}/0.0.0.0:{port}\"] }},\n  \
-         scouting: {{ multicast: {{ enabled: false }}, delay: 0 }},\n}}\n"
+        "// The site's Zenoh router (one per site), secured: TLS only, every client must present a\n\
+         // certificate of the site CA (mutual TLS), and the access control below allows each identity\n\
+         // (certificate common name) exactly what it needs; everything else is denied.\n\
+         {{\n  mode: \"router\",\n  listen: {{ endpoints: [\"tls/0.0.0.0:{port}\"] }},\n  \
+         scouting: {{ multicast: {{ enabled: false }}, delay: 0 }},\n  transport: {{\n    link: {{\n      tls: {{\n        \
+         root_ca_certificate: \"{ca}\",\n        listen_certificate: \"{cert}\",\n        listen_private_key: \"{key}\",\n        \
+         enable_mtls: true,\n        close_link_on_expiration: true,\n      }},\n    }},\n  }},\n  access_control: {acl},\n}}\n",
+        ca = tls_path("ca.pem"),
+        cert = tls_path("router.pem"),
+        key = tls_path("router-key.pem"),
     )
 }
 
-fn router_unit(fleet: &Fleet) -> String {
+fn router_unit(fleet: &Fleet, tls: Option<&Tls>) -> String {
     let (proto, port) = split_endpoint(&fleet.router);
+    let (proto, exec) = match tls {
+        Some(_) => ("tls", format!("{BIN}/stmr router --config {ETC}/zenoh-router.json5")),
+        None => (proto, format!("{BIN}/stmr router --listen {proto}/0.0.0.0:{port}")),
+    };
     format!(
         "[Unit]\nDescription=STMR site Zenoh router ({proto}/0.0.0.0:{port})\nAfter=network-online.target\n\
          Wants=network-online.target\n\n[Service]\n\
          # Or zenohd: ExecStart=/usr/bin/zenohd -c {ETC}/zenoh-router.json5\n\
-         ExecStart={BIN}/stmr router --listen {proto}/0.0.0.0:{port}\nRestart=always\nRestartSec=1\n\n\
+         ExecStart={exec}\nRestart=always\nRestartSec=1\n\n\
          [Install]\nWantedBy=multi-user.target\n"
     )
 }
 
-fn relay_unit(fleet: &Fleet) -> String {
+fn relay_unit(fleet: &Fleet, tls: Option<&Tls>) -> String {
+    let connect = tls.map(|t| format!(" --connect {}", t.endpoint)).unwrap_or_default();
     format!(
         "[Unit]\nDescription=STMR relay: {n} robots of swarm {swarm} (one trial per start)\n\
          After=network-online.target stmr-router.service\nWants=network-online.target\n\n[Service]\n\
          Type=simple\n\
          # One trial: `systemctl start stmr-relay`; it stops every robot and exits when the scenario ends.\n\
-         ExecStart=/bin/sh -c 'exec {BIN}/stmr-world relay --fleet {ETC}/fleet.toml --config {ETC}/zenoh-client.json5 \
+         ExecStart=/bin/sh -c 'exec {BIN}/stmr-world relay --fleet {ETC}/fleet.toml --config {ETC}/zenoh-client.json5{connect} \
          --out /var/lib/stmr/runs/$(date +%%Y%%m%%d-%%H%%M%%S)'\n\
          StateDirectory=stmr\nKillSignal=SIGTERM\nTimeoutStopSec=10\nRestart=no\n",
         n = fleet.robots.len(),
@@ -75,13 +193,13 @@ fn relay_unit(fleet: &Fleet) -> String {
     )
 }
 
-fn agent_env(fleet: &Fleet, r: &Robot) -> String {
+fn agent_env(fleet: &Fleet, r: &Robot, tls: Option<&Tls>) -> String {
     format!(
         "# stmr-agent of robot {id} ({ns}); read by stmr-agent.service\nSTMR_ID={id}\nSTMR_CONNECT={router}\n\
          STMR_SWARM={swarm}\nRUST_LOG=info\n",
         id = r.id,
         ns = r.ros_namespace(),
-        router = fleet.router,
+        router = link(fleet, tls, "").0,
         swarm = fleet.swarm
     )
 }
@@ -104,7 +222,8 @@ fn agent_unit(r: &Robot) -> String {
     )
 }
 
-fn bridge_config(fleet: &Fleet, r: &Robot) -> String {
+fn bridge_config(fleet: &Fleet, r: &Robot, tls: Option<&Tls>) -> String {
+    let (endpoint, tls_section) = link(fleet, tls, &bridge_cn(r.id));
     format!(
         "// zenoh-bridge-ros2dds on robot {id}: routes only its odometry out and its velocity commands in,\n\
          // as {ns}/{odom} and {ns}/{cmd} on Zenoh (the robot's own ROS topics stay un-namespaced).\n\
@@ -112,13 +231,13 @@ fn bridge_config(fleet: &Fleet, r: &Robot) -> String {
          domain: {domain},\n      allow: {{\n        publishers: [\".*/{odom}\"],\n        subscribers: [\".*/{cmd}\"],\n        \
          service_servers: [],\n        service_clients: [],\n        action_servers: [],\n        action_clients: [],\n      }},\n      \
          pub_priorities: [\".*/{odom}=2:express\"],\n    }},\n  }},\n  mode: \"client\",\n  \
-         connect: {{ endpoints: {router} }},\n  scouting: {{ multicast: {{ enabled: false }} }},\n}}\n",
+         connect: {{ endpoints: {router} }},\n  scouting: {{ multicast: {{ enabled: false }} }},\n{tls_section}}}\n",
         id = r.id,
         ns = r.ros_namespace(),
         domain = r.domain_id,
         odom = r.odom_topic,
         cmd = r.cmd_vel_topic,
-        router = json_list(std::slice::from_ref(&fleet.router))
+        router = json_list(std::slice::from_ref(&endpoint))
     )
 }
 
@@ -153,24 +272,29 @@ fn rmw_env(r: &Robot) -> String {
     )
 }
 
-fn rmw_router(fleet: &Fleet) -> String {
+fn rmw_router(fleet: &Fleet, r: &Robot, tls: Option<&Tls>) -> String {
+    let (endpoint, tls_section) = link(fleet, tls, &bridge_cn(r.id));
     format!(
         "// rmw_zenohd on the robot: local ROS 2 nodes use it, and it connects to the site router.\n\
          {{\n  mode: \"router\",\n  listen: {{ endpoints: [\"tcp/localhost:7447\"] }},\n  \
-         connect: {{ endpoints: {} }},\n  scouting: {{ multicast: {{ enabled: false }} }},\n}}\n",
-        json_list(std::slice::from_ref(&fleet.router))
+         connect: {{ endpoints: {} }},\n  scouting: {{ multicast: {{ enabled: false }} }},\n{tls_section}}}\n",
+        json_list(std::slice::from_ref(&endpoint))
     )
 }
 
-fn install(fleet: &Fleet) -> String {
+fn install(fleet: &Fleet, tls: Option<&Tls>) -> String {
     let mut s = String::from("# Installing the rendered files\n\n");
-    let _ = writeln!(
-        s,
-        "Fleet of {} robots, swarm `{}`, site router `{}`.\n",
-        fleet.robots.len(),
-        fleet.swarm,
-        fleet.router
-    );
+    let router = tls.map_or(fleet.router.as_str(), |t| t.endpoint.as_str());
+    let _ = writeln!(s, "Fleet of {} robots, swarm `{}`, site router `{router}`.\n", fleet.robots.len(), fleet.swarm);
+    if tls.is_some() {
+        let _ = writeln!(
+            s,
+            "Secured (TLS, mutual authentication, access control). `ca/` holds the site CA: keep `ca/ca-key.pem` \
+             off every robot and the base station (it signs new certificates: `stmr deploy render --tls` into this \
+             directory again reuses it). On every machine `{ETC}/tls/` must be `chmod 700` and each `*-key.pem` \
+             `chmod 600`, owned by the user the services run as (root by default).\n"
+        );
+    }
     let _ = writeln!(
         s,
         "Base station: copy `base/*` to `{ETC}/` (units to `/etc/systemd/system/`), install `stmr` and \
@@ -196,34 +320,59 @@ fn install(fleet: &Fleet) -> String {
     s
 }
 
-/// Every file of the deployment of `fleet` (whose file text is `fleet_text`).
+fn credential_files(dir: &std::path::Path, c: &Credential) -> [Rendered; 2] {
+    [
+        file(dir.join(format!("tls/{}.pem", c.cn)), c.cert_pem.clone()),
+        Rendered { path: dir.join(format!("tls/{}-key.pem", c.cn)), contents: c.key_pem.clone(), private: true },
+    ]
+}
+
+/// Every file of the deployment of `fleet` (whose file text is `fleet_text`), secured when `tls`
+/// is given.
 #[must_use]
-pub fn render(fleet: &Fleet, fleet_text: &str) -> Vec<(PathBuf, String)> {
+pub fn render(fleet: &Fleet, fleet_text: &str, tls: Option<&Tls>) -> Vec<Rendered> {
     let base = PathBuf::from("base");
     let mut files = vec![
-        (base.join("fleet.toml"), fleet_text.to_owned()),
-        (base.join("zenoh-router.json5"), router_config(fleet)),
-        (base.join("zenoh-client.json5"), client_config(fleet)),
-        (base.join("stmr-router.service"), router_unit(fleet)),
-        (base.join("stmr-relay.service"), relay_unit(fleet)),
+        file(base.join("fleet.toml"), fleet_text.to_owned()),
+        file(base.join("zenoh-router.json5"), router_config(fleet, tls)),
+        file(base.join("zenoh-client.json5"), client_config(fleet, tls, RELAY_CN)),
+        file(base.join("stmr-router.service"), router_unit(fleet, tls)),
+        file(base.join("stmr-relay.service"), relay_unit(fleet, tls)),
     ];
+    if let Some(t) = tls {
+        files.push(file(PathBuf::from("ca/ca.pem"), t.ca.cert_pem.clone()));
+        files.push(Rendered { path: PathBuf::from("ca/ca-key.pem"), contents: t.ca.key_pem.clone(), private: true });
+        files.push(file(base.join("zenoh-monitor.json5"), client_config(fleet, tls, MONITOR_CN)));
+        files.push(file(base.join("tls/ca.pem"), t.ca.cert_pem.clone()));
+        for c in [Some(&t.router), t.client(RELAY_CN), t.client(MONITOR_CN)].into_iter().flatten() {
+            files.extend(credential_files(&base, c));
+        }
+    }
     for r in &fleet.robots {
         let dir = PathBuf::from(format!("robot-{}", r.id));
-        files.push((dir.join("agent.env"), agent_env(fleet, r)));
-        files.push((dir.join("stmr-agent.service"), agent_unit(r)));
-        files.push((dir.join("zenoh-client.json5"), client_config(fleet)));
+        files.push(file(dir.join("agent.env"), agent_env(fleet, r, tls)));
+        files.push(file(dir.join("stmr-agent.service"), agent_unit(r)));
+        files.push(file(dir.join("zenoh-client.json5"), client_config(fleet, tls, &robot_cn(r.id))));
         match r.mapping {
             KeyMapping::Ros2dds => {
-                files.push((dir.join("zenoh-bridge-ros2dds.json5"), bridge_config(fleet, r)));
-                files.push((dir.join("zenoh-bridge-ros2dds.service"), bridge_unit(r)));
+                files.push(file(dir.join("zenoh-bridge-ros2dds.json5"), bridge_config(fleet, r, tls)));
+                files.push(file(dir.join("zenoh-bridge-ros2dds.service"), bridge_unit(r)));
             }
             KeyMapping::RmwZenoh => {
-                files.push((dir.join("rmw-zenoh.env"), rmw_env(r)));
-                files.push((dir.join("zenoh-router-rmw.json5"), rmw_router(fleet)));
+                files.push(file(dir.join("rmw-zenoh.env"), rmw_env(r)));
+                files.push(file(dir.join("zenoh-router-rmw.json5"), rmw_router(fleet, r, tls)));
+            }
+        }
+        if let Some(t) = tls {
+            files.push(file(dir.join("tls/ca.pem"), t.ca.cert_pem.clone()));
+            for cn in [robot_cn(r.id), bridge_cn(r.id)] {
+                if let Some(c) = t.client(&cn) {
+                    files.extend(credential_files(&dir, c));
+                }
             }
         }
     }
-    files.push((PathBuf::from("INSTALL.md"), install(fleet)));
+    files.push(file(PathBuf::from("INSTALL.md"), install(fleet, tls)));
     files
 }
 
@@ -239,8 +388,10 @@ mod tests {
     #[test]
     fn the_paper_fleet_renders_every_robot_and_the_base_station() {
         let (f, text) = fleet();
-        let files = render(&f, &text);
-        let get = |p: &str| files.iter().find(|(q, _)| q == &PathBuf::from(p)).map(|(_, c)| c.as_str());
+        let files = render(&f, &text, None);
+        let get =
+            |p: &str| files.iter().find(|r| r.path.as_path() == std::path::Path::new(p)).map(|r| r.contents.as_str());
+        assert!(files.iter().all(|r| !r.private && !r.path.starts_with("ca")));
         assert_eq!(get("base/fleet.toml"), Some(text.as_str()));
         assert!(get("base/zenoh-router.json5").unwrap().contains("\"tcp/0.0.0.0:7447\""));
         for id in 0..5 {
@@ -271,8 +422,62 @@ mod tests {
         let (_, text) = fleet();
         let text = text.replacen("namespace = \"/tb0\"", "namespace = \"/tb0\"\nmapping = \"rmw-zenoh\"", 1);
         let f = Fleet::from_toml_str(&text, "f.toml").unwrap();
-        let files = render(&f, &text);
-        assert!(files.iter().any(|(p, c)| p == &PathBuf::from("robot-0/rmw-zenoh.env") && c.contains("rmw_zenoh_cpp")));
-        assert!(!files.iter().any(|(p, _)| p == &PathBuf::from("robot-0/zenoh-bridge-ros2dds.json5")));
+        let files = render(&f, &text, None);
+        assert!(files.iter().any(|r| r.path.as_path() == std::path::Path::new("robot-0/rmw-zenoh.env")
+            && r.contents.contains("rmw_zenoh_cpp")));
+        assert!(!files.iter().any(|r| r.path.as_path() == std::path::Path::new("robot-0/zenoh-bridge-ros2dds.json5")));
+    }
+
+    #[test]
+    fn tls_renders_credentials_and_configs_zenoh_accepts() {
+        let (_, text) = fleet();
+        let text = text.replacen("namespace = \"/tb4\"", "namespace = \"/tb4\"\nmapping = \"rmw-zenoh\"", 1);
+        let f = Fleet::from_toml_str(&text, "f.toml").unwrap();
+        let ca = SiteCa::generate(10).unwrap();
+        let tls = Tls::issue(&f, ca, &["localhost".into(), "192.168.1.10".into()], 10).unwrap();
+        assert_eq!(tls.endpoint, "tls/192.168.1.10:7447");
+        let files = render(&f, &text, Some(&tls));
+        let get = |p: &str| {
+            files.iter().find(|r| r.path.as_path() == std::path::Path::new(p)).unwrap_or_else(|| panic!("no {p}"))
+        };
+        // Private keys, and only they, are private; no robot gets the CA key or another's key.
+        for r in &files {
+            assert_eq!(r.private, r.contents.contains("PRIVATE KEY"), "{}", r.path.display());
+            if r.path.starts_with("robot-3") && r.private {
+                let name = r.path.file_name().unwrap().to_string_lossy().into_owned();
+                assert!(["robot-3-key.pem", "bridge-3-key.pem"].contains(&name.as_str()), "{name}");
+            }
+        }
+        assert!(
+            get("ca/ca-key.pem").private
+                && !files.iter().any(|r| r.path.ends_with("ca-key.pem") && !r.path.starts_with("ca"))
+        );
+        assert_eq!(get("robot-2/tls/ca.pem").contents, get("ca/ca.pem").contents);
+        assert!(get("robot-2/agent.env").contents.contains("STMR_CONNECT=tls/192.168.1.10:7447\n"));
+        assert!(get("base/stmr-relay.service").contents.contains("--connect tls/192.168.1.10:7447"));
+        assert!(get("base/stmr-router.service").contents.contains("stmr router --config /etc/stmr/zenoh-router.json5"));
+        let dir = tempfile::tempdir().unwrap();
+        for (path, cn) in [
+            ("base/zenoh-router.json5", None),
+            ("base/zenoh-client.json5", Some("relay")),
+            ("base/zenoh-monitor.json5", Some("monitor")),
+            ("robot-2/zenoh-client.json5", Some("robot-2")),
+            ("robot-2/zenoh-bridge-ros2dds.json5", Some("bridge-2")),
+            ("robot-4/zenoh-router-rmw.json5", Some("bridge-4")),
+        ] {
+            let file = dir.path().join(path.replace('/', "-"));
+            std::fs::write(&file, &get(path).contents).unwrap();
+            let c = zenoh::Config::from_file(&file).unwrap_or_else(|e| panic!("{path}: {e}"));
+            let tls_conf = c.get_json("transport/link/tls").unwrap();
+            assert!(tls_conf.contains("\"enable_mtls\":true"), "{path}: {tls_conf}");
+            let endpoints = c.get_json(if cn.is_some() { "connect/endpoints" } else { "listen/endpoints" }).unwrap();
+            assert!(endpoints.contains("tls/"), "{path}: {endpoints}");
+            if let Some(cn) = cn {
+                assert!(tls_conf.contains(&format!("/etc/stmr/tls/{cn}.pem")), "{path}: {tls_conf}");
+            } else {
+                assert!(c.get_json("access_control/enabled").unwrap() == "true");
+                assert!(c.get_json("access_control/default_permission").unwrap() == "\"deny\"");
+            }
+        }
     }
 }

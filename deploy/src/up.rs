@@ -9,7 +9,7 @@ use std::time::Duration;
 
 use anyhow::{Context, anyhow};
 use stmr_proto::keys::{Key, Swarm};
-use stmr_proto::net::{payload, router_config};
+use stmr_proto::net::{payload, router_config, router_config_file};
 use stmr_proto::{ClockTick, Scenario, decode};
 use tokio::process::{Child, Command};
 use tracing::{debug, warn};
@@ -244,9 +244,18 @@ fn status_text(status: Option<ExitStatus>, log: &Path) -> String {
 }
 
 /// `stmr router`: the embedded router alone, until interrupted.
-pub async fn router(listen: &[String], shutdown: impl std::future::Future<Output = ()>) -> anyhow::Result<()> {
-    let session = zenoh::open(router_config(listen)?).await.map_err(|e| anyhow!("opening the router: {e}"))?;
-    println!("stmr router listening on {}", listen.join(", "));
+/// Host a router listening on `listen`, configured first by the Zenoh JSON5 file `config` (TLS,
+/// access control, …; its listen endpoints apply when `listen` is empty), until `shutdown`.
+pub async fn router(
+    listen: &[String],
+    config: Option<&std::path::Path>,
+    shutdown: impl std::future::Future<Output = ()>,
+) -> anyhow::Result<()> {
+    let listen = if listen.is_empty() && config.is_none() { &["tcp/0.0.0.0:7447".to_owned()][..] } else { listen };
+    let config = router_config_file(listen, config)?;
+    let endpoints = config.get_json("listen/endpoints").unwrap_or_default();
+    let session = zenoh::open(config).await.map_err(|e| anyhow!("opening the router: {e}"))?;
+    println!("stmr router listening on {endpoints}");
     shutdown.await;
     session.close().await.map_err(|e| anyhow!("closing the router: {e}"))
 }

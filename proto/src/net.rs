@@ -103,7 +103,11 @@ impl ZenohArgs {
         set(&mut config, "mode", &format!("{:?}", mode.as_str()))?;
         set(&mut config, "scouting/multicast/enabled", "false")?;
         set(&mut config, "scouting/delay", "0")?;
-        let connect = if self.connect.is_empty() && mode == Mode::Client {
+        // A client without --connect connects where its configuration file says, or else to the
+        // default endpoint.
+        let file_connects = self.config.is_some()
+            && config.get_json("connect/endpoints").is_ok_and(|j| !matches!(j.trim(), "" | "[]" | "{}"));
+        let connect = if self.connect.is_empty() && mode == Mode::Client && !file_connects {
             vec![DEFAULT_ENDPOINT.to_owned()]
         } else {
             self.connect.clone()
@@ -125,12 +129,18 @@ impl ZenohArgs {
 
 /// Configuration of an embedded router listening on `listen` (loopback by default).
 pub fn router_config(listen: &[String]) -> Result<zenoh::Config, NetError> {
+    router_config_file(listen, None)
+}
+
+/// Configuration of a router: the Zenoh JSON5 file `file` first (TLS, access control, its own
+/// listen endpoints), then `listen` when not empty, multicast scouting off.
+pub fn router_config_file(listen: &[String], file: Option<&std::path::Path>) -> Result<zenoh::Config, NetError> {
     let args = ZenohArgs {
         connect: Vec::new(),
         listen: listen.to_vec(),
         mode: Some(Mode::Router),
         swarm: crate::keys::DEFAULT_SWARM.to_owned(),
-        config: None,
+        config: file.map(std::path::Path::to_path_buf),
     };
     args.config(Mode::Router)
 }
@@ -345,5 +355,29 @@ mod tests {
         assert!(json.contains("17447"), "{json}");
         assert!(ZenohArgs::client("tcp/127.0.0.1:1", "bad/name").swarm().is_err());
         assert!(router_config(&["tcp/127.0.0.1:17448".into()]).is_ok());
+    }
+
+    #[test]
+    fn a_config_files_endpoints_are_kept_unless_connect_is_given() {
+        let dir = std::env::temp_dir().join(format!("stmr-net-test-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let with = dir.join("with.json5");
+        std::fs::write(&with, r#"{ mode: "client", connect: { endpoints: ["tls/10.9.8.7:17449"] } }"#).unwrap();
+        let without = dir.join("without.json5");
+        std::fs::write(&without, r#"{ mode: "client" }"#).unwrap();
+        let endpoints = |file: &std::path::Path, connect: &[&str]| {
+            let mut args = ZenohArgs::client("unused", "a");
+            args.connect = connect.iter().map(|s| (*s).to_owned()).collect();
+            args.config = Some(file.to_path_buf());
+            args.config(Mode::Client).unwrap().get_json("connect/endpoints").unwrap()
+        };
+        let (kept, overridden, default) =
+            (endpoints(&with, &[]), endpoints(&with, &["tcp/10.1.1.1:1"]), endpoints(&without, &[]));
+        std::fs::remove_dir_all(&dir).unwrap();
+        assert!(kept.contains("tls/10.9.8.7:17449"), "{kept}");
+        assert!(overridden.contains("tcp/10.1.1.1:1") && !overridden.contains("10.9.8.7"), "{overridden}");
+        assert!(default.contains(DEFAULT_ENDPOINT), "{default}");
+        let r = router_config_file(&[], Some(&std::path::PathBuf::from("/nonexistent/stmr.json5")));
+        assert!(r.is_err());
     }
 }

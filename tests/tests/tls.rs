@@ -1,0 +1,207 @@
+//! Secured deployments (SPEC §9) end to end: `stmr deploy render --tls` for a two-robot fleet,
+//! `stmr router --config` with the rendered router configuration (mutual TLS, access control) on
+//! its own loopback port, and Zenoh clients opened from the rendered client configurations. The
+//! router must deliver what each identity is allowed to send and nothing else, and refuse
+//! clients without a certificate of the site CA.
+#![allow(clippy::unwrap_used, clippy::expect_used)] // test code: a failed unwrap is a failed test
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+use stmr_tests::{Reaped, bin, free_port, wait_until};
+
+const SWARM: &str = "tlstest";
+
+fn fleet_text(port: u16) -> String {
+    format!(
+        "swarm = \"{SWARM}\"\nrouter = \"tcp/127.0.0.1:{port}\"\nscenario = \"turtlebot-5\"\nset = [\"agents=2\"]\n\n\
+         [[robots]]\nid = 0\nnamespace = \"/tb0\"\n\n[[robots]]\nid = 1\nnamespace = \"/tb1\"\n"
+    )
+}
+
+/// `stmr deploy render FLEET --out OUT --tls --tls-san 127.0.0.1`.
+fn render(dir: &Path, port: u16) -> PathBuf {
+    let fleet = dir.join("fleet.toml");
+    std::fs::write(&fleet, fleet_text(port)).unwrap();
+    let out = dir.join("out");
+    let o = Command::new(bin("stmr"))
+        .args(["deploy", "render"])
+        .arg(&fleet)
+        .arg("--out")
+        .arg(&out)
+        .args(["--tls", "--tls-san", "127.0.0.1"])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "render failed: {}", String::from_utf8_lossy(&o.stderr));
+    out
+}
+
+/// "Install" a rendered configuration of machine directory `machine` (e.g. `base`,
+/// `robot-1`): its `/etc/stmr/tls/` paths point into that directory's `tls/` instead.
+fn install(out: &Path, machine: &str, config: &str) -> PathBuf {
+    let text = std::fs::read_to_string(out.join(machine).join(config)).unwrap();
+    assert!(text.contains("/etc/stmr/tls/"), "{machine}/{config} names no credentials:\n{text}");
+    let tls = out.join(machine).join("tls");
+    let installed = out.join(format!("installed-{machine}-{config}"));
+    std::fs::write(&installed, text.replace("/etc/stmr/tls/", &format!("{}/", tls.display()))).unwrap();
+    installed
+}
+
+async fn open(config: &Path) -> zenoh::Result<zenoh::Session> {
+    let mut c = zenoh::Config::from_file(config).unwrap();
+    c.insert_json5("connect/timeout_ms", "5000").unwrap();
+    zenoh::open(c).await
+}
+
+type Received = Arc<Mutex<Vec<(String, String)>>>;
+
+async fn collect(session: &zenoh::Session, key: &str) -> (zenoh::pubsub::Subscriber<()>, Received) {
+    let got: Received = Arc::default();
+    let g = got.clone();
+    let sub = session
+        .declare_subscriber(key)
+        .callback(move |s| {
+            let payload = String::from_utf8_lossy(&s.payload().to_bytes()).into_owned();
+            g.lock().unwrap().push((s.key_expr().as_str().to_owned(), payload));
+        })
+        .await
+        .unwrap();
+    (sub, got)
+}
+
+fn has(got: &Received, key: &str, payload: &str) -> bool {
+    got.lock().unwrap().iter().any(|(k, p)| k == key && p == payload)
+}
+
+#[test]
+fn render_writes_private_keys_for_their_owner_only() {
+    use std::os::unix::fs::PermissionsExt as _;
+    let tmp = tempfile::tempdir().unwrap();
+    let out = render(tmp.path(), free_port());
+    let mode = |p: &str| std::fs::metadata(out.join(p)).unwrap().permissions().mode() & 0o777;
+    for key in ["ca/ca-key.pem", "base/tls/router-key.pem", "base/tls/relay-key.pem", "robot-1/tls/robot-1-key.pem"] {
+        assert_eq!(mode(key), 0o600, "{key}");
+    }
+    assert_eq!(mode("robot-1/tls"), 0o700);
+    assert_eq!(mode("robot-1/tls/robot-1.pem"), 0o644);
+    // The robots get no CA key and no other robot's key.
+    let robot1: Vec<String> = std::fs::read_dir(out.join("robot-1/tls"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    let mut sorted = robot1.clone();
+    sorted.sort();
+    assert_eq!(sorted, ["bridge-1-key.pem", "bridge-1.pem", "ca.pem", "robot-1-key.pem", "robot-1.pem"]);
+    // Rendering again into the same directory keeps the site CA (installed certificates stay valid).
+    let ca = std::fs::read_to_string(out.join("ca/ca.pem")).unwrap();
+    let cert = std::fs::read_to_string(out.join("robot-1/tls/robot-1.pem")).unwrap();
+    let fleet = tmp.path().join("fleet.toml");
+    let o = Command::new(bin("stmr"))
+        .args(["deploy", "render"])
+        .arg(&fleet)
+        .arg("--out")
+        .arg(&out)
+        .arg("--tls")
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(std::fs::read_to_string(out.join("ca/ca.pem")).unwrap(), ca);
+    assert_ne!(std::fs::read_to_string(out.join("robot-1/tls/robot-1.pem")).unwrap(), cert);
+}
+
+#[tokio::test(flavor = "multi_thread")]
+async fn only_agent_k_may_publish_cmd_k_and_strangers_cannot_connect() {
+    let tmp = tempfile::tempdir().unwrap();
+    let port = free_port();
+    let out = render(tmp.path(), port);
+    let log = tmp.path().join("router.log");
+    let router_config = install(&out, "base", "zenoh-router.json5");
+    let mut router = Reaped::spawn("stmr", &["router", "--config", router_config.to_str().unwrap()], Some(&log));
+    let listening = wait_until(Duration::from_secs(30), || {
+        std::fs::read_to_string(&log).unwrap_or_default().contains("stmr router listening on")
+    });
+    assert!(listening, "router did not start: {}", std::fs::read_to_string(&log).unwrap_or_default());
+    assert!(router.wait_for(Duration::ZERO).is_none(), "router exited");
+
+    // The relay listens to every agent's commands, as `stmr-world relay` does; bridge 0 to
+    // its robot's velocity commands, as zenoh-bridge-ros2dds does.
+    let relay = open(&install(&out, "base", "zenoh-client.json5")).await.expect("the relay connects");
+    let (_cmds, got) = collect(&relay, &format!("stmr/{SWARM}/cmd/*")).await;
+    let bridge0 = open(&install(&out, "robot-0", "zenoh-bridge-ros2dds.json5")).await.expect("bridge 0 connects");
+    let (_cmd_vel, got_vel) = collect(&bridge0, "tb0/cmd_vel").await;
+    let robot0 = open(&install(&out, "robot-0", "zenoh-client.json5")).await.expect("robot 0 connects");
+    let robot1 = open(&install(&out, "robot-1", "zenoh-client.json5")).await.expect("robot 1 connects");
+
+    let (cmd0, cmd1) = (format!("stmr/{SWARM}/cmd/0"), format!("stmr/{SWARM}/cmd/1"));
+    // Each round, robot 1 sends its forged messages before its own command, on the same
+    // session: delivery is in order, so once its own command has arrived, an allowed forgery
+    // would have arrived before it. Rounds repeat until the subscriptions have propagated.
+    let delivered = async {
+        loop {
+            robot0.put(&cmd0, "robot 0 on cmd/0").await.unwrap();
+            robot1.put(&cmd0, "robot 1 on cmd/0").await.unwrap();
+            robot1.put("tb0/cmd_vel", "robot 1 on tb0/cmd_vel").await.unwrap();
+            robot1.put(&cmd1, "robot 1 on cmd/1").await.unwrap();
+            relay.put("tb0/cmd_vel", "relay on tb0/cmd_vel").await.unwrap();
+            if has(&got, &cmd0, "robot 0 on cmd/0")
+                && has(&got, &cmd1, "robot 1 on cmd/1")
+                && has(&got_vel, "tb0/cmd_vel", "relay on tb0/cmd_vel")
+            {
+                break;
+            }
+            tokio::time::sleep(Duration::from_millis(100)).await;
+        }
+    };
+    tokio::time::timeout(Duration::from_secs(60), delivered)
+        .await
+        .unwrap_or_else(|_| panic!("allowed messages not delivered: relay got {got:?}, bridge 0 got {got_vel:?}"));
+    // One last round of the forged ones, followed by an allowed marker on the same session.
+    robot1.put(&cmd0, "robot 1 on cmd/0").await.unwrap();
+    robot1.put(&cmd1, "marker").await.unwrap();
+    assert!(
+        wait_until(Duration::from_secs(30), || has(&got, &cmd1, "marker")),
+        "robot 1's marker on cmd/1 never arrived: {got:?}"
+    );
+    assert!(!has(&got, &cmd0, "robot 1 on cmd/0"), "robot 1 published on cmd/0: {got:?}");
+    assert!(got.lock().unwrap().iter().all(|(k, _)| k == &cmd0 || k == &cmd1), "{got:?}");
+    assert!(!has(&got_vel, "tb0/cmd_vel", "robot 1 on tb0/cmd_vel"), "robot 1 drove robot 0 directly: {got_vel:?}");
+
+    // A client with the CA but no certificate of its own, and one whose certificate (CN
+    // `robot-0`, even) comes from another site's CA, cannot open a link at all.
+    let no_cert = out.join("no-cert.json5");
+    std::fs::write(
+        &no_cert,
+        format!(
+            "{{ mode: \"client\", connect: {{ endpoints: [\"tls/127.0.0.1:{port}\"] }}, \
+             scouting: {{ multicast: {{ enabled: false }} }}, \
+             transport: {{ link: {{ tls: {{ root_ca_certificate: \"{}\" }} }} }} }}",
+            out.join("base/tls/ca.pem").display()
+        ),
+    )
+    .unwrap();
+    assert!(open(&no_cert).await.is_err(), "a client without a certificate connected");
+    let other = tempfile::tempdir().unwrap();
+    let other_out = render(other.path(), port);
+    let stranger = install(&other_out, "robot-0", "zenoh-client.json5");
+    assert!(open(&stranger).await.is_err(), "robot 0 of another CA connected");
+    let plain = out.join("plain.json5");
+    std::fs::write(
+        &plain,
+        format!(
+            "{{ mode: \"client\", connect: {{ endpoints: [\"tcp/127.0.0.1:{port}\"] }}, \
+             scouting: {{ multicast: {{ enabled: false }} }} }}"
+        ),
+    )
+    .unwrap();
+    assert!(open(&plain).await.is_err(), "a plain TCP client connected to the TLS router");
+    // And the legitimate ones are still served after the strangers were turned away.
+    robot0.put(&cmd0, "after the strangers").await.unwrap();
+    assert!(wait_until(Duration::from_secs(30), || has(&got, &cmd0, "after the strangers")));
+
+    for s in [robot0, robot1, bridge0, relay] {
+        s.close().await.unwrap();
+    }
+    assert!(router.wait_for(Duration::ZERO).is_none(), "router exited");
+}
