@@ -181,12 +181,18 @@ fn grants_robot(p: &str, r: &Robot) -> Vec<Grant> {
     ]
 }
 
-fn grants_bridge(r: &Robot) -> Vec<Grant> {
+/// What the relay subscribes to for odometry: wider than the robots' keys (it counts samples of
+/// unknown namespaces), so the rules that concern its subscription must name these.
+fn relay_odom(fleet: &Fleet) -> Vec<String> {
+    stmr_world::relay::OdomRoutes::subscriptions(fleet).into_iter().collect()
+}
+
+fn grants_bridge(fleet: &Fleet, r: &Robot) -> Vec<Grant> {
     vec![
         ("ingress", PUT, vec![r.odom_subscription()]),
         ("ingress", SUB, vec![r.cmd_vel_key()]),
         ("egress", PUT, vec![r.cmd_vel_key()]),
-        ("egress", SUB, vec![r.odom_subscription()]),
+        ("egress", SUB, [vec![r.odom_subscription()], relay_odom(fleet)].concat()),
     ]
 }
 
@@ -195,7 +201,7 @@ fn grants_relay(p: &str, fleet: &Fleet) -> Vec<Grant> {
     let cmd_vel: Vec<String> = fleet.robots.iter().map(Robot::cmd_vel_key).collect();
     let mut declarations = cmd_vel.clone();
     declarations.push(format!("{p}/**"));
-    let mut subscriptions = odom.clone();
+    let mut subscriptions = relay_odom(fleet);
     subscriptions.extend([format!("{p}/cmd/*"), format!("{p}/attention/*")]);
     let mut puts = cmd_vel;
     puts.extend([format!("{p}/frame"), format!("{p}/clock")]);
@@ -235,7 +241,7 @@ fn identities(fleet: &Fleet) -> Vec<(String, Vec<Grant>)> {
     let mut all = vec![(RELAY_CN.to_owned(), grants_relay(&p, fleet)), (MONITOR_CN.to_owned(), grants_monitor(&p))];
     for r in &fleet.robots {
         all.push((robot_cn(r.id), grants_robot(&p, r)));
-        all.push((bridge_cn(r.id), grants_bridge(r)));
+        all.push((bridge_cn(r.id), grants_bridge(fleet, r)));
     }
     all
 }

@@ -205,3 +205,134 @@ async fn only_agent_k_may_publish_cmd_k_and_strangers_cannot_connect() {
     }
     assert!(router.wait_for(Duration::ZERO).is_none(), "router exited");
 }
+
+/// The whole real-robot path under the rendered ACL: relay, agent, monitor and a fake Turtlebot
+/// (with robot 0's bridge certificate) each with its own identity, through the secured router.
+/// Every declaration, query, reply and liveliness token the processes really use must be allowed,
+/// or the run does not complete cleanly.
+#[test]
+fn a_relay_run_completes_under_the_rendered_access_control() {
+    let _serial = stmr_tests::serial();
+    let tmp = tempfile::tempdir().unwrap();
+    let port = free_port();
+    let fleet = tmp.path().join("fleet.toml");
+    std::fs::write(
+        &fleet,
+        format!(
+            "swarm = \"{SWARM}\"\nrouter = \"tcp/127.0.0.1:{port}\"\nscenario = \"turtlebot-5\"\n\
+             set = [\"agents=1\", \"duration=3.0\"]\n\n[[robots]]\nid = 0\nnamespace = \"/tb0\"\n"
+        ),
+    )
+    .unwrap();
+    let out = tmp.path().join("out");
+    let o = Command::new(bin("stmr"))
+        .args(["deploy", "render"])
+        .arg(&fleet)
+        .arg("--out")
+        .arg(&out)
+        .args(["--tls", "--tls-san", "127.0.0.1"])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "render failed: {}", String::from_utf8_lossy(&o.stderr));
+    let endpoint = format!("tls/127.0.0.1:{port}");
+    let log = |name: &str| tmp.path().join(format!("{name}.log"));
+    let read = |name: &str| std::fs::read_to_string(log(name)).unwrap_or_default();
+    let router = install(&out, "base", "zenoh-router.json5");
+    let _router = Reaped::spawn("stmr", &["router", "--config", router.to_str().unwrap()], Some(&log("router")));
+    let f = fleet.to_str().unwrap();
+    let fake_out = tmp.path().join("fake");
+    let bridge = install(&out, "robot-0", "zenoh-bridge-ros2dds.json5");
+    let mut fake = Reaped::spawn(
+        "stmr-world",
+        &[
+            "fake-robots",
+            "--fleet",
+            f,
+            "--connect",
+            &endpoint,
+            "--config",
+            bridge.to_str().unwrap(),
+            "--out",
+            fake_out.to_str().unwrap(),
+        ],
+        Some(&log("fake")),
+    );
+    let relay_config = install(&out, "base", "zenoh-client.json5");
+    let run = tmp.path().join("run");
+    let mut relay = Reaped::spawn(
+        "stmr-world",
+        &[
+            "relay",
+            "--fleet",
+            f,
+            "--connect",
+            &endpoint,
+            "--config",
+            relay_config.to_str().unwrap(),
+            "--out",
+            run.to_str().unwrap(),
+            "--start-timeout",
+            "60",
+        ],
+        Some(&log("relay")),
+    );
+    let agent_config = install(&out, "robot-0", "zenoh-client.json5");
+    let mut agent = Reaped::spawn(
+        "stmr-agent",
+        &[
+            "--id",
+            "0",
+            "--connect",
+            &endpoint,
+            "--swarm",
+            SWARM,
+            "--config",
+            agent_config.to_str().unwrap(),
+            "--exit-when-done",
+        ],
+        Some(&log("agent")),
+    );
+    let monitor_config = install(&out, "base", "zenoh-monitor.json5");
+    let live = tmp.path().join("live.csv");
+    let mut monitor = Reaped::spawn(
+        "stmr-monitor",
+        &[
+            "--connect",
+            &endpoint,
+            "--swarm",
+            SWARM,
+            "--config",
+            monitor_config.to_str().unwrap(),
+            "--out",
+            live.to_str().unwrap(),
+            "--exit-when-done",
+        ],
+        Some(&log("monitor")),
+    );
+    let status = relay.wait_for(Duration::from_secs(120));
+    assert!(status.is_some_and(|s| s.success()), "relay: {status:?}\n{}\nrouter:\n{}", read("relay"), read("router"));
+    let status = agent.wait_for(Duration::from_secs(30));
+    assert!(status.is_some_and(|s| s.success()), "agent: {status:?}\n{}", read("agent"));
+    let status = monitor.wait_for(Duration::from_secs(30));
+    assert!(status.is_some_and(|s| s.success()), "monitor: {status:?}\n{}", read("monitor"));
+    let summary = stmr_tests::summary(&run);
+    assert_eq!(summary["ticks"], 60, "{summary}");
+    assert_eq!(summary["runtime"]["dropped_total"], 0, "{}", summary["runtime"]);
+    let events = summary["runtime"]["events"].as_array().unwrap();
+    assert!(events.is_empty(), "{events:?}");
+    // The agent's and the monitor's drop counters reached the relay (queries and replies allowed).
+    let drops = summary["runtime"]["drops"].as_object().map(|d| d.keys().cloned().collect::<Vec<_>>());
+    assert!(
+        drops.as_ref().is_some_and(|d| ["agent/0", "monitor"].iter().all(|p| d.contains(&(*p).to_owned()))),
+        "no drop counters of agent 0 or the monitor in {}",
+        summary["runtime"]
+    );
+    // The fake robot received the agent's commands through the relay: it was steered.
+    let commands = std::fs::read_to_string(fake_out.join("commands.csv")).unwrap_or_default();
+    let moving = commands.lines().skip(1).filter_map(|l| l.split(',').nth(2)?.parse::<f64>().ok()).any(|v| v != 0.0);
+    assert!(moving, "robot 0 never got a non-zero command:\n{commands}");
+    // The monitor followed the run.
+    assert!(std::fs::read_to_string(&live).unwrap_or_default().lines().count() > 10, "{}", read("monitor"));
+    fake.signal("TERM");
+    assert!(fake.wait_for(Duration::from_secs(10)).is_some_and(|s| s.success()), "{}", read("fake"));
+}

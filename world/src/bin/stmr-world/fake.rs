@@ -31,6 +31,10 @@ pub struct FakeArgs {
     /// Router endpoint, instead of the fleet file's `router`.
     #[arg(long, value_name = "ENDPOINT")]
     connect: Option<String>,
+    /// A Zenoh JSON5 configuration file, applied first (e.g. a robot's rendered
+    /// `zenoh-bridge-ros2dds.json5`: TLS with that robot's bridge certificate).
+    #[arg(long, value_name = "FILE")]
+    config: Option<PathBuf>,
     /// Write truth.csv, odom.csv and commands.csv here.
     #[arg(long)]
     out: Option<PathBuf>,
@@ -108,7 +112,7 @@ pub async fn main(args: FakeArgs) -> anyhow::Result<()> {
         listen: Vec::new(),
         mode: Some(Mode::Client),
         swarm: fleet.swarm.clone(),
-        config: None,
+        config: args.config.clone(),
     };
     let session = zenoh::open(zargs.config(Mode::Client)?).await.map_err(|e| anyhow!("opening zenoh session: {e}"))?;
     let err = |e: zenoh::Error| anyhow!("zenoh: {e}");
