@@ -147,8 +147,7 @@ fn router_config(fleet: &Fleet, tls: Option<&Tls>) -> String {
              scouting: {{ multicast: {{ enabled: false }}, delay: 0 }},\n}}\n"
         );
     }
-    let acl = serde_json::to_string_pretty(&crate::tls::access_control(fleet)).unwrap_or_default();
-    let acl = acl.replace('\n', "\n  ");
+    let acl = crate::tls::access_control_json5(fleet);
     format!(
         "// The site's Zenoh router (one per site), secured: TLS only, every client must present a\n\
          // certificate of the site CA (mutual TLS), and the access control below allows each identity\n\

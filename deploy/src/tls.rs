@@ -253,8 +253,9 @@ pub fn access_control(fleet: &Fleet) -> Value {
     let (mut rules, mut subjects, mut policies) = (Vec::new(), Vec::new(), Vec::new());
     for (cn, grants) in identities(fleet) {
         let mut ids = Vec::new();
-        for (i, (flow, messages, keys)) in grants.into_iter().enumerate() {
-            let id = format!("{cn}/{i}");
+        for (flow, messages, keys) in grants {
+            // Unique: no identity has two grants of the same flow and messages.
+            let id = format!("{cn} {flow} {}", messages.join("+"));
             rules.push(json!({
                 "id": id, "permission": "allow", "flows": [flow], "messages": messages, "key_exprs": keys,
             }));
@@ -270,6 +271,24 @@ pub fn access_control(fleet: &Fleet) -> Value {
         "subjects": subjects,
         "policies": policies,
     })
+}
+
+/// [`access_control`] as JSON5 text indented for the router configuration: one rule, subject
+/// or policy per line.
+#[must_use]
+pub fn access_control_json5(fleet: &Fleet) -> String {
+    let acl = access_control(fleet);
+    let list = |name: &str| {
+        let items: Vec<String> =
+            acl[name].as_array().map(|a| a.iter().map(|v| format!("      {v},\n")).collect()).unwrap_or_default();
+        format!("    {name}: [\n{}    ],\n", items.concat())
+    };
+    format!(
+        "{{\n    enabled: true,\n    default_permission: \"deny\",\n{}{}{}  }}",
+        list("rules"),
+        list("subjects"),
+        list("policies")
+    )
 }
 
 #[cfg(test)]
