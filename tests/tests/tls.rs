@@ -112,7 +112,10 @@ fn render_writes_private_keys_for_their_owner_only() {
 }
 
 #[tokio::test(flavor = "multi_thread")]
+#[allow(clippy::await_holding_lock)] // the guard serialises whole tests: nothing in this runtime takes it
 async fn only_agent_k_may_publish_cmd_k_and_strangers_cannot_connect() {
+    // Not alongside the whole-run test: on a busy 2-core machine that one measures the scheduler.
+    let _serial = stmr_tests::serial();
     let tmp = tempfile::tempdir().unwrap();
     let port = free_port();
     let out = render(tmp.path(), port);
@@ -319,7 +322,7 @@ fn a_relay_run_completes_under_the_rendered_access_control() {
     assert_eq!(summary["ticks"], 60, "{summary}");
     assert_eq!(summary["runtime"]["dropped_total"], 0, "{}", summary["runtime"]);
     let events = summary["runtime"]["events"].as_array().unwrap();
-    assert!(events.is_empty(), "{events:?}");
+    assert!(events.is_empty(), "{events:?}\nagent:\n{}\nrouter:\n{}", read("agent"), read("router"));
     // The agent's and the monitor's drop counters reached the relay (queries and replies allowed).
     let drops = summary["runtime"]["drops"].as_object().map(|d| d.keys().cloned().collect::<Vec<_>>());
     assert!(
