@@ -160,13 +160,25 @@ async fn only_agent_k_may_publish_cmd_k_and_strangers_cannot_connect() {
     tokio::time::timeout(Duration::from_secs(60), delivered)
         .await
         .unwrap_or_else(|_| panic!("allowed messages not delivered: relay got {got:?}, bridge 0 got {got_vel:?}"));
-    // One last round of the forged ones, followed by an allowed marker on the same session.
-    robot1.put(&cmd0, "robot 1 on cmd/0").await.unwrap();
-    robot1.put(&cmd1, "marker").await.unwrap();
-    assert!(
-        wait_until(Duration::from_secs(30), || has(&got, &cmd1, "marker")),
-        "robot 1's marker on cmd/1 never arrived: {got:?}"
-    );
+    // More rounds of the forged one, each followed by an allowed marker on the same session,
+    // until a marker arrives: a forgery the router let through would have arrived before it.
+    // (Rounds repeat because a link can drop and come back under load, losing what it carried.)
+    let marked = async {
+        loop {
+            robot1.put(&cmd0, "robot 1 on cmd/0").await.unwrap();
+            robot1.put(&cmd1, "marker").await.unwrap();
+            if has(&got, &cmd1, "marker") {
+                break;
+            }
+            tokio::time::sleep(Duration::from_millis(100)).await;
+        }
+    };
+    tokio::time::timeout(Duration::from_secs(30), marked).await.unwrap_or_else(|_| {
+        panic!(
+            "robot 1's marker on cmd/1 never arrived: {got:?}\nrouter:\n{}",
+            std::fs::read_to_string(&log).unwrap_or_default()
+        )
+    });
     assert!(!has(&got, &cmd0, "robot 1 on cmd/0"), "robot 1 published on cmd/0: {got:?}");
     assert!(got.lock().unwrap().iter().all(|(k, _)| k == &cmd0 || k == &cmd1), "{got:?}");
     assert!(!has(&got_vel, "tb0/cmd_vel", "robot 1 on tb0/cmd_vel"), "robot 1 drove robot 0 directly: {got_vel:?}");
@@ -276,6 +288,7 @@ fn a_relay_run_completes_under_the_rendered_access_control() {
             run.to_str().unwrap(),
             "--start-timeout",
             "60",
+            "--wait-monitor",
         ],
         Some(&log("relay")),
     );
@@ -321,8 +334,16 @@ fn a_relay_run_completes_under_the_rendered_access_control() {
     let summary = stmr_tests::summary(&run);
     assert_eq!(summary["ticks"], 60, "{summary}");
     assert_eq!(summary["runtime"]["dropped_total"], 0, "{}", summary["runtime"]);
+    // No robot was held, except that a client's link can drop and come back under load (seen
+    // once in about ten runs on this 2-core machine: agent 0's token went and came back within a
+    // tick). Then the relay must have stopped that robot and resumed it; nothing else may happen.
     let events = summary["runtime"]["events"].as_array().unwrap();
-    assert!(events.is_empty(), "{events:?}\nagent:\n{}\nrouter:\n{}", read("agent"), read("router"));
+    let kinds: Vec<&str> = events.iter().map(|e| e["kind"].as_str().unwrap()).collect();
+    let flapped = kinds.chunks(2).all(|pair| pair == ["lost", "resumed"]);
+    assert!(flapped, "{events:?}\nagent:\n{}\nrouter:\n{}", read("agent"), read("router"));
+    if !events.is_empty() {
+        eprintln!("agent 0's link dropped and came back during the run: {events:?}");
+    }
     // The agent's and the monitor's drop counters reached the relay (queries and replies allowed).
     let drops = summary["runtime"]["drops"].as_object().map(|d| d.keys().cloned().collect::<Vec<_>>());
     assert!(

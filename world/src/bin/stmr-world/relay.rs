@@ -59,9 +59,13 @@ pub struct RelayArgs {
     /// Watchdog limit (ms), instead of the fleet file's `watchdog_ms`.
     #[arg(long)]
     watchdog_ms: Option<u64>,
-    /// How long to wait for every robot's odometry and every agent before tick 0 (s).
+    /// How long to wait for every robot's odometry and every agent (and the monitor, with
+    /// --wait-monitor) before tick 0 (s).
     #[arg(long, default_value_t = 60.0)]
     start_timeout: f64,
+    /// Also wait for a monitor before tick 0, so that it sees the whole run.
+    #[arg(long)]
+    wait_monitor: bool,
     /// Stop when standard input closes.
     #[arg(long, hide = true)]
     parent_watch: bool,
@@ -362,10 +366,11 @@ async fn run(
         tokio::time::Instant::now() + seconds("--start-timeout", args.start_timeout).map_err(|e| anyhow!(e))?;
     info!(robots = n, swarm = %swarm, out = %out.display(), "relay waiting for odometry and agents");
     let mut interrupted = None;
+    let mut monitor = false;
     loop {
         let have_odom = relay.robots.iter().filter(|r| r.odom.is_some()).count();
         let alive = relay.robots.iter().filter(|r| r.watchdog.agent_alive).count();
-        if have_odom == n && alive == n {
+        if have_odom == n && alive == n && (monitor || !args.wait_monitor) {
             break;
         }
         tokio::select! {
@@ -376,7 +381,7 @@ async fn run(
                     relay.stop_all().await;
                     anyhow::bail!("no odometry from robot(s) {missing:?} within {} s: check their bridges and namespaces", args.start_timeout);
                 }
-                warn!(alive, expected = n, "start timeout: running with the agents present");
+                warn!(alive, expected = n, monitor, "start timeout: running with the agents present");
                 break;
             }
             Some(o) = orx.recv() => {
@@ -389,6 +394,7 @@ async fn run(
                 Some(Inbound::Agent { agent, up }) => {
                     if let Some(r) = relay.robots.get_mut(agent as usize) { r.watchdog.agent_alive = up; }
                 }
+                Some(Inbound::Monitor { up }) => monitor = up,
                 Some(_) => {}
                 None => anyhow::bail!("inbound channel closed"),
             },
