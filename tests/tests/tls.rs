@@ -162,7 +162,8 @@ async fn only_agent_k_may_publish_cmd_k_and_strangers_cannot_connect() {
         .unwrap_or_else(|_| panic!("allowed messages not delivered: relay got {got:?}, bridge 0 got {got_vel:?}"));
     // More rounds of the forged one, each followed by an allowed marker on the same session,
     // until a marker arrives: a forgery the router let through would have arrived before it.
-    // (Rounds repeat because a link can drop and come back under load, losing what it carried.)
+    // (Rounds repeat because a TLS link can drop and come back under load, losing what it carried:
+    // see the whole-run test below.)
     let marked = async {
         loop {
             robot1.put(&cmd0, "robot 1 on cmd/0").await.unwrap();
@@ -334,15 +335,17 @@ fn a_relay_run_completes_under_the_rendered_access_control() {
     let summary = stmr_tests::summary(&run);
     assert_eq!(summary["ticks"], 60, "{summary}");
     assert_eq!(summary["runtime"]["dropped_total"], 0, "{}", summary["runtime"]);
-    // No robot was held, except that a client's link can drop and come back under load (seen
-    // once in about ten runs on this 2-core machine: agent 0's token went and came back within a
-    // tick). Then the relay must have stopped that robot and resumed it; nothing else may happen.
+    // No robot was held, except that a TLS link can drop and come back under load: on this 2-core
+    // machine, about one run in five with two busy cores, the router's debug log shows zenoh-link-tls
+    // 1.10.2 failing a write ("TX task failed: handshake not complete") and closing the relay's
+    // link; the relay reconnects at once, and its liveliness subscriber sees every token go and
+    // come back. Then the relay must have stopped the robot and resumed it; nothing else may happen.
     let events = summary["runtime"]["events"].as_array().unwrap();
     let kinds: Vec<&str> = events.iter().map(|e| e["kind"].as_str().unwrap()).collect();
     let flapped = kinds.chunks(2).all(|pair| pair == ["lost", "resumed"]);
     assert!(flapped, "{events:?}\nagent:\n{}\nrouter:\n{}", read("agent"), read("router"));
     if !events.is_empty() {
-        eprintln!("agent 0's link dropped and came back during the run: {events:?}");
+        eprintln!("a link dropped and came back during the run: {events:?}");
     }
     // The agent's and the monitor's drop counters reached the relay (queries and replies allowed).
     let drops = summary["runtime"]["drops"].as_object().map(|d| d.keys().cloned().collect::<Vec<_>>());
