@@ -337,7 +337,8 @@ fn a_relay_run_completes_under_the_rendered_access_control() {
     assert_eq!(summary["runtime"]["dropped_total"], 0, "{}", summary["runtime"]);
     // No robot was held, except that a TLS link can drop and come back under load: on this 2-core
     // machine, about one run in five with two busy cores, the router's debug log shows zenoh-link-tls
-    // 1.10.2 failing a write ("TX task failed: handshake not complete") and closing the relay's
+    // 1.10.2 failing a write ("TX task failed: handshake not complete": the link reads and
+    // writes one rustls connection from two tasks without a common lock) and closing the relay's
     // link; the relay reconnects at once, and its liveliness subscriber sees every token go and
     // come back. Then the relay must have stopped the robot and resumed it; nothing else may happen.
     let events = summary["runtime"]["events"].as_array().unwrap();
