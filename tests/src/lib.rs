@@ -41,8 +41,13 @@ pub struct Reaped(pub Child);
 impl Reaped {
     /// Start `bin(name)` with `args`, output to `log` (or discarded).
     pub fn spawn(name: &str, args: &[&str], log: Option<&Path>) -> Self {
+        Self::spawn_with_env(name, args, &[], log)
+    }
+
+    /// [`Reaped::spawn`] with extra environment variables (e.g. `RUST_LOG`).
+    pub fn spawn_with_env(name: &str, args: &[&str], env: &[(&str, &str)], log: Option<&Path>) -> Self {
         let mut cmd = Command::new(bin(name));
-        cmd.args(args).stdin(Stdio::null());
+        cmd.args(args).envs(env.iter().copied()).stdin(Stdio::null());
         match log {
             Some(p) => {
                 let f = std::fs::File::create(p).unwrap();

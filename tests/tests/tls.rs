@@ -254,7 +254,13 @@ fn a_relay_run_completes_under_the_rendered_access_control() {
     let log = |name: &str| tmp.path().join(format!("{name}.log"));
     let read = |name: &str| std::fs::read_to_string(log(name)).unwrap_or_default();
     let router = install(&out, "base", "zenoh-router.json5");
-    let _router = Reaped::spawn("stmr", &["router", "--config", router.to_str().unwrap()], Some(&log("router")));
+    // The router logs a link that zenoh-link-tls closes on a failed write at debug level only.
+    let _router = Reaped::spawn_with_env(
+        "stmr",
+        &["router", "--config", router.to_str().unwrap()],
+        &[("RUST_LOG", "warn,stmr=info,stmr_deploy=info,zenoh_transport::unicast::universal::link=debug")],
+        Some(&log("router")),
+    );
     let f = fleet.to_str().unwrap();
     let fake_out = tmp.path().join("fake");
     let bridge = install(&out, "robot-0", "zenoh-bridge-ros2dds.json5");
@@ -334,19 +340,22 @@ fn a_relay_run_completes_under_the_rendered_access_control() {
     assert!(status.is_some_and(|s| s.success()), "monitor: {status:?}\n{}", read("monitor"));
     let summary = stmr_tests::summary(&run);
     assert_eq!(summary["ticks"], 60, "{summary}");
-    assert_eq!(summary["runtime"]["dropped_total"], 0, "{}", summary["runtime"]);
-    // No robot was held, except that a TLS link can drop and come back under load: on this 2-core
-    // machine, about one run in five with two busy cores, the router's debug log shows zenoh-link-tls
-    // 1.10.2 failing a write ("TX task failed: handshake not complete": the link reads and
-    // writes one rustls connection from two tasks without a common lock) and closing the relay's
-    // link; the relay reconnects at once, and its liveliness subscriber sees every token go and
-    // come back. Then the relay must have stopped the robot and resumed it; nothing else may happen.
+    // A clean run: no drops, no robot held. The one exception is a link that zenoh-link-tls
+    // 1.10.2 closes under load ("TX task failed: handshake not complete" in the router's log: it
+    // reads and writes one rustls connection from two tasks without a common lock; about one run
+    // in five on a saturated 2-core machine). The client reconnects at once, but what the link
+    // carried meanwhile is lost, and liveliness subscribers see tokens go and come back. Then
+    // every robot that was held must have been resumed.
     let events = summary["runtime"]["events"].as_array().unwrap();
-    let kinds: Vec<&str> = events.iter().map(|e| e["kind"].as_str().unwrap()).collect();
-    let flapped = kinds.chunks(2).all(|pair| pair == ["lost", "resumed"]);
-    assert!(flapped, "{events:?}\nagent:\n{}\nrouter:\n{}", read("agent"), read("router"));
-    if !events.is_empty() {
-        eprintln!("a link dropped and came back during the run: {events:?}");
+    let upstream = read("router").contains("TX task failed: handshake not complete");
+    if upstream {
+        eprintln!("zenoh-link-tls closed a link during the run: {events:?}; {}", summary["runtime"]["drops"]);
+        let held = events.iter().filter(|e| e["kind"] != "resumed").count();
+        let resumed = events.iter().filter(|e| e["kind"] == "resumed").count();
+        assert_eq!(held, resumed, "a robot stayed held: {events:?}");
+    } else {
+        assert_eq!(summary["runtime"]["dropped_total"], 0, "{}", summary["runtime"]);
+        assert!(events.is_empty(), "{events:?}\nagent:\n{}\nrouter:\n{}", read("agent"), read("router"));
     }
     // The agent's and the monitor's drop counters reached the relay (queries and replies allowed).
     let drops = summary["runtime"]["drops"].as_object().map(|d| d.keys().cloned().collect::<Vec<_>>());
