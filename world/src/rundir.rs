@@ -68,6 +68,31 @@ pub struct Latency {
     pub late_world_ticks: u64,
 }
 
+impl Latency {
+    /// Statistics of `samples_ms` (any order; nearest-rank percentiles) with the tick counts.
+    #[must_use]
+    pub fn from_samples(mut samples_ms: Vec<f64>, missed_ticks: u64, late_world_ticks: u64) -> Self {
+        samples_ms.sort_by(f64::total_cmp);
+        let pct = |p: f64| {
+            if samples_ms.is_empty() {
+                return 0.0;
+            }
+            // p ∈ [0, 1] and the index is at most len − 1: the cast is exact.
+            #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
+            let i = ((samples_ms.len() - 1) as f64 * p).round() as usize;
+            samples_ms[i]
+        };
+        Self {
+            samples: samples_ms.len() as u64,
+            p50_ms: pct(0.5),
+            p99_ms: pct(0.99),
+            max_ms: samples_ms.last().copied().unwrap_or(0.0),
+            missed_ticks,
+            late_world_ticks,
+        }
+    }
+}
+
 /// What a distributed run adds to the summary.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct RuntimeSummary {
@@ -229,5 +254,21 @@ impl Recorder {
         text.push('\n');
         std::fs::write(&spath, text).map_err(io(&spath))?;
         Ok(summary)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Latency;
+
+    #[test]
+    fn latency_percentiles_are_nearest_rank_of_the_sorted_samples() {
+        // 1..=100 ms, shuffled: p50 is the sample at index round(99 · 0.5) = 50, p99 at 98.
+        let samples: Vec<f64> = (0..100).map(|i| f64::from((i * 37) % 100 + 1)).collect();
+        let l = Latency::from_samples(samples, 3, 1);
+        assert_eq!((l.samples, l.p50_ms, l.p99_ms, l.max_ms), (100, 51.0, 99.0, 100.0));
+        assert_eq!((l.missed_ticks, l.late_world_ticks), (3, 1));
+        let none = Latency::from_samples(Vec::new(), 0, 0);
+        assert_eq!((none.samples, none.p50_ms, none.max_ms), (0, 0.0, 0.0));
     }
 }

@@ -531,23 +531,7 @@ async fn run(
     }
     let events = std::mem::take(&mut relay.events);
     drop(relay);
-    latencies.sort_by(f64::total_cmp);
-    let pct = |p: f64| {
-        if latencies.is_empty() {
-            return 0.0;
-        }
-        #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
-        let i = ((latencies.len() - 1) as f64 * p).round() as usize;
-        latencies[i]
-    };
-    let latency = Latency {
-        samples: latencies.len() as u64,
-        p50_ms: pct(0.5),
-        p99_ms: pct(0.99),
-        max_ms: latencies.last().copied().unwrap_or(0.0),
-        missed_ticks: missed,
-        late_world_ticks: late,
-    };
+    let latency = Latency::from_samples(latencies, missed, late);
     let dropped_total = drops_by.values().flat_map(BTreeMap::values).sum();
     let runtime =
         RuntimeSummary { mode: ClockMode::Relay, events, drops: drops_by, dropped_total, latency: Some(latency) };

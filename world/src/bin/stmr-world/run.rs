@@ -342,21 +342,5 @@ async fn realtime<S: Future<Output = ()>>(l: Loop<'_, '_, S>) -> anyhow::Result<
             },
         }
     }
-    latencies.sort_by(f64::total_cmp);
-    let pct = |p: f64| {
-        if latencies.is_empty() {
-            return 0.0;
-        }
-        #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
-        let i = ((latencies.len() - 1) as f64 * p).round() as usize;
-        latencies[i]
-    };
-    Ok(Latency {
-        samples: latencies.len() as u64,
-        p50_ms: pct(0.5),
-        p99_ms: pct(0.99),
-        max_ms: latencies.last().copied().unwrap_or(0.0),
-        missed_ticks: missed,
-        late_world_ticks: late_world,
-    })
+    Ok(Latency::from_samples(latencies, missed, late_world))
 }
