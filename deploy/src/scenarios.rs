@@ -5,15 +5,7 @@ use std::path::Path;
 
 use stmr_proto::{Scenario, ScenarioError};
 
-/// Built-in scenario files: (name, file text). The binary works from any directory.
-pub const BUILTIN: &[(&str, &str)] = &[
-    ("default", include_str!("../scenarios/default.toml")),
-    ("paper-sim-20", include_str!("../scenarios/paper-sim-20.toml")),
-    ("paper-sim-20-nodwell", include_str!("../scenarios/paper-sim-20-nodwell.toml")),
-    ("connectivity-50", include_str!("../scenarios/connectivity-50.toml")),
-    ("turtlebot-5", include_str!("../scenarios/turtlebot-5.toml")),
-    ("paper-comp-a", include_str!("../scenarios/paper-comp-a.toml")),
-];
+pub use stmr_world::scenarios::BUILTIN;
 
 /// Why a scenario argument could not be turned into a scenario.
 #[derive(Debug, thiserror::Error)]

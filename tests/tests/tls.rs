@@ -21,14 +21,19 @@ fn fleet_text(port: u16) -> String {
     )
 }
 
-/// `stmr deploy render FLEET --out OUT --tls --tls-san 127.0.0.1`.
+/// `stmr deploy render FLEET --out OUT --tls --tls-san 127.0.0.1` of the two-robot fleet.
 fn render(dir: &Path, port: u16) -> PathBuf {
-    let fleet = dir.join("fleet.toml");
-    std::fs::write(&fleet, fleet_text(port)).unwrap();
+    render_fleet(dir, &fleet_text(port))
+}
+
+/// The same for a fleet file of text `fleet` (written as `dir/fleet.toml`); returns OUT.
+fn render_fleet(dir: &Path, fleet: &str) -> PathBuf {
+    let file = dir.join("fleet.toml");
+    std::fs::write(&file, fleet).unwrap();
     let out = dir.join("out");
     let o = Command::new(bin("stmr"))
         .args(["deploy", "render"])
-        .arg(&fleet)
+        .arg(&file)
         .arg("--out")
         .arg(&out)
         .args(["--tls", "--tls-san", "127.0.0.1"])
@@ -231,25 +236,14 @@ fn a_relay_run_completes_under_the_rendered_access_control() {
     let _serial = stmr_tests::serial();
     let tmp = tempfile::tempdir().unwrap();
     let port = free_port();
-    let fleet = tmp.path().join("fleet.toml");
-    std::fs::write(
-        &fleet,
-        format!(
+    let out = render_fleet(
+        tmp.path(),
+        &format!(
             "swarm = \"{SWARM}\"\nrouter = \"tcp/127.0.0.1:{port}\"\nscenario = \"turtlebot-5\"\n\
              set = [\"agents=1\", \"duration=3.0\"]\n\n[[robots]]\nid = 0\nnamespace = \"/tb0\"\n"
         ),
-    )
-    .unwrap();
-    let out = tmp.path().join("out");
-    let o = Command::new(bin("stmr"))
-        .args(["deploy", "render"])
-        .arg(&fleet)
-        .arg("--out")
-        .arg(&out)
-        .args(["--tls", "--tls-san", "127.0.0.1"])
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "render failed: {}", String::from_utf8_lossy(&o.stderr));
+    );
+    let fleet = tmp.path().join("fleet.toml");
     let endpoint = format!("tls/127.0.0.1:{port}");
     let log = |name: &str| tmp.path().join(format!("{name}.log"));
     let read = |name: &str| std::fs::read_to_string(log(name)).unwrap_or_default();

@@ -8,6 +8,7 @@ pub mod record;
 pub mod relay;
 #[cfg(feature = "rundir")]
 pub mod rundir;
+pub mod scenarios;
 
 use stmr_proto::scenario::Limits;
 use stmr_proto::{AgentId, Pose, PoseFrame, Scenario, VelocityCommand};

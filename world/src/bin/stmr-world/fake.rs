@@ -13,7 +13,7 @@ use std::time::{Instant, SystemTime, UNIX_EPOCH};
 use anyhow::{Context, anyhow};
 use stmr_proto::drops::SharedDrops;
 use stmr_proto::fleet::{Fleet, KeyMapping};
-use stmr_proto::net::{Mode, ZenohArgs, payload, seconds, shutdown_signal};
+use stmr_proto::net::{Mode, payload, seconds, shutdown_signal};
 use stmr_proto::ros::{GID_SIZE, RmwAttachment, encode_cdr};
 use stmr_world::fake::{Delay, FakeRobot, Noise};
 use stmr_world::relay::decode_cmd_vel;
@@ -107,13 +107,7 @@ pub async fn main(args: FakeArgs) -> anyhow::Result<()> {
             anyhow::bail!("{name} must be finite and ≥ 0, got {x}");
         }
     }
-    let zargs = ZenohArgs {
-        connect: vec![args.connect.clone().unwrap_or_else(|| fleet.router.clone())],
-        listen: Vec::new(),
-        mode: Some(Mode::Client),
-        swarm: fleet.swarm.clone(),
-        config: args.config.clone(),
-    };
+    let zargs = crate::net::fleet_client(&fleet, args.connect.as_deref(), args.config.as_deref());
     let session = zenoh::open(zargs.config(Mode::Client)?).await.map_err(|e| anyhow!("opening zenoh session: {e}"))?;
     let err = |e: zenoh::Error| anyhow!("zenoh: {e}");
     let noise = Noise { xy: args.noise_xy, theta: args.noise_theta };

@@ -160,3 +160,19 @@ pub async fn declare(
         _drops: drops_q,
     })
 }
+
+/// A Zenoh client of a fleet's site: the fleet's router and swarm, unless `--connect` names
+/// another endpoint; `--config` (TLS, access control) applied first.
+pub fn fleet_client(
+    fleet: &stmr_proto::fleet::Fleet,
+    connect: Option<&str>,
+    config: Option<&std::path::Path>,
+) -> stmr_proto::net::ZenohArgs {
+    stmr_proto::net::ZenohArgs {
+        connect: vec![connect.map_or_else(|| fleet.router.clone(), str::to_owned)],
+        listen: Vec::new(),
+        mode: Some(stmr_proto::net::Mode::Client),
+        swarm: fleet.swarm.clone(),
+        config: config.map(std::path::Path::to_path_buf),
+    }
+}

@@ -14,7 +14,7 @@ use anyhow::{Context, anyhow};
 use stmr_proto::drops::SharedDrops;
 use stmr_proto::fleet::{Fleet, KeyMapping, Robot};
 use stmr_proto::keys::{Key, Swarm};
-use stmr_proto::net::{Mode, ZenohArgs, collect_drops, payload, seconds, shutdown_signal};
+use stmr_proto::net::{Mode, collect_drops, payload, seconds, shutdown_signal};
 use stmr_proto::ros::{GID_SIZE, Odometry, RmwAttachment, decode_cdr};
 use stmr_proto::{AgentId, AttentionReport, ClockMode, ClockTick, Pose, PoseFrame, Scenario, VelocityCommand, encode};
 use stmr_world::relay::{Hold, OdomRoutes, Watchdog, arena_pose, cmd_vel_payload, saturate};
@@ -26,15 +26,6 @@ use zenoh::qos::CongestionControl;
 
 use crate::net::{Inbound, declare, dropped};
 use crate::run::DROPS_TIMEOUT;
-
-/// Scenario files built into the binary (the same files as `stmr scenarios`).
-const BUILTIN: &[(&str, &str)] = &[
-    ("default", include_str!("../../../../deploy/scenarios/default.toml")),
-    ("paper-sim-20", include_str!("../../../../deploy/scenarios/paper-sim-20.toml")),
-    ("paper-sim-20-nodwell", include_str!("../../../../deploy/scenarios/paper-sim-20-nodwell.toml")),
-    ("connectivity-50", include_str!("../../../../deploy/scenarios/connectivity-50.toml")),
-    ("turtlebot-5", include_str!("../../../../deploy/scenarios/turtlebot-5.toml")),
-];
 
 #[derive(Debug, clap::Args)]
 pub struct RelayArgs {
@@ -89,8 +80,8 @@ fn load_scenario(args: &RelayArgs, fleet: &Fleet) -> anyhow::Result<Scenario> {
             )
         } else {
             let stem = fleet.scenario.strip_suffix(".toml").unwrap_or(&fleet.scenario);
-            let (name, text) = BUILTIN.iter().find(|(n, _)| *n == stem).ok_or_else(|| {
-                let names: Vec<&str> = BUILTIN.iter().map(|(n, _)| *n).collect();
+            let (name, text) = stmr_world::scenarios::BUILTIN.iter().find(|(n, _)| *n == stem).ok_or_else(|| {
+                let names: Vec<&str> = stmr_world::scenarios::BUILTIN.iter().map(|(n, _)| *n).collect();
                 anyhow!(
                     "{}: scenario {:?} is neither a file next to the fleet file nor a built-in scenario ({})",
                     args.fleet.display(),
@@ -112,13 +103,7 @@ pub async fn main(args: RelayArgs) -> anyhow::Result<()> {
     let fleet = Fleet::from_toml_str(&text, &args.fleet.display().to_string())?;
     let scenario = load_scenario(&args, &fleet)?;
     let out = args.out.clone().unwrap_or_else(|| PathBuf::from("runs").join(format!("{}-relay", scenario.name)));
-    let zargs = ZenohArgs {
-        connect: vec![args.connect.clone().unwrap_or_else(|| fleet.router.clone())],
-        listen: Vec::new(),
-        mode: Some(Mode::Client),
-        swarm: fleet.swarm.clone(),
-        config: args.config.clone(),
-    };
+    let zargs = crate::net::fleet_client(&fleet, args.connect.as_deref(), args.config.as_deref());
     let swarm = zargs.swarm()?;
     let session = zenoh::open(zargs.config(Mode::Client)?).await.map_err(|e| anyhow!("opening zenoh session: {e}"))?;
     std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
@@ -232,6 +217,14 @@ impl Relay<'_> {
             warn!(error = %err, "could not record an event");
         }
         self.events.push(e);
+    }
+
+    /// A robot's latest odometry, as received.
+    fn odometry(&mut self, o: OdomIn) {
+        let t = o.at.saturating_duration_since(self.started).as_secs_f64();
+        let r = &mut self.robots[o.robot];
+        r.watchdog.last_odom = Some(t);
+        r.odom = Some(o.odom);
     }
 
     /// Zero velocity to robot `i` (logged, never fatal: the other robots still need theirs).
@@ -384,12 +377,7 @@ async fn run(
                 warn!(alive, expected = n, monitor, "start timeout: running with the agents present");
                 break;
             }
-            Some(o) = orx.recv() => {
-                let t = o.at.saturating_duration_since(started).as_secs_f64();
-                let r = &mut relay.robots[o.robot];
-                r.watchdog.last_odom = Some(t);
-                r.odom = Some(o.odom);
-            }
+            Some(o) = orx.recv() => relay.odometry(o),
             m = rx.recv() => match m {
                 Some(Inbound::Agent { agent, up }) => {
                     if let Some(r) = relay.robots.get_mut(agent as usize) { r.watchdog.agent_alive = up; }
@@ -451,12 +439,7 @@ async fn run(
                     published = Instant::now();
                     frame = Some(f);
                 }
-                Some(o) = orx.recv() => {
-                    let t = o.at.saturating_duration_since(started).as_secs_f64();
-                    let r = &mut relay.robots[o.robot];
-                    r.watchdog.last_odom = Some(t);
-                    r.odom = Some(o.odom);
-                }
+                Some(o) = orx.recv() => relay.odometry(o),
                 m = rx.recv() => match m {
                     None => { loop_error = Some(anyhow!("inbound channel closed")); break; }
                     Some(Inbound::Cmd { cmd, at }) => {
