@@ -321,6 +321,7 @@ async fn live(
     // (t, switches) of the ticks of the last simulated second.
     let mut recent: std::collections::VecDeque<(f64, u64)> = std::collections::VecDeque::new();
     let mut pending: BTreeMap<u64, Pending> = BTreeMap::new();
+    let mut first_frame: Option<u64> = None;
     let mut rows: Vec<MetricsRow> = Vec::new();
     let mut live = std::collections::BTreeSet::new();
     let mut done = false;
@@ -346,6 +347,14 @@ async fn live(
                 match item {
                     Item::Frame(f) => {
                         let tick = f.tick;
+                        // Reports of ticks before the first frame heard are from before this
+                        // monitor's frame subscription reached the world: not drops, just
+                        // before its time (a monitor joining, or the world's first publications
+                        // racing the subscription's propagation).
+                        if first_frame.is_none() {
+                            first_frame = Some(tick);
+                            pending.retain(|&t, _| t >= tick);
+                        }
                         complete_before = Some(tick);
                         pending.entry(tick).or_default().frame = Some(f);
                     }
