@@ -14,7 +14,8 @@ use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_m
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use stmr_agent::Agent;
-use stmr_proto::{AgentId, Pose, PoseFrame, Scenario};
+use stmr_config::Scenario;
+use stmr_proto::{AgentId, Pose, PoseFrame};
 
 const DT: f64 = 0.05;
 const SPEED: f64 = 0.1;

@@ -1,7 +1,7 @@
 //! Control laws: from what the STMD tracks (or, for the classic models, from the neighbours'
 //! poses or the whole flow ring) to a velocity command, before saturation.
 
-use stmr_proto::scenario::{ControllerKind, Limits};
+use stmr_config::scenario::{ControllerKind, Limits};
 use stmr_proto::{AgentId, Pose, wrap_angle};
 
 /// What the agent knows of its tracked target this tick.

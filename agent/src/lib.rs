@@ -11,10 +11,9 @@ pub mod sensing;
 
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use stmr_proto::scenario::{Controller, ControllerKind, FlowForm, Limits, RenderModel};
-use stmr_proto::{
-    AgentId, AttentionEdge, AttentionReport, Pose, PoseFrame, Scenario, StmdReport, VelocityCommand, wrap_angle,
-};
+use stmr_config::Scenario;
+use stmr_config::scenario::{Controller, ControllerKind, FlowForm, Limits, RenderModel};
+use stmr_proto::{AgentId, AttentionEdge, AttentionReport, Pose, PoseFrame, StmdReport, VelocityCommand, wrap_angle};
 
 use control::TargetView;
 use dwell::DwellGate;

@@ -8,7 +8,7 @@
 
 use std::f64::consts::{PI, TAU};
 
-use stmr_proto::scenario::{FlowForm, Render, RenderModel};
+use stmr_config::scenario::{FlowForm, Render, RenderModel};
 use stmr_proto::{AgentId, Pose, wrap_angle};
 
 /// Neighbours closer than this to the viewer's centre have no defined bearing and are ignored.

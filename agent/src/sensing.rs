@@ -11,7 +11,8 @@ use std::collections::VecDeque;
 
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use stmr_proto::{AgentId, PoseFrame, Scenario, wrap_angle};
+use stmr_config::Scenario;
+use stmr_proto::{AgentId, PoseFrame, wrap_angle};
 
 /// One agent's perception state: recent frames and its noise stream.
 #[derive(Debug, Clone)]

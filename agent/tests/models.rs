@@ -8,7 +8,8 @@ use std::f64::consts::{PI, TAU};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use stmr_agent::Agent;
-use stmr_proto::{Pose, PoseFrame, Scenario, wrap_angle};
+use stmr_config::Scenario;
+use stmr_proto::{Pose, PoseFrame, wrap_angle};
 use stmr_world::World;
 
 fn scenario(n: u32, extra: &str) -> Scenario {

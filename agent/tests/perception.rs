@@ -8,7 +8,7 @@ use std::f64::consts::{FRAC_PI_2, PI, TAU};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use stmr_agent::perception::{Panorama, Sample, stmd};
-use stmr_proto::scenario::{FlowForm, Render, RenderModel};
+use stmr_config::scenario::{FlowForm, Render, RenderModel};
 use stmr_proto::{Pose, wrap_angle};
 
 fn pose(agent: u32, x: f64, y: f64, theta: f64, v: f64, omega: f64) -> Pose {

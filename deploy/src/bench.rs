@@ -6,7 +6,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use serde::Serialize;
-use stmr_proto::Scenario;
+use stmr_config::Scenario;
 
 use crate::up::{UpOptions, up};
 

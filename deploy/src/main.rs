@@ -187,13 +187,13 @@ struct RouterArgs {
 }
 
 fn main() -> std::process::ExitCode {
-    stmr_proto::net::init_logging();
+    stmr_net::init_logging();
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Sim(args) => sim(&args),
         Command::Up(args) => tokio_main(up_cmd(args)),
         Command::Router(args) => {
-            tokio_main(router(&args.listen, args.config.as_deref(), stmr_proto::net::shutdown_signal(false)))
+            tokio_main(router(&args.listen, args.config.as_deref(), stmr_net::shutdown_signal(false)))
         }
         Command::Bench(args) => tokio_main(bench_cmd(args)),
         Command::Paper(args) => paper_cmd(&args),
@@ -201,7 +201,7 @@ fn main() -> std::process::ExitCode {
         Command::Scenarios => {
             for (name, text) in scenarios::BUILTIN {
                 let description =
-                    stmr_proto::Scenario::from_toml_str(text, name).map(|s| s.description).unwrap_or_default();
+                    stmr_config::Scenario::from_toml_str(text, name).map(|s| s.description).unwrap_or_default();
                 out!("{name:<22} {description}");
             }
             Ok(())
@@ -218,7 +218,7 @@ fn main() -> std::process::ExitCode {
 
 fn render(args: &RenderArgs) -> anyhow::Result<()> {
     let text = std::fs::read_to_string(&args.fleet).with_context(|| format!("reading {}", args.fleet.display()))?;
-    let fleet = stmr_proto::fleet::Fleet::from_toml_str(&text, &args.fleet.display().to_string())?;
+    let fleet = stmr_config::fleet::Fleet::from_toml_str(&text, &args.fleet.display().to_string())?;
     let tls = if args.tls { Some(site_credentials(args, &fleet)?) } else { None };
     let files = stmr_deploy::render::render(&fleet, &text, tls.as_ref());
     for f in &files {
@@ -242,7 +242,7 @@ fn render(args: &RenderArgs) -> anyhow::Result<()> {
 
 /// The site CA of `OUT/ca/` when there is one (so that re-rendering keeps every installed
 /// certificate valid), a new one otherwise; and fresh certificates for every process.
-fn site_credentials(args: &RenderArgs, fleet: &stmr_proto::fleet::Fleet) -> anyhow::Result<stmr_deploy::render::Tls> {
+fn site_credentials(args: &RenderArgs, fleet: &stmr_config::fleet::Fleet) -> anyhow::Result<stmr_deploy::render::Tls> {
     use stmr_deploy::tls::SiteCa;
     let (cert, key) = (args.out.join("ca/ca.pem"), args.out.join("ca/ca-key.pem"));
     let ca = if cert.is_file() && key.is_file() {
@@ -342,7 +342,7 @@ async fn up_cmd(args: UpArgs) -> anyhow::Result<()> {
         no_monitor: args.no_monitor,
         deadline_ms: args.deadline_ms,
     };
-    let outcome = up(&opts, stmr_proto::net::shutdown_signal(false), |tick, _| bar.set_position(tick + 1)).await?;
+    let outcome = up(&opts, stmr_net::shutdown_signal(false), |tick, _| bar.set_position(tick + 1)).await?;
     bar.finish_and_clear();
     if let Ok(text) = std::fs::read_to_string(&outcome.summary)
         && let Ok(summary) = serde_json::from_str::<Value>(&text)

@@ -22,7 +22,7 @@
 use std::fmt::Write as _;
 use std::path::PathBuf;
 
-use stmr_proto::fleet::{CmdVelType, Fleet, KeyMapping, Robot};
+use stmr_config::fleet::{CmdVelType, Fleet, KeyMapping, Robot};
 
 use crate::tls::{Credential, MONITOR_CN, RELAY_CN, SiteCa, TlsError, bridge_cn, endpoint_host, robot_cn};
 

@@ -5,8 +5,8 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use stmr_agent::AgentError;
-use stmr_proto::Scenario;
-pub use stmr_world::rundir::{Recorder, RunDirError, Summary};
+use stmr_config::Scenario;
+pub use stmr_rundir::{Recorder, RunDirError, Summary};
 
 use crate::sim::Simulation;
 

@@ -3,9 +3,9 @@
 
 use std::path::Path;
 
-use stmr_proto::{Scenario, ScenarioError};
+use stmr_config::{Scenario, ScenarioError};
 
-pub use stmr_world::scenarios::BUILTIN;
+pub use stmr_config::builtin::BUILTIN;
 
 /// Why a scenario argument could not be turned into a scenario.
 #[derive(Debug, thiserror::Error)]
@@ -68,7 +68,7 @@ mod tests {
         assert_eq!((s.agents, s.dt, s.duration, s.speed, s.controller.gain()), (20, 0.05, 50.0, 0.10, 0.1));
         assert!(s.dwell.enabled);
         assert!((s.dwell.average_dwell_time() - 10f64.ln() / 0.7).abs() < 1e-12);
-        assert_eq!(s.render.model, stmr_proto::scenario::RenderModel::Point);
+        assert_eq!(s.render.model, stmr_config::scenario::RenderModel::Point);
         assert!(!load(Some("deploy/scenarios/paper-sim-20-nodwell.toml"), &[], None).unwrap().dwell.enabled);
         assert_eq!(load(Some("connectivity-50"), &[], None).unwrap().agents, 50);
         let t = load(Some("turtlebot-5.toml"), &[], Some(4)).unwrap();

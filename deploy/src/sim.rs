@@ -2,7 +2,8 @@
 //! library code the separate processes run (SPEC §5 step order).
 
 use stmr_agent::{Agent, AgentError};
-use stmr_proto::{AgentId, AttentionReport, PoseFrame, Scenario, VelocityCommand};
+use stmr_config::Scenario;
+use stmr_proto::{AgentId, AttentionReport, PoseFrame, VelocityCommand};
 use stmr_world::World;
 
 /// One tick of a run: the tick-k poses and the decisions taken from them.

@@ -20,7 +20,7 @@ use rcgen::{
     KeyUsagePurpose,
 };
 use serde_json::{Value, json};
-use stmr_proto::fleet::{Fleet, Robot};
+use stmr_config::fleet::{Fleet, Robot};
 
 /// Why credentials could not be made.
 #[derive(Debug, thiserror::Error)]

@@ -8,9 +8,10 @@ use std::process::{ExitStatus, Stdio};
 use std::time::Duration;
 
 use anyhow::{Context, anyhow};
+use stmr_config::Scenario;
+use stmr_net::{payload, router_config, router_config_file};
 use stmr_proto::keys::{Key, Swarm};
-use stmr_proto::net::{payload, router_config, router_config_file};
-use stmr_proto::{ClockTick, Scenario, decode};
+use stmr_proto::{ClockTick, decode};
 use tokio::process::{Child, Command};
 use tracing::{debug, warn};
 
@@ -138,7 +139,7 @@ pub async fn up(
 
     let (router, endpoint) = match &opts.connect {
         Some(e) => {
-            let config = stmr_proto::net::ZenohArgs::client(e, &opts.swarm).config(stmr_proto::net::Mode::Client)?;
+            let config = stmr_net::ZenohArgs::client(e, &opts.swarm).config(stmr_net::Mode::Client)?;
             (zenoh::open(config).await.map_err(|err| anyhow!("connecting to {e}: {err}"))?, e.clone())
         }
         None => {

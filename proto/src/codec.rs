@@ -6,7 +6,6 @@ use serde::Serialize;
 use serde::de::DeserializeOwned;
 
 use crate::msg::{AttentionReport, ClockTick, DropCounts, Pose, PoseFrame, VelocityCommand};
-use crate::scenario::Scenario;
 
 /// Version byte that starts every payload.
 /// 2: scenarios carry `sensing` (noise and latency of perception).
@@ -211,13 +210,6 @@ impl Message for DropCounts {
     }
 }
 
-impl Message for Scenario {
-    const KIND: &'static str = "scenario";
-    fn validate(&self) -> Result<(), Invalid> {
-        self.check().map_err(|(field, reason)| Invalid { field, reason })
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -330,7 +322,6 @@ mod tests {
             if let Ok(d) = decode::<DropCounts>(&bytes) {
                 assert!(d.validate().is_ok());
             }
-            let _ = decode::<Scenario>(&bytes);
         }
     }
 
@@ -401,11 +392,5 @@ mod tests {
             assert!(encode(c).is_err(), "{c:?}");
             assert!(matches!(decode::<DropCounts>(&raw(c)), Err(CodecError::Invalid { field: "counts", .. })), "{c:?}");
         }
-    }
-
-    #[test]
-    fn scenario_round_trips_through_the_codec() {
-        let s = Scenario::from_toml_str(crate::scenario::tests::MINIMAL, "minimal.toml").unwrap();
-        assert_eq!(decode::<Scenario>(&encode(&s).unwrap()).unwrap(), s);
     }
 }

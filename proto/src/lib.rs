@@ -1,22 +1,16 @@
-//! Wire protocol of the STMR swarm: message types, key expressions, the codec, and scenarios.
+//! Wire protocol of the STMR swarm: message types, key expressions, the codec, drop counters.
 //!
-//! Everything here is pure data and pure functions: no I/O, no Zenoh. The processes, the
-//! in-process simulator and the tests all share these definitions.
+//! Only the wire: everything here is pure data and pure functions, with no I/O and no Zenoh.
+//! Scenario and fleet files live in `stmr-config`, ROS 2 messages in `stmr-ros2`, run
+//! directories in `stmr-rundir` and the Zenoh helpers in `stmr-net`.
 
 pub mod codec;
 pub mod drops;
-pub mod fleet;
 pub mod keys;
 pub mod msg;
-#[cfg(feature = "zenoh")]
-pub mod net;
-pub mod ros;
-pub mod runlog;
-pub mod scenario;
 
-pub use codec::{CodecError, Message, decode, encode};
+pub use codec::{CodecError, Invalid, Message, decode, encode};
 pub use msg::*;
-pub use scenario::{Scenario, ScenarioError};
 
 /// Wrap an angle to (−π, π].
 #[must_use]

@@ -27,6 +27,59 @@ pub fn bin(name: &str) -> PathBuf {
     path
 }
 
+/// The workspace's `target/` directory (of the running test executable).
+fn target_dir() -> PathBuf {
+    let exe = std::env::current_exe().expect("test executable path");
+    // target/<profile>/deps/<test> → target
+    exe.ancestors().nth(3).expect("target directory").to_path_buf()
+}
+
+/// A Python interpreter with the tests' pinned packages (`tests/python/requirements.txt`):
+/// a virtual environment under `target/pyenv/`, made on first use and reused while the
+/// requirements are unchanged. Concurrent tests (and test binaries) wait for one another on a
+/// file lock, so it is made once.
+///
+/// # Panics
+/// When `python3` is missing or the packages cannot be installed: the message says which, with
+/// pip's own output. Tests that need Python fail then; they never pass silently.
+#[must_use]
+pub fn python() -> PathBuf {
+    let requirements_path = Path::new(env!("CARGO_MANIFEST_DIR")).join("python/requirements.txt");
+    let requirements = std::fs::read_to_string(&requirements_path).expect("tests/python/requirements.txt");
+    let target = target_dir();
+    let env = target.join("pyenv");
+    let python = env.join("bin/python3");
+    let stamp = env.join("stmr-requirements.txt");
+    let lock = std::fs::File::create(target.join("pyenv.lock")).expect("creating target/pyenv.lock");
+    lock.lock().expect("locking target/pyenv.lock");
+    if python.is_file() && std::fs::read_to_string(&stamp).is_ok_and(|s| s == requirements) {
+        return python;
+    }
+    let _ = std::fs::remove_dir_all(&env);
+    let run = |cmd: &mut Command, what: &str| {
+        let o = cmd.output().unwrap_or_else(|e| panic!("{what}: cannot run it: {e}"));
+        assert!(
+            o.status.success(),
+            "{what} failed ({}):\n{}{}",
+            o.status,
+            String::from_utf8_lossy(&o.stdout),
+            String::from_utf8_lossy(&o.stderr)
+        );
+    };
+    run(
+        Command::new("python3").arg("-m").arg("venv").arg(&env),
+        "python3 -m venv target/pyenv (on Debian or Ubuntu, `apt install python3-venv`)",
+    );
+    run(
+        Command::new(&python)
+            .args(["-m", "pip", "install", "--quiet", "--disable-pip-version-check", "-r"])
+            .arg(&requirements_path),
+        "installing tests/python/requirements.txt into target/pyenv",
+    );
+    std::fs::write(&stamp, requirements).expect("writing target/pyenv/stmr-requirements.txt");
+    python
+}
+
 /// Serialises the tests that run whole swarms: on a 2-core machine, several swarms at once would
 /// measure the scheduler rather than the swarm. Hold the guard for the whole test.
 pub fn serial() -> std::sync::MutexGuard<'static, ()> {

@@ -9,9 +9,9 @@ use std::time::Duration;
 
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use stmr_net::ZenohArgs;
 use stmr_proto::codec::{MAX_PAYLOAD, PROTOCOL_VERSION};
 use stmr_proto::keys::{Key, Swarm};
-use stmr_proto::net::ZenohArgs;
 use stmr_proto::{AttentionEdge, AttentionReport, DropCounts, VelocityCommand, encode};
 use stmr_tests::{Reaped, assert_same_run, free_port, sim, summary};
 
@@ -65,7 +65,7 @@ async fn garbage_on_every_key_is_counted_and_changes_nothing() {
         Some(&log),
     );
     let session = zenoh::open(
-        ZenohArgs::client(&format!("tcp/127.0.0.1:{port}"), "default").config(stmr_proto::net::Mode::Client).unwrap(),
+        ZenohArgs::client(&format!("tcp/127.0.0.1:{port}"), "default").config(stmr_net::Mode::Client).unwrap(),
     )
     .await
     .unwrap();

@@ -6,7 +6,7 @@
 use std::process::Command;
 use std::time::Duration;
 
-use stmr_tests::{Reaped, bin, children, free_port, serial, signal, summary, wait_until};
+use stmr_tests::{Reaped, bin, children, free_port, python, serial, signal, summary, wait_until};
 
 fn once(endpoint: &str) -> serde_json::Value {
     let o = Command::new(bin("stmr-monitor"))
@@ -48,9 +48,10 @@ fn the_monitor_answers_python_and_survives_being_killed_and_restarted() {
     assert!(snap["tick"].as_u64().is_some() && snap["lambda2_union"].as_f64().is_some(), "{snap}");
 
     // The queryable, from Python.
+    let interpreter = python();
     let python = || {
         let script = concat!(env!("CARGO_MANIFEST_DIR"), "/python/query_report.py");
-        let o = Command::new("python3").arg(script).arg(&endpoint).output().unwrap();
+        let o = Command::new(&interpreter).arg(script).arg(&endpoint).output().unwrap();
         assert!(
             o.status.success(),
             "python client: {}{}",

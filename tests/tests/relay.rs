@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
-use stmr_proto::fleet::Fleet;
+use stmr_config::fleet::Fleet;
 use stmr_tests::{Reaped, bin, free_port, serial, summary, wait_until};
 
 /// The shipped 5-Turtlebot fleet on a loopback router; robots 3 and 4 speak rmw_zenoh with
@@ -307,15 +307,14 @@ fn bad_odometry_and_unknown_namespaces_are_counted_drops_and_no_robot_is_left_mo
 }
 
 async fn bad_input() {
-    use stmr_proto::ros::{self, Odometry, Quaternion};
+    use stmr_ros2::{Odometry, Quaternion};
     let tmp = tempfile::tempdir().unwrap();
     let mut s = site(tmp.path(), 5.0, &[]);
-    let session = zenoh::open(
-        stmr_proto::net::ZenohArgs::client(&s.endpoint, "turtlebot").config(stmr_proto::net::Mode::Client).unwrap(),
-    )
-    .await
-    .unwrap();
-    let good = ros::encode_cdr(&Odometry::default()).unwrap();
+    let session =
+        zenoh::open(stmr_net::ZenohArgs::client(&s.endpoint, "turtlebot").config(stmr_net::Mode::Client).unwrap())
+            .await
+            .unwrap();
+    let good = stmr_ros2::encode_cdr(&Odometry::default()).unwrap();
     // NaN in the position, written past the encoder's validation.
     let mut nan = good.clone();
     let x_at = good.len() - 2 * 36 * 8 - 6 * 8 - 7 * 8;
@@ -328,7 +327,7 @@ async fn bad_input() {
     let mut far = Odometry::default();
     far.pose.pose.position.x = 100.0;
     far.pose.pose.orientation = Quaternion::from_yaw(1.0);
-    let unknown = ros::encode_cdr(&far).unwrap();
+    let unknown = stmr_ros2::encode_cdr(&far).unwrap();
     let rmw_unknown = "0/tb7/odom/nav_msgs::msg::dds_::Odometry_/RIHS01_00";
     let garbage: Vec<(&str, Vec<u8>)> = vec![
         ("tb0/odom", nan),

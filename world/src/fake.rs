@@ -7,8 +7,8 @@ use std::collections::VecDeque;
 
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use stmr_proto::fleet::Robot;
-use stmr_proto::ros::{Header, Odometry, Quaternion, Time, Twist, Vector3};
+use stmr_config::fleet::Robot;
+use stmr_ros2::{Header, Odometry, Quaternion, Time, Twist, Vector3};
 
 use crate::kinematics;
 
@@ -114,7 +114,7 @@ impl<T> Delay<T> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use stmr_proto::fleet::Fleet;
+    use stmr_config::fleet::Fleet;
 
     fn robot() -> Robot {
         let text = "router = \"tcp/127.0.0.1:7447\"\nscenario = \"x\"\n[[robots]]\nid = 0\nnamespace = \"tb0\"\noffset = { x = 1.0, y = -1.0, theta = 2.0 }\n";

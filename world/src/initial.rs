@@ -5,8 +5,9 @@ use std::f64::consts::PI;
 
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use stmr_proto::scenario::{Headings, InitialKind};
-use stmr_proto::{Pose, Scenario, wrap_angle};
+use stmr_config::Scenario;
+use stmr_config::scenario::{Headings, InitialKind};
+use stmr_proto::{Pose, wrap_angle};
 
 /// Tick-0 poses of agents 0..N−1, in id order. The same scenario and seed always give the same
 /// poses (ChaCha8, drawn agent by agent: x, y, then θ).

@@ -1,7 +1,7 @@
 //! Unicycle kinematics (paper Eq. 11): ẋ = v cos θ, ẏ = v sin θ, θ̇ = ω, integrated exactly over a
 //! step for constant (v, ω).
 
-use stmr_proto::scenario::Limits;
+use stmr_config::scenario::Limits;
 use stmr_proto::wrap_angle;
 
 /// sin(x)/x, accurate near 0.

@@ -4,14 +4,11 @@
 pub mod fake;
 pub mod initial;
 pub mod kinematics;
-pub mod record;
 pub mod relay;
-#[cfg(feature = "rundir")]
-pub mod rundir;
-pub mod scenarios;
 
-use stmr_proto::scenario::Limits;
-use stmr_proto::{AgentId, Pose, PoseFrame, Scenario, VelocityCommand};
+use stmr_config::Scenario;
+use stmr_config::scenario::Limits;
+use stmr_proto::{AgentId, Pose, PoseFrame, VelocityCommand};
 
 /// The simulated world's state: the poses of tick `tick`.
 #[derive(Debug, Clone, PartialEq)]

@@ -4,9 +4,9 @@
 
 use std::collections::{BTreeMap, BTreeSet};
 
-use stmr_proto::fleet::{CmdVelType, Fleet, KeyMapping, Robot};
-use stmr_proto::ros::{self, Header, Odometry, RosError, Time, Twist, TwistStamped};
+use stmr_config::fleet::{CmdVelType, Fleet, KeyMapping, Robot};
 use stmr_proto::{AgentId, Pose};
+use stmr_ros2::{Header, Odometry, RosError, Time, Twist, TwistStamped};
 
 use crate::kinematics;
 
@@ -31,8 +31,8 @@ pub fn saturate(robot: &Robot, v: f64, omega: f64) -> (f64, f64) {
 pub fn cmd_vel_payload(robot: &Robot, v: f64, omega: f64, stamp: f64) -> Result<Vec<u8>, RosError> {
     let twist = Twist::planar(v, omega);
     match robot.cmd_vel {
-        CmdVelType::Twist => ros::encode_cdr(&twist),
-        CmdVelType::TwistStamped => ros::encode_cdr(&TwistStamped {
+        CmdVelType::Twist => stmr_ros2::encode_cdr(&twist),
+        CmdVelType::TwistStamped => stmr_ros2::encode_cdr(&TwistStamped {
             header: Header { stamp: Time::from_secs_f64(stamp), frame_id: "base_link".into() },
             twist,
         }),
@@ -42,8 +42,8 @@ pub fn cmd_vel_payload(robot: &Robot, v: f64, omega: f64, stamp: f64) -> Result<
 /// Decode a `cmd_vel` payload of the robot's type into (v, ω) (used by `fake-robots`).
 pub fn decode_cmd_vel(robot: &Robot, bytes: &[u8]) -> Result<(f64, f64), RosError> {
     let t = match robot.cmd_vel {
-        CmdVelType::Twist => ros::decode_cdr::<Twist>(bytes)?,
-        CmdVelType::TwistStamped => ros::decode_cdr::<TwistStamped>(bytes)?.twist,
+        CmdVelType::Twist => stmr_ros2::decode_cdr::<Twist>(bytes)?,
+        CmdVelType::TwistStamped => stmr_ros2::decode_cdr::<TwistStamped>(bytes)?.twist,
     };
     Ok((t.linear.x, t.angular.z))
 }
@@ -87,7 +87,7 @@ impl OdomRoutes {
             .map(|r| match r.mapping {
                 KeyMapping::Ros2dds => format!("**/{}", r.odom_topic),
                 KeyMapping::RmwZenoh => {
-                    format!("{}/**/{}/{}/*", r.domain_id, r.odom_topic, stmr_proto::ros::ODOMETRY_DDS)
+                    format!("{}/**/{}/{}/*", r.domain_id, r.odom_topic, stmr_ros2::ODOMETRY_DDS)
                 }
             })
             .collect()
@@ -149,8 +149,8 @@ impl Watchdog {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use stmr_proto::fleet::Fleet;
-    use stmr_proto::ros::{Quaternion, Vector3};
+    use stmr_config::fleet::Fleet;
+    use stmr_ros2::{Quaternion, Vector3};
 
     fn fleet() -> Fleet {
         let text = "router = \"tcp/127.0.0.1:7447\"\nscenario = \"x\"\n[[robots]]\nid = 0\nnamespace = \"tb0\"\noffset = { x = 1.0, y = 2.0, theta = 1.5707963267948966 }\nlimits = { v_max = 0.2, omega_max = 1.0 }\n[[robots]]\nid = 1\nnamespace = \"tb1\"\ncmd_vel = \"twist-stamped\"\n";

@@ -3,7 +3,7 @@
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
-use stmr_monitor::MetricsRow;
+use stmr_metrics::MetricsRow;
 use stmr_monitor::plot::{LinePlot, Panel, PlotError, Series, Trajectory, grid_plot};
 
 use super::claims::ClaimsTable;

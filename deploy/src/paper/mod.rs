@@ -17,10 +17,11 @@ mod verdicts;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use stmr_monitor::MetricsRow;
+use stmr_config::Scenario;
+use stmr_config::scenario::ControllerKind;
+use stmr_metrics::MetricsRow;
 use stmr_monitor::plot::PlotError;
-use stmr_proto::scenario::ControllerKind;
-use stmr_proto::{AgentId, Pose, Scenario};
+use stmr_proto::{AgentId, Pose};
 
 use crate::run::{Recorder, RunDirError, RunError};
 use crate::scenarios::LoadError;

@@ -1,7 +1,7 @@
 //! The paper's set-ups (SPEC §7) as scenarios built from the shipped scenario files.
 
-use stmr_proto::scenario::{Controller, ControllerKind};
-use stmr_proto::{Scenario, ScenarioError};
+use stmr_config::scenario::{Controller, ControllerKind};
+use stmr_config::{Scenario, ScenarioError};
 
 use crate::scenarios::{self, LoadError};
 

@@ -205,12 +205,12 @@ fn controlled(r: &RunData) -> (Vec<f64>, f64) {
     (theta, (me.0 - ring.0).hypot(me.1 - ring.1))
 }
 
-fn by_kind(rs: &[RunData], kind: stmr_proto::scenario::ControllerKind) -> Option<&RunData> {
+fn by_kind(rs: &[RunData], kind: stmr_config::scenario::ControllerKind) -> Option<&RunData> {
     COMPARED.iter().position(|k| *k == kind).and_then(|i| rs.get(i))
 }
 
 fn comp_a(runs: &Runs) -> Vec<Claim> {
-    use stmr_proto::scenario::ControllerKind as K;
+    use stmr_config::scenario::ControllerKind as K;
     let fig = "Fig. comp_a";
     let get = |k| by_kind(&runs.comp_a, k).map(controlled);
     let (Some((wfi, _)), Some((vic, _)), Some((stmr, stmr_d)), Some((cs, _))) =
@@ -270,7 +270,7 @@ fn comp_a(runs: &Runs) -> Vec<Claim> {
 }
 
 fn compare(runs: &Runs) -> Vec<Claim> {
-    use stmr_proto::scenario::ControllerKind as K;
+    use stmr_config::scenario::ControllerKind as K;
     let fig = "Fig. compare";
     let (Some(stmr), Some(wfi), Some(vic), Some(cs)) = (
         by_kind(&runs.compare, K::StmrPursuit),
@@ -332,7 +332,7 @@ fn compare(runs: &Runs) -> Vec<Claim> {
 }
 
 fn connectivity(runs: &Runs) -> Vec<Claim> {
-    use stmr_proto::scenario::ControllerKind as K;
+    use stmr_config::scenario::ControllerKind as K;
     let fig = "Fig. connectivity";
     let rs = &runs.connectivity;
     let Some(stmr) = by_kind(rs, K::StmrPursuit) else {

@@ -7,9 +7,9 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use anyhow::Context;
-use stmr_monitor::MetricsRow;
+use stmr_metrics::MetricsRow;
 use stmr_monitor::plot::{LinePlot, Series, line_plot};
-use stmr_proto::runlog::read_log;
+use stmr_rundir::runlog::read_log;
 
 use crate::report::{Recomputed, recompute};
 

@@ -311,7 +311,7 @@ mod tests {
             v.history.push(&r);
             v.row = Some(r);
         }
-        v.row = Some(stmr_monitor::MetricsRow { lambda2: 0.2718, lambda2_union: 1.2345, ..row(29, 1.45, 0.79) });
+        v.row = Some(stmr_metrics::MetricsRow { lambda2: 0.2718, lambda2_union: 1.2345, ..row(29, 1.45, 0.79) });
         v.switches_per_second = 3.0;
         v.drops.entry("agent/3".into()).or_default().insert("frame/decode".into(), 17);
         v

@@ -17,15 +17,15 @@ use std::time::Duration;
 
 use anyhow::{Context, anyhow};
 use clap::Parser;
-use stmr_monitor::record::MetricsWriter;
-use stmr_monitor::{MetricsRow, Tracker};
-use stmr_proto::drops::SharedDrops;
-use stmr_proto::keys::{self, Key};
-use stmr_proto::net::{
+use stmr_metrics::{MetricsRow, Tracker};
+use stmr_net::{
     Mode, ZenohArgs, collect_drops, fetch_scenario, init_logging, init_logging_to, payload, seconds, serve_drops,
     shutdown_signal,
 };
+use stmr_proto::drops::SharedDrops;
+use stmr_proto::keys::{self, Key};
 use stmr_proto::{AgentId, AttentionReport, ClockTick, PoseFrame, decode};
+use stmr_rundir::metrics_csv::MetricsWriter;
 use tracing::{info, warn};
 use view::View;
 use zenoh::Wait;

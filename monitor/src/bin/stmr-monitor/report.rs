@@ -11,11 +11,12 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use anyhow::Context;
+use stmr_config::Scenario;
+use stmr_metrics::{MetricsRow, Tracker};
 use stmr_monitor::plot::{LinePlot, PlotError, Series, Trajectory, line_plot, step_plot, trajectory_plot};
-use stmr_monitor::record::MetricsWriter;
-use stmr_monitor::{MetricsRow, Tracker};
-use stmr_proto::runlog::{LogError, Record, read_log};
-use stmr_proto::{AgentId, Scenario};
+use stmr_proto::AgentId;
+use stmr_rundir::metrics_csv::MetricsWriter;
+use stmr_rundir::runlog::{LogError, Record, read_log};
 
 #[derive(Debug, clap::Args)]
 pub struct ReportArgs {

@@ -4,10 +4,10 @@
 
 use std::collections::{BTreeMap, VecDeque};
 
-use stmr_monitor::MetricsRow;
+use stmr_metrics::MetricsRow;
 use stmr_proto::ClockMode;
 
-pub use stmr_proto::net::DropTable;
+pub use stmr_net::DropTable;
 
 /// The last values of the two sparkline series, one point per observed tick.
 #[derive(Debug, Clone)]
@@ -62,7 +62,7 @@ pub struct View {
 
 impl View {
     #[must_use]
-    pub fn new(swarm: &str, scenario: &stmr_proto::Scenario) -> Self {
+    pub fn new(swarm: &str, scenario: &stmr_config::Scenario) -> Self {
         Self {
             swarm: swarm.to_owned(),
             scenario: scenario.name.clone(),
@@ -152,9 +152,9 @@ pub(crate) mod tests {
     #![allow(clippy::unwrap_used)]
     use super::*;
 
-    pub fn scenario(agents: u32) -> stmr_proto::Scenario {
+    pub fn scenario(agents: u32) -> stmr_config::Scenario {
         let text = format!("name = \"x\"\nagents = {agents}\ndt = 0.05\nduration = 1.0\nspeed = 0.1\n");
-        stmr_proto::Scenario::from_toml_str(&text, "x.toml").unwrap()
+        stmr_config::Scenario::from_toml_str(&text, "x.toml").unwrap()
     }
 
     pub fn row(tick: u64, l2u: f64, p: f64) -> MetricsRow {

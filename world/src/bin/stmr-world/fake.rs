@@ -11,10 +11,10 @@ use std::path::PathBuf;
 use std::time::{Instant, SystemTime, UNIX_EPOCH};
 
 use anyhow::{Context, anyhow};
+use stmr_config::fleet::{Fleet, KeyMapping};
+use stmr_net::{Mode, payload, seconds, shutdown_signal};
 use stmr_proto::drops::SharedDrops;
-use stmr_proto::fleet::{Fleet, KeyMapping};
-use stmr_proto::net::{Mode, payload, seconds, shutdown_signal};
-use stmr_proto::ros::{GID_SIZE, RmwAttachment, encode_cdr};
+use stmr_ros2::{GID_SIZE, RmwAttachment, encode_cdr};
 use stmr_world::fake::{Delay, FakeRobot, Noise};
 use stmr_world::relay::decode_cmd_vel;
 use tokio::sync::mpsc::unbounded_channel;

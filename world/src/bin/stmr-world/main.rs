@@ -23,8 +23,8 @@ use std::time::Duration;
 
 use anyhow::{Context, anyhow};
 use clap::Parser;
-use stmr_proto::Scenario;
-use stmr_proto::net::{Mode, ZenohArgs, init_logging};
+use stmr_config::Scenario;
+use stmr_net::{Mode, ZenohArgs, init_logging};
 
 #[derive(Debug, Parser)]
 #[command(

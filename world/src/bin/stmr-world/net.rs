@@ -4,10 +4,11 @@
 
 use std::time::Instant;
 
+use stmr_config::Scenario;
+use stmr_net::{payload, serve_drops};
 use stmr_proto::drops::SharedDrops;
 use stmr_proto::keys::{self, Key, Swarm};
-use stmr_proto::net::{payload, serve_drops};
-use stmr_proto::{AgentId, AttentionReport, Message, Scenario, VelocityCommand, decode, encode};
+use stmr_proto::{AgentId, AttentionReport, Message, VelocityCommand, decode, encode};
 use tokio::sync::mpsc::UnboundedSender;
 use tracing::warn;
 use zenoh::sample::{Sample, SampleKind};
@@ -164,14 +165,14 @@ pub async fn declare(
 /// A Zenoh client of a fleet's site: the fleet's router and swarm, unless `--connect` names
 /// another endpoint; `--config` (TLS, access control) applied first.
 pub fn fleet_client(
-    fleet: &stmr_proto::fleet::Fleet,
+    fleet: &stmr_config::fleet::Fleet,
     connect: Option<&str>,
     config: Option<&std::path::Path>,
-) -> stmr_proto::net::ZenohArgs {
-    stmr_proto::net::ZenohArgs {
+) -> stmr_net::ZenohArgs {
+    stmr_net::ZenohArgs {
         connect: vec![connect.map_or_else(|| fleet.router.clone(), str::to_owned)],
         listen: Vec::new(),
-        mode: Some(stmr_proto::net::Mode::Client),
+        mode: Some(stmr_net::Mode::Client),
         swarm: fleet.swarm.clone(),
         config: config.map(std::path::Path::to_path_buf),
     }

@@ -11,14 +11,15 @@ use std::path::{Path, PathBuf};
 use std::time::{Instant, SystemTime, UNIX_EPOCH};
 
 use anyhow::{Context, anyhow};
+use stmr_config::Scenario;
+use stmr_config::fleet::{Fleet, KeyMapping, Robot};
+use stmr_net::{Mode, collect_drops, payload, seconds, shutdown_signal};
 use stmr_proto::drops::SharedDrops;
-use stmr_proto::fleet::{Fleet, KeyMapping, Robot};
 use stmr_proto::keys::{Key, Swarm};
-use stmr_proto::net::{Mode, collect_drops, payload, seconds, shutdown_signal};
-use stmr_proto::ros::{GID_SIZE, Odometry, RmwAttachment, decode_cdr};
-use stmr_proto::{AgentId, AttentionReport, ClockMode, ClockTick, Pose, PoseFrame, Scenario, VelocityCommand, encode};
+use stmr_proto::{AgentId, AttentionReport, ClockMode, ClockTick, Pose, PoseFrame, VelocityCommand, encode};
+use stmr_ros2::{GID_SIZE, Odometry, RmwAttachment, decode_cdr};
+use stmr_rundir::{Event, Latency, Recorder, RuntimeSummary};
 use stmr_world::relay::{Hold, OdomRoutes, Watchdog, arena_pose, cmd_vel_payload, saturate};
-use stmr_world::rundir::{Event, Latency, Recorder, RuntimeSummary};
 use tokio::sync::mpsc::{UnboundedSender, unbounded_channel};
 use tracing::{info, warn};
 use zenoh::Session;
@@ -80,8 +81,8 @@ fn load_scenario(args: &RelayArgs, fleet: &Fleet) -> anyhow::Result<Scenario> {
             )
         } else {
             let stem = fleet.scenario.strip_suffix(".toml").unwrap_or(&fleet.scenario);
-            let (name, text) = stmr_world::scenarios::BUILTIN.iter().find(|(n, _)| *n == stem).ok_or_else(|| {
-                let names: Vec<&str> = stmr_world::scenarios::BUILTIN.iter().map(|(n, _)| *n).collect();
+            let (name, text) = stmr_config::builtin::BUILTIN.iter().find(|(n, _)| *n == stem).ok_or_else(|| {
+                let names: Vec<&str> = stmr_config::builtin::BUILTIN.iter().map(|(n, _)| *n).collect();
                 anyhow!(
                     "{}: scenario {:?} is neither a file next to the fleet file nor a built-in scenario ({})",
                     args.fleet.display(),

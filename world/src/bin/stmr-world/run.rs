@@ -7,11 +7,12 @@ use std::pin::Pin;
 use std::time::Instant;
 
 use anyhow::anyhow;
+use stmr_config::Scenario;
+use stmr_net::{collect_drops, seconds, shutdown_signal};
 use stmr_proto::keys::{Key, Swarm};
-use stmr_proto::net::{collect_drops, seconds, shutdown_signal};
-use stmr_proto::{AgentId, AttentionReport, ClockMode, ClockTick, Scenario, VelocityCommand, encode};
+use stmr_proto::{AgentId, AttentionReport, ClockMode, ClockTick, VelocityCommand, encode};
+use stmr_rundir::{Event, Latency, Recorder, RuntimeSummary};
 use stmr_world::World;
-use stmr_world::rundir::{Event, Latency, Recorder, RuntimeSummary};
 use tokio::sync::mpsc::{UnboundedReceiver, unbounded_channel};
 use tracing::{info, warn};
 use zenoh::Session;

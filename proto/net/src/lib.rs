@@ -1,4 +1,4 @@
-//! Zenoh session helpers shared by every binary (feature `zenoh`): one set of command-line
+//! Zenoh session helpers shared by every process: one set of command-line
 //! arguments turned into a `zenoh::Config` the same way everywhere.
 //!
 //! Defaults follow SPEC §3: multicast scouting off, explicit endpoints, clients that retry their
@@ -9,9 +9,9 @@ use std::path::PathBuf;
 
 use zenoh::Wait;
 
-use crate::drops::SharedDrops;
-use crate::keys::{Key, KeyError, Swarm};
-use crate::msg::{AgentId, DropCounts};
+use stmr_proto::drops::SharedDrops;
+use stmr_proto::keys::{Key, KeyError, Swarm};
+use stmr_proto::{AgentId, DropCounts};
 
 /// Default router endpoint on this machine.
 pub const DEFAULT_ENDPOINT: &str = "tcp/127.0.0.1:7447";
@@ -47,7 +47,7 @@ pub struct ZenohArgs {
     #[arg(long, value_enum)]
     pub mode: Option<Mode>,
     /// Swarm name: every key lives under `stmr/<swarm>/`.
-    #[arg(long, default_value = crate::keys::DEFAULT_SWARM)]
+    #[arg(long, default_value = stmr_proto::keys::DEFAULT_SWARM)]
     pub swarm: String,
     /// A Zenoh JSON5 configuration file, applied first (TLS, access control, …).
     #[arg(long, value_name = "FILE")]
@@ -139,7 +139,7 @@ pub fn router_config_file(listen: &[String], file: Option<&std::path::Path>) -> 
         connect: Vec::new(),
         listen: listen.to_vec(),
         mode: Some(Mode::Router),
-        swarm: crate::keys::DEFAULT_SWARM.to_owned(),
+        swarm: stmr_proto::keys::DEFAULT_SWARM.to_owned(),
         config: file.map(std::path::Path::to_path_buf),
     };
     args.config(Mode::Router)
@@ -228,8 +228,8 @@ pub async fn fetch_scenario(
     session: &zenoh::Session,
     swarm: &Swarm,
     timeout: std::time::Duration,
-) -> Result<crate::Scenario, String> {
-    let key = swarm.key(crate::keys::Key::Scenario);
+) -> Result<stmr_config::Scenario, String> {
+    let key = swarm.key(stmr_proto::keys::Key::Scenario);
     let deadline = tokio::time::Instant::now() + timeout;
     let mut last_error = String::from("no world answered");
     while tokio::time::Instant::now() < deadline {
@@ -237,7 +237,7 @@ pub async fn fetch_scenario(
             Ok(replies) => {
                 while let Ok(reply) = replies.recv_async().await {
                     match reply.result() {
-                        Ok(sample) => match crate::decode::<crate::Scenario>(&payload(sample)) {
+                        Ok(sample) => match stmr_proto::decode::<stmr_config::Scenario>(&payload(sample)) {
                             Ok(s) => return Ok(s),
                             Err(e) => last_error = format!("bad scenario reply: {e}"),
                         },
@@ -267,7 +267,7 @@ pub async fn serve_drops(
     session
         .declare_queryable(full)
         .callback(move |q| {
-            let result = crate::encode(&DropCounts::from(&drops.snapshot()))
+            let result = stmr_proto::encode(&DropCounts::from(&drops.snapshot()))
                 .map_err(|e| e.to_string())
                 .and_then(|bytes| q.reply(reply_key.as_str(), bytes).wait().map_err(|e| e.to_string()));
             if let Err(e) = result
@@ -314,11 +314,11 @@ pub async fn collect_drops(
     while let Ok(reply) = replies.recv_async().await {
         let why = match reply.result() {
             Err(_) => "error-reply",
-            Ok(sample) => match crate::keys::parse(sample.key_expr().as_str()) {
+            Ok(sample) => match stmr_proto::keys::parse(sample.key_expr().as_str()) {
                 Ok((s, k)) if &s == swarm => match (k, k.drops_process()) {
                     (Key::AgentDrops(id), _) if id >= agents => "unknown-agent",
                     (_, None) => "key",
-                    (_, Some(process)) => match crate::decode::<DropCounts>(&payload(sample)) {
+                    (_, Some(process)) => match stmr_proto::decode::<DropCounts>(&payload(sample)) {
                         Err(e) => e.label(),
                         Ok(_) if table.contains_key(&process) => "duplicate",
                         Ok(c) => {

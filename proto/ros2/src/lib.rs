@@ -112,7 +112,7 @@ impl Quaternion {
     pub fn yaw(&self) -> f64 {
         let Self { x, y, z, w } = *self;
         let yaw = (2.0 * (w * z + x * y)).atan2(w * w + x * x - y * y - z * z);
-        crate::wrap_angle(yaw)
+        stmr_proto::wrap_angle(yaw)
     }
 }
 
@@ -430,11 +430,11 @@ mod tests {
     fn yaw_of_quaternions() {
         for i in -31..=31 {
             let a = f64::from(i) * 0.1;
-            assert!((Quaternion::from_yaw(a).yaw() - crate::wrap_angle(a)).abs() < 1e-12, "{a}");
+            assert!((Quaternion::from_yaw(a).yaw() - stmr_proto::wrap_angle(a)).abs() < 1e-12, "{a}");
             // Not normalised: same heading.
             let q = Quaternion::from_yaw(a);
             let q2 = Quaternion { x: q.x * 3.0, y: q.y * 3.0, z: q.z * 3.0, w: q.w * 3.0 };
-            assert!((q2.yaw() - crate::wrap_angle(a)).abs() < 1e-12);
+            assert!((q2.yaw() - stmr_proto::wrap_angle(a)).abs() < 1e-12);
         }
     }
 

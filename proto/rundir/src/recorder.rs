@@ -1,11 +1,4 @@
-//! Run directories (feature `rundir`): `run.log` (the authoritative record, see
-//! `stmr_proto::runlog`), `trajectories.csv`, `metrics.csv` and `summary.json`,
-//! written the same way by `stmr sim` and by the `stmr-world` process, so that a lockstep run of
-//! separate processes and an in-process run give byte-identical files.
-//!
-//! The metrics come from the monitor library's `Tracker`, fed the world's authoritative record
-//! of every tick (poses and attention reports). Only this optional module links the monitor; the
-//! world's model code depends on `stmr-proto` alone.
+//! The recorder of a run directory and the typed `summary.json`.
 
 use std::collections::BTreeMap;
 use std::fs::File;
@@ -13,12 +6,13 @@ use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 
 use serde::Serialize;
-use stmr_monitor::record::MetricsWriter;
-use stmr_monitor::{MetricsRow, Tracker};
-use stmr_proto::runlog::{LogWriter, Record};
-use stmr_proto::{AgentId, AttentionReport, ClockMode, PoseFrame, Scenario, VelocityCommand};
+use stmr_config::Scenario;
+use stmr_metrics::{MetricsRow, Tracker};
+use stmr_proto::{AgentId, AttentionReport, ClockMode, PoseFrame, VelocityCommand};
 
-use crate::record::TrajectoryWriter;
+use crate::metrics_csv::MetricsWriter;
+use crate::runlog::{LogWriter, Record};
+use crate::trajectories::TrajectoryWriter;
 
 /// Why a run directory could not be written.
 #[derive(Debug, thiserror::Error)]

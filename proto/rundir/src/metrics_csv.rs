@@ -3,7 +3,7 @@
 
 use std::io::{self, Write};
 
-use crate::tracker::MetricsRow;
+use stmr_metrics::MetricsRow;
 
 /// Header line of `metrics.csv`.
 pub const METRICS_HEADER: &str =

@@ -18,9 +18,9 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::keys::Swarm;
-use crate::ros::{ODOMETRY_DDS, ODOMETRY_HASH, TWIST_DDS, TWIST_HASH, TWIST_STAMPED_DDS, TWIST_STAMPED_HASH};
 use crate::scenario::{Limits, ScenarioError, header, key_of, line_of_field, toml_error};
+use stmr_proto::keys::Swarm;
+use stmr_ros2::{ODOMETRY_DDS, ODOMETRY_HASH, TWIST_DDS, TWIST_HASH, TWIST_STAMPED_DDS, TWIST_STAMPED_HASH};
 
 /// A fleet file error: file, line, field and message, like a scenario error.
 pub type FleetError = ScenarioError;
@@ -59,7 +59,7 @@ impl Offset {
     #[must_use]
     pub fn to_arena(&self, x: f64, y: f64, theta: f64) -> (f64, f64, f64) {
         let (s, c) = self.theta.sin_cos();
-        (self.x + c * x - s * y, self.y + s * x + c * y, crate::wrap_angle(self.theta + theta))
+        (self.x + c * x - s * y, self.y + s * x + c * y, stmr_proto::wrap_angle(self.theta + theta))
     }
 
     /// Map an arena pose into the odometry frame (the inverse of [`Offset::to_arena`]).
@@ -67,7 +67,7 @@ impl Offset {
     pub fn to_odometry(&self, x: f64, y: f64, theta: f64) -> (f64, f64, f64) {
         let (s, c) = self.theta.sin_cos();
         let (dx, dy) = (x - self.x, y - self.y);
-        (c * dx + s * dy, -s * dx + c * dy, crate::wrap_angle(theta - self.theta))
+        (c * dx + s * dy, -s * dx + c * dy, stmr_proto::wrap_angle(theta - self.theta))
     }
 }
 
@@ -125,7 +125,7 @@ struct FleetFile {
 }
 
 fn default_swarm() -> String {
-    crate::keys::DEFAULT_SWARM.to_owned()
+    stmr_proto::keys::DEFAULT_SWARM.to_owned()
 }
 fn default_ms() -> u64 {
     500

@@ -26,8 +26,8 @@ use std::time::Duration;
 use criterion::{BatchSize, BenchmarkId, Criterion, criterion_group, criterion_main};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use stmr_monitor::graph::{SPARSE_THRESHOLD, lambda2_dense, lambda2_sparse};
-use stmr_monitor::{Graph, Tracker, lambda2};
+use stmr_metrics::graph::{SPARSE_THRESHOLD, lambda2_dense, lambda2_sparse};
+use stmr_metrics::{Graph, Tracker, lambda2};
 use stmr_proto::{AgentId, AttentionEdge, AttentionReport, Pose};
 
 const UNION_TICKS: usize = 200;

@@ -1,13 +1,13 @@
 //! Our CDR against an established ROS 2 serializer: `vectors/ros_cdr.toml` holds messages and
 //! the bytes the `rosbags` Python package wrote for them (`vectors/gen_ros_vectors.py`). Our
 //! encoder must write exactly those bytes and our decoder must read them back to the same
-//! values; when python3 with rosbags is installed, the generator must still print the file.
+//! values; and the generator, run with the pinned rosbags, must still print the file.
 #![allow(clippy::unwrap_used, clippy::expect_used)] // test code: a failed unwrap is a failed test
 
 use std::path::PathBuf;
 
 use serde::Deserialize;
-use stmr_proto::ros::{Odometry, RosMessage, Twist, TwistStamped, decode_cdr, encode_cdr};
+use stmr_ros2::{Odometry, RosMessage, Twist, TwistStamped, decode_cdr, encode_cdr};
 
 #[derive(Debug, Deserialize)]
 struct Vector<M> {
@@ -60,13 +60,7 @@ fn our_cdr_is_byte_identical_to_rosbags_both_ways() {
 
 #[test]
 fn the_generator_still_prints_the_committed_vectors() {
-    let has_rosbags =
-        std::process::Command::new("python3").args(["-c", "import rosbags"]).output().is_ok_and(|o| o.status.success());
-    if !has_rosbags {
-        eprintln!("skipped: python3 with rosbags is not installed (`pip install rosbags==0.11.9`)");
-        return;
-    }
-    let o = std::process::Command::new("python3").arg(dir().join("gen_ros_vectors.py")).output().unwrap();
+    let o = std::process::Command::new(stmr_tests::python()).arg(dir().join("gen_ros_vectors.py")).output().unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let committed = std::fs::read_to_string(dir().join("ros_cdr.toml")).unwrap();
     assert!(String::from_utf8(o.stdout).unwrap() == committed, "rosbags now writes other bytes: regenerate and review");

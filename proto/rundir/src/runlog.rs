@@ -15,9 +15,9 @@ use std::io::{self, Read, Write};
 
 use serde::{Deserialize, Serialize};
 
-use crate::codec::MAX_PAYLOAD;
-use crate::msg::{AgentId, AttentionReport, ClockMode, PoseFrame, VelocityCommand};
-use crate::scenario::Scenario;
+use stmr_config::Scenario;
+use stmr_proto::codec::MAX_PAYLOAD;
+use stmr_proto::{AgentId, AttentionReport, ClockMode, PoseFrame, VelocityCommand};
 
 /// First bytes of every run log.
 pub const MAGIC: &[u8; 8] = b"STMRLOG2";
@@ -173,7 +173,7 @@ pub fn parse_log(bytes: &[u8]) -> Log {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::msg::Pose;
+    use stmr_proto::Pose;
 
     #[test]
     fn crc32_matches_the_standard_check_value() {
@@ -182,7 +182,11 @@ mod tests {
     }
 
     fn sample_log() -> (Vec<u8>, Vec<Record>) {
-        let scenario = Scenario::from_toml_str(crate::scenario::tests::MINIMAL, "m.toml").unwrap();
+        let scenario = Scenario::from_toml_str(
+            "name = \"minimal\"\nagents = 3\ndt = 0.05\nduration = 1.0\nspeed = 0.1\n",
+            "m.toml",
+        )
+        .unwrap();
         let pose = Pose { agent: 0, tick: 0, stamp: 0.0, x: 1.0, y: 2.0, theta: 0.3, v: 0.1, omega: 0.0 };
         let mut records = vec![Record::Header {
             scenario: Box::new(scenario),

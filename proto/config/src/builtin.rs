@@ -1,0 +1,13 @@
+//! The scenario files shipped in `deploy/scenarios/`, built into the binaries that need them
+//! (`stmr`, and `stmr-world relay` for fleets that name a scenario), so they work from any
+//! directory. One list: `stmr scenarios` prints it.
+
+/// (name, file text) of every built-in scenario.
+pub const BUILTIN: &[(&str, &str)] = &[
+    ("default", include_str!("../../../deploy/scenarios/default.toml")),
+    ("paper-sim-20", include_str!("../../../deploy/scenarios/paper-sim-20.toml")),
+    ("paper-sim-20-nodwell", include_str!("../../../deploy/scenarios/paper-sim-20-nodwell.toml")),
+    ("connectivity-50", include_str!("../../../deploy/scenarios/connectivity-50.toml")),
+    ("turtlebot-5", include_str!("../../../deploy/scenarios/turtlebot-5.toml")),
+    ("paper-comp-a", include_str!("../../../deploy/scenarios/paper-comp-a.toml")),
+];
