@@ -7,6 +7,8 @@
 pub mod control;
 pub mod dwell;
 pub mod perception;
+#[cfg(feature = "runtime")]
+pub mod runtime;
 pub mod sensing;
 
 use rand::{RngExt, SeedableRng};

@@ -1,4 +1,6 @@
 //! STMR swarm monitor: the live monitor, the offline report and comparison of recorded runs,
 //! and their plots. The metrics themselves are computed by `stmr-metrics`.
 
+#[cfg(feature = "runtime")]
+pub mod live;
 pub mod plot;

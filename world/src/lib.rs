@@ -5,6 +5,8 @@ pub mod fake;
 pub mod initial;
 pub mod kinematics;
 pub mod relay;
+#[cfg(feature = "runtime")]
+pub mod runtime;
 
 use stmr_config::Scenario;
 use stmr_config::scenario::Limits;

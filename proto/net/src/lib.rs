@@ -63,6 +63,24 @@ pub enum NetError {
     ConfigKey { key: String, reason: String },
     #[error(transparent)]
     Swarm(#[from] KeyError),
+    #[error("{what}: {reason}")]
+    Zenoh { what: String, reason: zenoh::Error },
+    #[error("no scenario from {key} within {timeout:?}: {last}")]
+    NoScenario { key: String, timeout: std::time::Duration, last: String },
+    #[error("{name} must be a finite number of seconds ≥ 0, got {value}")]
+    Seconds { name: String, value: f64 },
+}
+
+/// Zenoh's errors, named by what was being done.
+pub trait ZenohContext<T> {
+    /// The error as [`NetError::Zenoh`], saying what failed (`"declaring the cmd publisher"`).
+    fn context(self, what: &str) -> Result<T, NetError>;
+}
+
+impl<T> ZenohContext<T> for zenoh::Result<T> {
+    fn context(self, what: &str) -> Result<T, NetError> {
+        self.map_err(|reason| NetError::Zenoh { what: what.to_owned(), reason })
+    }
 }
 
 fn set(config: &mut zenoh::Config, key: &str, json5: &str) -> Result<(), NetError> {
@@ -228,7 +246,7 @@ pub async fn fetch_scenario(
     session: &zenoh::Session,
     swarm: &Swarm,
     timeout: std::time::Duration,
-) -> Result<stmr_config::Scenario, String> {
+) -> Result<stmr_config::Scenario, NetError> {
     let key = swarm.key(stmr_proto::keys::Key::Scenario);
     let deadline = tokio::time::Instant::now() + timeout;
     let mut last_error = String::from("no world answered");
@@ -251,7 +269,7 @@ pub async fn fetch_scenario(
         }
         tokio::time::sleep(std::time::Duration::from_millis(100)).await;
     }
-    Err(format!("no scenario from {key} within {timeout:?}: {last_error}"))
+    Err(NetError::NoScenario { key, timeout, last: last_error })
 }
 
 /// Declare the drop-counter queryable `key` (a `drops/…` key of `swarm`): every query is answered
@@ -339,9 +357,8 @@ pub async fn collect_drops(
 
 /// A duration from a user-given number of seconds: an error, not a panic, when it is negative,
 /// not finite, or too large.
-pub fn seconds(name: &str, s: f64) -> Result<std::time::Duration, String> {
-    std::time::Duration::try_from_secs_f64(s)
-        .map_err(|_| format!("{name} must be a finite number of seconds ≥ 0, got {s}"))
+pub fn seconds(name: &str, s: f64) -> Result<std::time::Duration, NetError> {
+    std::time::Duration::try_from_secs_f64(s).map_err(|_| NetError::Seconds { name: name.to_owned(), value: s })
 }
 
 #[cfg(test)]

@@ -347,6 +347,18 @@ pub fn decode_cdr<M: RosMessage>(bytes: &[u8]) -> Result<M, RosError> {
 /// Size of a ROS 2 GID in rmw_zenoh (`RMW_GID_STORAGE_SIZE`, Iron and later).
 pub const GID_SIZE: usize = 16;
 
+/// The GID of publisher `publisher` of a session whose Zenoh id is `session` (16 bytes, little
+/// endian): the session id with its last four bytes XORed with the publisher's number, so the
+/// publishers of one session have distinct GIDs, and sessions do not share any.
+#[must_use]
+pub fn publisher_gid(session: [u8; 16], publisher: u32) -> [u8; GID_SIZE] {
+    let mut gid = session;
+    for (g, p) in gid[GID_SIZE - 4..].iter_mut().zip(publisher.to_le_bytes()) {
+        *g ^= p;
+    }
+    gid
+}
+
 /// The attachment rmw_zenoh puts on every sample and requires on every sample it takes: the
 /// publisher's sequence number, its source timestamp (ns since the Unix epoch) and its GID,
 /// serialized with zenoh-ext's format — two little-endian i64, then the GID as a sequence
@@ -395,6 +407,21 @@ impl RmwAttachment {
 mod tests {
     use super::*;
     use proptest::prelude::*;
+
+    #[test]
+    fn publisher_gids_are_distinct_per_publisher_and_per_session() {
+        let a = [7u8; 16];
+        let mut b = a;
+        b[0] = 8;
+        let gids: Vec<_> = (0..1000).map(|p| publisher_gid(a, p)).collect();
+        let mut sorted = gids.clone();
+        sorted.sort_unstable();
+        sorted.dedup();
+        assert_eq!(sorted.len(), gids.len());
+        assert_eq!(publisher_gid(a, 0), a, "publisher 0 carries the session id itself");
+        assert!((0..1000).all(|p| publisher_gid(b, p)[0] == 8 && publisher_gid(a, p)[0] == 7));
+        assert_eq!(publisher_gid(a, 0x0102_0304)[12..], [7 ^ 4, 7 ^ 3, 7 ^ 2, 7 ^ 1]);
+    }
 
     fn odom(frame: &str, child: &str) -> Odometry {
         let mut m = Odometry {

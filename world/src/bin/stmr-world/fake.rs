@@ -14,14 +14,14 @@ use anyhow::{Context, anyhow};
 use stmr_config::fleet::{Fleet, KeyMapping};
 use stmr_net::{Mode, payload, seconds, shutdown_signal};
 use stmr_proto::drops::SharedDrops;
-use stmr_ros2::{GID_SIZE, RmwAttachment, encode_cdr};
+use stmr_ros2::{RmwAttachment, encode_cdr, publisher_gid};
 use stmr_world::fake::{Delay, FakeRobot, Noise};
 use stmr_world::relay::decode_cmd_vel;
 use tokio::sync::mpsc::unbounded_channel;
 use tracing::{info, warn};
 use zenoh::qos::CongestionControl;
 
-use crate::net::dropped;
+use stmr_world::runtime::inbound::dropped;
 
 #[derive(Debug, clap::Args)]
 pub struct FakeArgs {
@@ -107,7 +107,7 @@ pub async fn main(args: FakeArgs) -> anyhow::Result<()> {
             anyhow::bail!("{name} must be finite and ≥ 0, got {x}");
         }
     }
-    let zargs = crate::net::fleet_client(&fleet, args.connect.as_deref(), args.config.as_deref());
+    let zargs = stmr_world::runtime::inbound::fleet_client(&fleet, args.connect.as_deref(), args.config.as_deref());
     let session = zenoh::open(zargs.config(Mode::Client)?).await.map_err(|e| anyhow!("opening zenoh session: {e}"))?;
     let err = |e: zenoh::Error| anyhow!("zenoh: {e}");
     let noise = Noise { xy: args.noise_xy, theta: args.noise_theta };
@@ -189,9 +189,7 @@ pub async fn main(args: FakeArgs) -> anyhow::Result<()> {
                     let put = publishers[i].put(bytes);
                     let put = if fleet.robots[i].mapping == KeyMapping::RmwZenoh {
                         sequence += 1;
-                        let mut gid = [0u8; GID_SIZE];
-                        gid.copy_from_slice(&zid[..GID_SIZE]);
-                        gid[0] ^= fleet.robots[i].id.to_le_bytes()[0];
+                        let gid = publisher_gid(zid, fleet.robots[i].id);
                         #[allow(clippy::cast_possible_truncation)]
                         let ts = (unix_now() * 1e9) as i64;
                         put.attachment(RmwAttachment { sequence_number: sequence, source_timestamp: ts, source_gid: gid }.encode())

@@ -13,9 +13,7 @@
 //!   zenoh-bridge-ros2dds, for testing the relay on one machine.
 
 mod fake;
-mod net;
 mod relay;
-mod run;
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -24,7 +22,8 @@ use std::time::Duration;
 use anyhow::{Context, anyhow};
 use clap::Parser;
 use stmr_config::Scenario;
-use stmr_net::{Mode, ZenohArgs, init_logging};
+use stmr_net::{Mode, ZenohArgs, init_logging, seconds, shutdown_signal};
+use stmr_world::runtime::{self, Clock, Options};
 
 #[derive(Debug, Parser)]
 #[command(
@@ -85,15 +84,6 @@ pub struct Args {
     parent_watch: bool,
 }
 
-impl Args {
-    fn deadline(&self) -> Duration {
-        Duration::from_millis(self.deadline_ms)
-    }
-    fn watchdog(&self) -> Duration {
-        Duration::from_millis(self.watchdog_ms)
-    }
-}
-
 fn main() -> ExitCode {
     init_logging();
     let cli = Cli::parse();
@@ -128,9 +118,23 @@ async fn start(args: Args) -> anyhow::Result<()> {
     let out =
         args.out.clone().unwrap_or_else(|| PathBuf::from("runs").join(format!("{}-{}", scenario.name, scenario.seed)));
     let swarm = args.zenoh.swarm()?;
+    let clock = if args.realtime {
+        Clock::Realtime { watchdog: Duration::from_millis(args.watchdog_ms) }
+    } else {
+        Clock::Lockstep { deadline: Duration::from_millis(args.deadline_ms) }
+    };
+    let options = Options {
+        swarm,
+        scenario,
+        out,
+        clock,
+        start_timeout: seconds("--start-timeout", args.start_timeout)?,
+        wait_monitor: args.wait_monitor,
+    };
     let session =
         zenoh::open(args.zenoh.config(Mode::Client)?).await.map_err(|e| anyhow!("opening zenoh session: {e}"))?;
-    let result = run::run(&args, &session, &swarm, &scenario, &out).await;
+    let result = runtime::run(&session, options, shutdown_signal(args.parent_watch)).await;
     session.close().await.map_err(|e| anyhow!("closing session: {e}"))?;
-    result
+    result?;
+    Ok(())
 }

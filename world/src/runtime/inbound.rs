@@ -1,14 +1,16 @@
-//! The world's Zenoh side: everything that arrives (commands, attention reports, presence) is
-//! decoded in short non-blocking callbacks and handed to the run loop through one channel;
-//! anything malformed is counted and dropped there.
+//! The world's Zenoh side: everything that arrives (commands, attention reports, presence, and
+//! the robots' odometry for the relay) is decoded in short non-blocking callbacks and handed to
+//! the run loop through one channel; anything malformed is counted and dropped there.
 
 use std::time::Instant;
 
 use stmr_config::Scenario;
-use stmr_net::{payload, serve_drops};
+use stmr_config::fleet::Fleet;
+use stmr_net::{NetError, ZenohArgs, ZenohContext, payload, serve_drops};
 use stmr_proto::drops::SharedDrops;
 use stmr_proto::keys::{self, Key, Swarm};
 use stmr_proto::{AgentId, AttentionReport, Message, VelocityCommand, decode, encode};
+use stmr_ros2::{Odometry, decode_cdr};
 use tokio::sync::mpsc::UnboundedSender;
 use tracing::warn;
 use zenoh::sample::{Sample, SampleKind};
@@ -17,10 +19,24 @@ use zenoh::{Session, Wait};
 /// Something the run loop must handle.
 #[derive(Debug)]
 pub enum Inbound {
-    Cmd { cmd: VelocityCommand, at: Instant },
+    Cmd {
+        cmd: VelocityCommand,
+        at: Instant,
+    },
     Attention(AttentionReport),
-    Agent { agent: AgentId, up: bool },
-    Monitor { up: bool },
+    Agent {
+        agent: AgentId,
+        up: bool,
+    },
+    Monitor {
+        up: bool,
+    },
+    /// A robot's odometry (the relay), by its index in the fleet.
+    Odometry {
+        robot: usize,
+        odom: Box<Odometry>,
+        at: Instant,
+    },
 }
 
 /// Count a drop and log it, at most once per 5 s per kind.
@@ -61,17 +77,20 @@ pub struct Inputs {
     _monitor: zenoh::pubsub::Subscriber<()>,
     _scenario: zenoh::query::Queryable<()>,
     _drops: zenoh::query::Queryable<()>,
+    _odometry: Vec<zenoh::pubsub::Subscriber<()>>,
 }
 
+/// Declare everything the world hears (and, with a `fleet`, every robot's odometry), feeding
+/// `tx`; malformed samples are counted in `drops`.
 pub async fn declare(
     session: &Session,
     swarm: &Swarm,
     scenario: &Scenario,
+    fleet: Option<&Fleet>,
     tx: &UnboundedSender<Inbound>,
     drops: &SharedDrops,
-) -> anyhow::Result<Inputs> {
+) -> Result<Inputs, NetError> {
     let n = scenario.agents;
-    let err = |e: zenoh::Error| anyhow::anyhow!("zenoh: {e}");
 
     let (t, d) = (tx.clone(), drops.clone());
     let cmd = session
@@ -86,7 +105,7 @@ pub async fn declare(
             }
         })
         .await
-        .map_err(err)?;
+        .context("declaring the world's inputs")?;
 
     let (t, d) = (tx.clone(), drops.clone());
     let attention = session
@@ -108,7 +127,7 @@ pub async fn declare(
             }
         })
         .await
-        .map_err(err)?;
+        .context("declaring the world's inputs")?;
 
     let (t, d) = (tx.clone(), drops.clone());
     let agents = session
@@ -125,7 +144,7 @@ pub async fn declare(
             }
         })
         .await
-        .map_err(err)?;
+        .context("declaring the world's inputs")?;
 
     let t = tx.clone();
     let monitor = session
@@ -136,9 +155,10 @@ pub async fn declare(
             let _ = t.send(Inbound::Monitor { up: s.kind() == SampleKind::Put });
         })
         .await
-        .map_err(err)?;
+        .context("declaring the world's inputs")?;
 
-    let bytes = encode(scenario)?;
+    let bytes =
+        encode(scenario).map_err(|e| NetError::Zenoh { what: "encoding the scenario".into(), reason: e.into() })?;
     let key = swarm.key(Key::Scenario);
     let scenario_q = session
         .declare_queryable(&key)
@@ -148,9 +168,14 @@ pub async fn declare(
             }
         })
         .await
-        .map_err(err)?;
+        .context("declaring the world's inputs")?;
 
-    let drops_q = serve_drops(session, swarm, Key::WorldDrops, drops.clone()).await.map_err(err)?;
+    let drops_q =
+        serve_drops(session, swarm, Key::WorldDrops, drops.clone()).await.context("declaring the world's inputs")?;
+    let odometry = match fleet {
+        Some(f) => subscribe_odometry(session, f, tx, drops).await?,
+        None => Vec::new(),
+    };
 
     Ok(Inputs {
         _cmd: cmd,
@@ -159,17 +184,49 @@ pub async fn declare(
         _monitor: monitor,
         _scenario: scenario_q,
         _drops: drops_q,
+        _odometry: odometry,
     })
+}
+
+/// Every robot's odometry, decoded and routed to its robot by key.
+async fn subscribe_odometry(
+    session: &Session,
+    fleet: &Fleet,
+    tx: &UnboundedSender<Inbound>,
+    drops: &SharedDrops,
+) -> Result<Vec<zenoh::pubsub::Subscriber<()>>, NetError> {
+    let routes = crate::relay::OdomRoutes::new(fleet);
+    let mut subs = Vec::new();
+    for expr in crate::relay::OdomRoutes::subscriptions(fleet) {
+        let (t, d, r) = (tx.clone(), drops.clone(), routes.clone());
+        let sub = session
+            .declare_subscriber(&expr)
+            .callback(move |s| {
+                let at = Instant::now();
+                let key = s.key_expr().as_str();
+                let Some(robot) = r.robot(key) else {
+                    dropped(&d, "odom", "unknown-namespace", &key);
+                    return;
+                };
+                match decode_cdr::<Odometry>(&payload(&s)) {
+                    Ok(odom) => {
+                        let _ = t.send(Inbound::Odometry { robot, odom: Box::new(odom), at });
+                    }
+                    Err(e) => dropped(&d, "odom", e.label(), &format!("{key}: {e}")),
+                }
+            })
+            .await
+            .context(&format!("subscribing to {expr}"))?;
+        subs.push(sub);
+    }
+    Ok(subs)
 }
 
 /// A Zenoh client of a fleet's site: the fleet's router and swarm, unless `--connect` names
 /// another endpoint; `--config` (TLS, access control) applied first.
-pub fn fleet_client(
-    fleet: &stmr_config::fleet::Fleet,
-    connect: Option<&str>,
-    config: Option<&std::path::Path>,
-) -> stmr_net::ZenohArgs {
-    stmr_net::ZenohArgs {
+#[must_use]
+pub fn fleet_client(fleet: &Fleet, connect: Option<&str>, config: Option<&std::path::Path>) -> ZenohArgs {
+    ZenohArgs {
         connect: vec![connect.map_or_else(|| fleet.router.clone(), str::to_owned)],
         listen: Vec::new(),
         mode: Some(stmr_net::Mode::Client),

@@ -17,7 +17,7 @@ use ratatui::text::{Line, Span};
 use ratatui::widgets::{Block, Paragraph, Sparkline, Widget, Wrap};
 use stmr_proto::ClockMode;
 
-use crate::view::View;
+use super::view::View;
 
 /// Log lines kept for the dashboard (and printed to stderr when it closes).
 #[derive(Debug, Clone, Default)]
@@ -231,15 +231,26 @@ impl std::fmt::Debug for Dashboard {
     }
 }
 
+/// Why the dashboard could not start or draw.
+#[derive(Debug, thiserror::Error)]
+pub enum DashboardError {
+    #[error("starting the terminal dashboard: {0}")]
+    Start(std::io::Error),
+    #[error("starting the key thread: {0}")]
+    Keys(std::io::Error),
+    #[error("drawing the dashboard: {0}")]
+    Draw(std::io::Error),
+}
+
 impl Dashboard {
     /// Enter raw mode and the alternate screen (ratatui also installs a panic hook that restores
     /// the terminal), and start the key thread, which sends on `quit` when a quit key is pressed.
-    pub fn start(logs: LogBuffer, quit: tokio::sync::mpsc::UnboundedSender<Quit>) -> anyhow::Result<Self> {
+    pub fn start(logs: LogBuffer, quit: tokio::sync::mpsc::UnboundedSender<Quit>) -> Result<Self, DashboardError> {
         let terminal = match ratatui::try_init() {
             Ok(t) => t,
             Err(e) => {
                 ratatui::restore();
-                return Err(anyhow::anyhow!("starting the terminal dashboard: {e}"));
+                return Err(DashboardError::Start(e));
             }
         };
         let stop = Arc::new(AtomicBool::new(false));
@@ -261,19 +272,19 @@ impl Dashboard {
         });
         let dashboard = Self { terminal, logs, stop };
         // On failure `dashboard` is dropped here, which restores the terminal.
-        keys.map_err(|e| anyhow::anyhow!("starting the key thread: {e}"))?;
+        keys.map_err(DashboardError::Keys)?;
         Ok(dashboard)
     }
 
     /// Redraw.
-    pub fn draw(&mut self, view: &View) -> anyhow::Result<()> {
+    pub fn draw(&mut self, view: &View) -> Result<(), DashboardError> {
         let logs = self.logs.last(LOG_LINES);
         self.terminal
             .draw(|f| {
                 let area = f.area();
                 render(view, &logs, area, f.buffer_mut());
             })
-            .map_err(|e| anyhow::anyhow!("drawing the dashboard: {e}"))?;
+            .map_err(DashboardError::Draw)?;
         Ok(())
     }
 }
@@ -289,7 +300,7 @@ impl Drop for Dashboard {
 mod tests {
     #![allow(clippy::unwrap_used)]
     use super::*;
-    use crate::view::tests::{row, scenario};
+    use crate::live::view::tests::{row, scenario};
     use ratatui::Terminal;
     use ratatui::backend::TestBackend;
     use ratatui::crossterm::event::KeyEvent;

@@ -1,0 +1,197 @@
+//! The agent process's loop (feature `runtime`): one [`Agent`] on a Zenoh session. It subscribes
+//! to raw pose frames only, decides on each with [`Agent::decide`] (the code `stmr sim` runs),
+//! and publishes its attention report and its command. When `shutdown` resolves (or, with
+//! [`Options::exit_when_done`], when the world announces the end of its run) it publishes a stop
+//! command and leaves.
+//!
+//! The caller owns the session and the shutdown future, so a test can run many agents in one
+//! process, each with its own session, and stop them at will.
+
+use std::future::Future;
+use std::sync::{Arc, Mutex, PoisonError};
+use std::time::Duration;
+
+use stmr_config::Scenario;
+use stmr_net::{NetError, ZenohContext, fetch_scenario, payload, serve_drops};
+use stmr_proto::drops::SharedDrops;
+use stmr_proto::keys::{Key, Swarm};
+use stmr_proto::{AgentId, ClockTick, CodecError, PoseFrame, VelocityCommand, decode, encode};
+use tracing::{info, warn};
+use zenoh::Wait;
+use zenoh::qos::CongestionControl;
+
+use crate::{Agent, AgentError};
+
+/// Where the agent's scenario comes from.
+#[derive(Debug, Clone)]
+pub enum ScenarioSource {
+    /// Given (read from a file by the caller).
+    Given(Box<Scenario>),
+    /// Fetched from the world's `world/scenario` queryable, waiting at most this long.
+    FromWorld(Duration),
+}
+
+/// What the agent loop needs besides its session.
+#[derive(Debug, Clone)]
+pub struct Options {
+    pub id: AgentId,
+    pub swarm: Swarm,
+    pub scenario: ScenarioSource,
+    /// Leave when the world's clock says its run is finished (agents that a service manager
+    /// restarts for the next run, as on real robots).
+    pub exit_when_done: bool,
+}
+
+/// Why the agent loop stopped with an error.
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    #[error(transparent)]
+    Net(#[from] NetError),
+    #[error("agent id {id} is outside the scenario's 0..{agents}")]
+    BadId { id: AgentId, agents: u32 },
+    #[error("encoding the stop command: {0}")]
+    Encode(#[from] CodecError),
+}
+
+/// How the agent loop ended.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Ended {
+    /// `shutdown` resolved before the scenario was known.
+    BeforeStart,
+    /// `shutdown` resolved.
+    Shutdown,
+    /// The world finished its run (with [`Options::exit_when_done`]).
+    WorldFinished,
+}
+
+/// The agent's state and its outputs, driven from the frame callback.
+struct Core {
+    agent: Agent,
+    last_tick: Option<u64>,
+    cmd_pub: zenoh::pubsub::Publisher<'static>,
+    att_pub: zenoh::pubsub::Publisher<'static>,
+}
+
+impl Core {
+    /// Decide on one frame and publish (attention first: the world has both when it sees the
+    /// command). Errors are (drop reason, message).
+    fn decide(&mut self, frame: &PoseFrame) -> Result<(), (&'static str, String)> {
+        let decision = self.agent.decide(frame).map_err(|e| {
+            let why = match e {
+                AgentError::MissingSelf { .. } => "missing-self",
+                AgentError::Stale { .. } => "stale",
+            };
+            (why, e.to_string())
+        })?;
+        self.last_tick = Some(frame.tick);
+        let att = encode(&decision.attention).map_err(|e| ("encode", e.to_string()))?;
+        let cmd = encode(&decision.command).map_err(|e| ("encode", e.to_string()))?;
+        self.att_pub.put(att).wait().map_err(|e| ("publish", e.to_string()))?;
+        self.cmd_pub.put(cmd).wait().map_err(|e| ("publish", e.to_string()))
+    }
+}
+
+/// Run agent `options.id` on `session` until `shutdown` resolves (or the world finishes, with
+/// [`Options::exit_when_done`]). The session stays open: the caller closes it.
+pub async fn run(
+    session: &zenoh::Session,
+    options: Options,
+    shutdown: impl Future<Output = ()>,
+) -> Result<Ended, RunError> {
+    let Options { id, swarm, scenario, exit_when_done } = options;
+    tokio::pin!(shutdown);
+    let scenario = match scenario {
+        ScenarioSource::Given(s) => *s,
+        ScenarioSource::FromWorld(timeout) => tokio::select! {
+            s = fetch_scenario(session, &swarm, timeout) => s?,
+            () = &mut shutdown => return Ok(Ended::BeforeStart),
+        },
+    };
+    if id >= scenario.agents {
+        return Err(RunError::BadId { id, agents: scenario.agents });
+    }
+    let agent = Agent::new(id, &scenario);
+    let block = CongestionControl::Block;
+    let cmd_pub = session
+        .declare_publisher(swarm.key(Key::Cmd(id)))
+        .congestion_control(block)
+        .await
+        .context("declaring the command publisher")?;
+    let att_pub = session
+        .declare_publisher(swarm.key(Key::Attention(id)))
+        .congestion_control(block)
+        .await
+        .context("declaring the attention publisher")?;
+    // Each frame is decided on in Zenoh's own callback: decode, decide, publish, with no hop to
+    // another thread. Garbage is counted and dropped there and can never delay a real frame. The
+    // lock is only ever contended by the final stop command.
+    let drops = SharedDrops::default();
+    let core = Arc::new(Mutex::new(Core { agent, last_tick: None, cmd_pub, att_pub }));
+    let (d, c) = (drops.clone(), core.clone());
+    let frames = session
+        .declare_subscriber(swarm.key(Key::Frame))
+        .callback(move |s| {
+            let frame = match decode::<PoseFrame>(&payload(&s)) {
+                Ok(f) => f,
+                Err(e) => {
+                    if d.count("frame", e.label()) {
+                        warn!(agent = id, error = %e, "dropped a frame (further drops counted, logged at most every 5 s)");
+                    }
+                    return;
+                }
+            };
+            let mut core = c.lock().unwrap_or_else(PoisonError::into_inner);
+            if let Err((why, e)) = core.decide(&frame)
+                && d.count("frame", why)
+            {
+                warn!(agent = id, error = %e, "ignored a frame (further cases counted, logged at most every 5 s)");
+            }
+        })
+        .await
+        .context("subscribing to frames")?;
+    // Its drop counters, for the world's summary and the monitor.
+    let drops_q = serve_drops(session, &swarm, Key::AgentDrops(id), drops.clone())
+        .await
+        .context("declaring the drops queryable")?;
+    // Presence is announced only once the agent can hear frames: the world starts (or waits for
+    // it) as soon as the token appears, and the declarations reach the router in this order.
+    let token =
+        session.liveliness().declare_token(swarm.key(Key::AliveAgent(id))).await.context("declaring liveliness")?;
+    // With exit_when_done, the world's last clock message ends the agent too.
+    let done = Arc::new(tokio::sync::Notify::new());
+    let _clock = if exit_when_done {
+        let n = done.clone();
+        let sub = session
+            .declare_subscriber(swarm.key(Key::Clock))
+            .callback(move |s| {
+                if decode::<ClockTick>(&payload(&s)).is_ok_and(|c| c.finished) {
+                    n.notify_one();
+                }
+            })
+            .await
+            .context("subscribing to the clock")?;
+        Some(sub)
+    } else {
+        None
+    };
+    info!(agent = id, scenario = %scenario.name, "agent ready");
+    let ended = tokio::select! {
+        () = &mut shutdown => Ended::Shutdown,
+        () = done.notified() => {
+            info!(agent = id, "the world finished its run");
+            Ended::WorldFinished
+        }
+    };
+    drop(frames);
+    drop(drops_q);
+    {
+        let core = core.lock().unwrap_or_else(PoisonError::into_inner);
+        let stop = VelocityCommand::stop(id, core.last_tick.map_or(0, |t| t + 1));
+        if let Err(e) = core.cmd_pub.put(encode(&stop)?).wait() {
+            warn!(agent = id, error = %e, "could not publish the stop command");
+        }
+    }
+    info!(agent = id, drops = drops.snapshot().total(), "agent leaving");
+    drop(token);
+    Ok(ended)
+}

@@ -1,0 +1,355 @@
+//! The live monitor (feature `runtime`): subscribes to the swarm's pose frames and attention
+//! reports, computes the metrics of every complete tick with `stmr-metrics`' `Tracker`, serves
+//! the current snapshot on `monitor/report`, and shows it once per second — as a terminal
+//! dashboard, as plain lines, as JSON lines, or not at all ([`Display::Quiet`], for tests that
+//! run a monitor inside their own process).
+//!
+//! A tick is complete when the next tick's frame (or the world's `finished` clock) arrives: the
+//! world only moves on once it has every live agent's report, so by then they have all been
+//! delivered.
+
+pub mod dashboard;
+pub mod view;
+
+use std::collections::BTreeMap;
+use std::future::Future;
+use std::sync::{Arc, Mutex, PoisonError};
+use std::time::Duration;
+
+use stmr_metrics::{MetricsRow, Tracker};
+use stmr_net::{NetError, ZenohContext, collect_drops, fetch_scenario, payload, serve_drops};
+use stmr_proto::drops::SharedDrops;
+use stmr_proto::keys::{self, Key, Swarm};
+use stmr_proto::{AgentId, AttentionReport, ClockTick, PoseFrame, decode};
+use tracing::{info, warn};
+use zenoh::Wait;
+use zenoh::handlers::RingChannel;
+use zenoh::sample::SampleKind;
+
+use view::View;
+
+/// Where the live view goes, once per second.
+#[derive(Debug)]
+pub enum Display {
+    /// The terminal dashboard, with the log lines it shows.
+    Dashboard(dashboard::LogBuffer),
+    /// One plain line per second on stdout (skipped while nothing changes).
+    Plain,
+    /// One JSON snapshot per second on stdout (skipped while nothing changes).
+    Json,
+    /// Nothing: the caller reads the result.
+    Quiet,
+}
+
+/// What the live monitor needs besides its session.
+#[derive(Debug)]
+pub struct Options {
+    pub swarm: Swarm,
+    /// How long to wait for the world's scenario.
+    pub scenario_timeout: Duration,
+    /// Stop after the first complete tick.
+    pub once: bool,
+    /// Stop when the world announces the end of the run.
+    pub exit_when_done: bool,
+    pub display: Display,
+}
+
+/// Why the live monitor stopped with an error.
+#[derive(Debug, thiserror::Error)]
+pub enum LiveError {
+    #[error(transparent)]
+    Net(#[from] NetError),
+    #[error(transparent)]
+    Dashboard(#[from] dashboard::DashboardError),
+}
+
+/// What the live monitor saw.
+#[derive(Debug)]
+pub struct Outcome {
+    /// The last view (swarm, live agents, latest metrics, drops by process).
+    pub view: View,
+    /// The metrics of every complete tick, in order.
+    pub rows: Vec<MetricsRow>,
+}
+
+/// A decoded sample.
+#[derive(Debug)]
+enum Item {
+    Frame(PoseFrame),
+    Attention(AttentionReport),
+    Clock(ClockTick),
+}
+
+/// Decode a sample of the swarm by its key; garbage is counted here, on Zenoh's thread, so it
+/// never occupies the queue in front of real data.
+fn decode_item(s: &zenoh::sample::Sample, drops: &SharedDrops) -> Option<Item> {
+    let bytes = payload(s);
+    let what = |what: &str, e: &dyn std::fmt::Display, why: &str| {
+        if drops.count(what, why) {
+            warn!(what, why, error = %e, "dropped a sample (further drops counted, logged at most every 5 s)");
+        }
+    };
+    match keys::parse(s.key_expr().as_str()) {
+        Ok((_, Key::Frame)) => match decode::<PoseFrame>(&bytes) {
+            Ok(f) => Some(Item::Frame(f)),
+            Err(e) => {
+                what("frame", &e, e.label());
+                None
+            }
+        },
+        Ok((_, Key::Attention(id))) => match decode::<AttentionReport>(&bytes) {
+            Ok(a) if a.agent == id => Some(Item::Attention(a)),
+            Ok(a) => {
+                what("attention", &a.agent, "id-mismatch");
+                None
+            }
+            Err(e) => {
+                what("attention", &e, e.label());
+                None
+            }
+        },
+        Ok((_, Key::Clock)) => match decode::<ClockTick>(&bytes) {
+            Ok(c) => Some(Item::Clock(c)),
+            Err(e) => {
+                what("clock", &e, e.label());
+                None
+            }
+        },
+        Ok(_) => None,
+        Err(e) => {
+            what("key", &e, "unknown");
+            None
+        }
+    }
+}
+
+#[derive(Debug, Default)]
+struct Pending {
+    frame: Option<PoseFrame>,
+    reports: Vec<AttentionReport>,
+}
+
+/// Where the live view goes. Plain and JSON output skip a line equal to the one before (a
+/// finished or stalled run does not repeat itself every second).
+enum Output {
+    Plain(String),
+    Json(String),
+    Dashboard(dashboard::Dashboard),
+    Quiet,
+}
+
+impl Output {
+    /// Show the view (once per second).
+    fn show(&mut self, view: &View) -> Result<(), dashboard::DashboardError> {
+        let (last, line) = match self {
+            Self::Plain(last) => (last, view.line()),
+            Self::Json(last) => (last, Some(view.json().to_string())),
+            Self::Dashboard(d) => return d.draw(view),
+            Self::Quiet => return Ok(()),
+        };
+        if let Some(line) = line
+            && line != *last
+        {
+            println!("{line}");
+            *last = line;
+        }
+        Ok(())
+    }
+}
+
+/// Run the live monitor on `session` until `shutdown` resolves (or the run ends, or the first
+/// complete tick with [`Options::once`]). `None` when `shutdown` came before the scenario did.
+/// The session stays open: the caller closes it.
+#[allow(clippy::too_many_lines)]
+pub async fn run(
+    session: &zenoh::Session,
+    options: Options,
+    shutdown: impl Future<Output = ()>,
+) -> Result<Option<Outcome>, LiveError> {
+    let Options { swarm, scenario_timeout, once, exit_when_done, display } = options;
+    let swarm = &swarm;
+    tokio::pin!(shutdown);
+    let scenario = tokio::select! {
+        s = fetch_scenario(session, swarm, scenario_timeout) => s?,
+        () = &mut shutdown => return Ok(None),
+    };
+    let ids: Vec<AgentId> = (0..scenario.agents).collect();
+    let mut tracker = Tracker::new(&ids);
+    let drops = SharedDrops::default();
+    let (tx, mut rx) = tokio::sync::mpsc::channel::<Item>(65_536);
+    let d = drops.clone();
+    // Frames, attention reports and the clock only: commands are the world's business.
+    let mut subscriptions = Vec::new();
+    for key in [swarm.key(Key::Frame), swarm.wildcard(Key::Attention(0)), swarm.key(Key::Clock)] {
+        let (d, tx) = (d.clone(), tx.clone());
+        subscriptions.push(
+            session
+                .declare_subscriber(key)
+                .callback(move |s| {
+                    if let Some(item) = decode_item(&s, &d)
+                        && tx.try_send(item).is_err()
+                        && d.count("queue", "full")
+                    {
+                        warn!("monitor queue full: dropping samples");
+                    }
+                })
+                .await
+                .context("declaring the monitor's subscriptions")?,
+        );
+    }
+    drop(tx);
+    let alive = session
+        .liveliness()
+        .declare_subscriber(swarm.wildcard(Key::AliveAgent(0)))
+        .history(true)
+        .with(RingChannel::new(1024))
+        .await
+        .context("declaring the monitor's subscriptions")?;
+    let mut view = View::new(swarm.as_str(), &scenario);
+    // The current snapshot, served to any Zenoh client on `monitor/report`.
+    let current = Arc::new(Mutex::new(view.json().to_string()));
+    let served = current.clone();
+    let _queryable = session
+        .declare_queryable(swarm.key(Key::Report))
+        .callback(move |q| {
+            let text = served.lock().unwrap_or_else(PoisonError::into_inner).clone();
+            if let Err(e) =
+                q.reply(q.key_expr().clone(), text).encoding(zenoh::bytes::Encoding::APPLICATION_JSON).wait()
+            {
+                warn!(error = %e, "could not answer a report query");
+            }
+        })
+        .await
+        .context("declaring the monitor's subscriptions")?;
+    let _drops_q = serve_drops(session, swarm, Key::MonitorDrops, drops.clone())
+        .await
+        .context("declaring the monitor's subscriptions")?;
+    let _token = session
+        .liveliness()
+        .declare_token(swarm.key(Key::AliveMonitor))
+        .await
+        .context("declaring the monitor's subscriptions")?;
+    info!(swarm = %swarm, agents = scenario.agents, "monitor ready");
+    // Every other process's drop counters, asked for once per second.
+    let others = Arc::new(Mutex::new(view::DropTable::new()));
+    let poll = {
+        let (session, swarm, others, bad) = (session.clone(), swarm.clone(), others.clone(), drops.clone());
+        let agents = scenario.agents;
+        tokio::spawn(async move {
+            loop {
+                let table = collect_drops(&session, &swarm, agents, Duration::from_millis(500), &bad).await;
+                *others.lock().unwrap_or_else(PoisonError::into_inner) = table;
+                tokio::time::sleep(Duration::from_secs(1)).await;
+            }
+        })
+    };
+    let update_drops = |view: &mut View| {
+        let mut table = others.lock().unwrap_or_else(PoisonError::into_inner).clone();
+        table.insert("monitor".to_owned(), drops.snapshot().by_reason());
+        view.drops = table;
+    };
+
+    let (quit_tx, mut quit_rx) = tokio::sync::mpsc::unbounded_channel();
+    let mut output = match display {
+        Display::Dashboard(logs) => Output::Dashboard(dashboard::Dashboard::start(logs, quit_tx)?),
+        Display::Json => Output::Json(String::new()),
+        Display::Plain => Output::Plain(String::new()),
+        Display::Quiet => Output::Quiet,
+    };
+    let mut refresh = tokio::time::interval(Duration::from_secs(1));
+    refresh.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
+    refresh.tick().await;
+    if let Output::Dashboard(d) = &mut output {
+        d.draw(&view)?;
+    }
+
+    // (t, switches) of the ticks of the last simulated second.
+    let mut recent: std::collections::VecDeque<(f64, u64)> = std::collections::VecDeque::new();
+    let mut pending: BTreeMap<u64, Pending> = BTreeMap::new();
+    let mut first_frame: Option<u64> = None;
+    let mut rows: Vec<MetricsRow> = Vec::new();
+    let mut live = std::collections::BTreeSet::new();
+    let mut done = false;
+    while !done {
+        tokio::select! {
+            () = &mut shutdown => break,
+            _ = quit_rx.recv() => break,
+            _ = refresh.tick(), if !once => {
+                update_drops(&mut view);
+                *current.lock().unwrap_or_else(PoisonError::into_inner) = view.json().to_string();
+                output.show(&view)?;
+            }
+            s = alive.recv_async() => {
+                let Ok(s) = s else { break };
+                if let Ok((_, Key::AliveAgent(a))) = keys::parse(s.key_expr().as_str()) {
+                    if s.kind() == SampleKind::Put { live.insert(a); } else { live.remove(&a); }
+                }
+                view.live = live.len();
+            }
+            item = rx.recv() => {
+                let Some(item) = item else { break };
+                let mut complete_before = None;
+                match item {
+                    Item::Frame(f) => {
+                        let tick = f.tick;
+                        // Reports of ticks before the first frame heard are from before this
+                        // monitor's frame subscription reached the world: not drops, just
+                        // before its time (a monitor joining, or the world's first publications
+                        // racing the subscription's propagation).
+                        if first_frame.is_none() {
+                            first_frame = Some(tick);
+                            pending.retain(|&t, _| t >= tick);
+                        }
+                        complete_before = Some(tick);
+                        pending.entry(tick).or_default().frame = Some(f);
+                    }
+                    Item::Attention(a) => pending.entry(a.tick).or_default().reports.push(a),
+                    Item::Clock(c) => {
+                        view.mode = Some(c.mode);
+                        view.ticks = c.ticks;
+                        if c.finished {
+                            view.finished = true;
+                            complete_before = Some(c.tick + 1);
+                            done = exit_when_done;
+                        }
+                    }
+                }
+                let Some(limit) = complete_before else { continue };
+                while let Some(entry) = pending.first_entry() {
+                    if *entry.key() >= limit { break; }
+                    let (tick, p) = entry.remove_entry();
+                    let Some(f) = p.frame else {
+                        drops.count("tick", "no-frame");
+                        continue;
+                    };
+                    if rows.last().is_some_and(|r| r.tick >= tick) {
+                        continue;
+                    }
+                    // Tracker nodes are the scenario's ids; keep reports in id order.
+                    let mut reports = p.reports;
+                    reports.sort_by_key(|r| r.agent);
+                    reports.dedup_by_key(|r| r.agent);
+                    let row = tracker.observe(tick, f.stamp, &f.poses, &reports);
+                    let switched = reports.iter().filter(|r| r.stmd.is_some_and(|s| s.switched)).count() as u64;
+                    recent.push_back((row.t, switched));
+                    while recent.front().is_some_and(|&(t, _)| t <= row.t - 1.0) {
+                        recent.pop_front();
+                    }
+                    view.switches_per_second = recent.iter().map(|&(_, n)| n).sum::<u64>() as f64;
+                    view.row = Some(row);
+                    view.history.push(&row);
+                    update_drops(&mut view);
+                    *current.lock().unwrap_or_else(PoisonError::into_inner) = view.json().to_string();
+                    rows.push(row);
+                    if once {
+                        done = true;
+                    }
+                }
+            }
+        }
+    }
+    poll.abort();
+    update_drops(&mut view);
+    drop(output); // restores the terminal before the caller's last words
+    Ok(Some(Outcome { view, rows }))
+}

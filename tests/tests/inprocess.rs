@@ -1,0 +1,261 @@
+//! Whole swarms inside the test process: a router, the world, N agents and a monitor, each on
+//! its own Zenoh session (as separate processes would be), all driven by the runtime libraries
+//! (`stmr_world::runtime`, `stmr_agent::runtime`, `stmr_monitor::live`) with shutdown futures the
+//! test holds. Each test has its own loopback port, multicast scouting off.
+//!
+//! What needs real processes (kill -9, SIGTERM, no orphans) stays in `processes.rs`.
+#![allow(clippy::unwrap_used, clippy::expect_used)] // test code: a failed unwrap is a failed test
+
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+use stmr_agent::runtime::{self as agent, ScenarioSource};
+use stmr_config::Scenario;
+use stmr_monitor::live::{self, Display};
+use stmr_net::{Mode, ZenohArgs, router_config};
+use stmr_proto::codec::PROTOCOL_VERSION;
+use stmr_proto::keys::{Key, Swarm};
+use stmr_rundir::Summary;
+use stmr_rundir::metrics_csv::MetricsWriter;
+use stmr_tests::{assert_same_run, free_port};
+use stmr_world::runtime::{self as world, Clock};
+use tokio::sync::oneshot;
+use tokio::task::JoinHandle;
+
+fn scenario(name: &str, overrides: &[&str]) -> Scenario {
+    let (_, text) = stmr_config::builtin::BUILTIN.iter().find(|(n, _)| *n == name).unwrap();
+    let overrides: Vec<String> = overrides.iter().map(|s| (*s).to_owned()).collect();
+    Scenario::from_toml_with_overrides(text, name, &overrides).unwrap()
+}
+
+/// A swarm's network: an embedded router on its own port, and clients of it.
+struct Net {
+    endpoint: String,
+    _router: zenoh::Session,
+    swarm: Swarm,
+}
+
+impl Net {
+    async fn new() -> Self {
+        let endpoint = format!("tcp/127.0.0.1:{}", free_port());
+        let router = zenoh::open(router_config(std::slice::from_ref(&endpoint)).unwrap()).await.unwrap();
+        Self { endpoint, _router: router, swarm: Swarm::default() }
+    }
+
+    async fn session(&self) -> zenoh::Session {
+        zenoh::open(ZenohArgs::client(&self.endpoint, "default").config(Mode::Client).unwrap()).await.unwrap()
+    }
+}
+
+/// A task with its own session, stopped by dropping (or sending on) its `stop`.
+struct Running<T> {
+    stop: Option<oneshot::Sender<()>>,
+    task: JoinHandle<T>,
+}
+
+impl<T> Running<T> {
+    async fn stop(mut self) -> T {
+        if let Some(s) = self.stop.take() {
+            let _ = s.send(());
+        }
+        self.task.await.unwrap()
+    }
+
+    async fn join(self) -> T {
+        self.task.await.unwrap()
+    }
+}
+
+fn stopper() -> (oneshot::Sender<()>, impl Future<Output = ()>) {
+    let (tx, rx) = oneshot::channel::<()>();
+    (tx, async move {
+        let _ = rx.await;
+    })
+}
+
+async fn start_agent(net: &Net, id: u32) -> Running<agent::Ended> {
+    let session = net.session().await;
+    let (stop, shutdown) = stopper();
+    let options = agent::Options {
+        id,
+        swarm: net.swarm.clone(),
+        scenario: ScenarioSource::FromWorld(Duration::from_secs(30)),
+        exit_when_done: false,
+    };
+    let task = tokio::spawn(async move {
+        let r = agent::run(&session, options, shutdown).await.unwrap();
+        session.close().await.unwrap();
+        r
+    });
+    Running { stop: Some(stop), task }
+}
+
+async fn start_world(net: &Net, scenario: &Scenario, out: &Path, clock: Clock) -> Running<Result<Summary, String>> {
+    let session = net.session().await;
+    let (stop, shutdown) = stopper();
+    let options = world::Options {
+        swarm: net.swarm.clone(),
+        scenario: scenario.clone(),
+        out: out.to_path_buf(),
+        clock,
+        start_timeout: Duration::from_secs(60),
+        wait_monitor: true,
+    };
+    let task = tokio::spawn(async move {
+        let r = world::run(&session, options, shutdown).await.map_err(|e| e.to_string());
+        session.close().await.unwrap();
+        r
+    });
+    Running { stop: Some(stop), task }
+}
+
+async fn start_monitor(net: &Net) -> Running<live::Outcome> {
+    let session = net.session().await;
+    let (stop, shutdown) = stopper();
+    let options = live::Options {
+        swarm: net.swarm.clone(),
+        scenario_timeout: Duration::from_secs(30),
+        once: false,
+        exit_when_done: true,
+        display: Display::Quiet,
+    };
+    let task = tokio::spawn(async move {
+        let r = live::run(&session, options, shutdown).await.unwrap().expect("the monitor got the scenario");
+        session.close().await.unwrap();
+        r
+    });
+    Running { stop: Some(stop), task }
+}
+
+/// The live monitor's rows as `metrics.csv` bytes.
+fn csv(rows: &[stmr_metrics::MetricsRow]) -> Vec<u8> {
+    let mut w = MetricsWriter::new(Vec::new()).unwrap();
+    for r in rows {
+        w.write_row(r).unwrap();
+    }
+    w.finish().unwrap()
+}
+
+fn simulate(scenario: &Scenario, dir: &Path) -> PathBuf {
+    stmr_deploy::run::simulate_to_dir(scenario, dir, |_| {}).unwrap();
+    dir.to_path_buf()
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_lockstep_swarm_in_one_process_is_bit_identical_to_the_simulator() {
+    let tmp = tempfile::tempdir().unwrap();
+    // The Turtlebot case perceives through noise and latency too, which must be as deterministic
+    // over Zenoh as in the simulator.
+    let cases = [
+        scenario("turtlebot-5", &["sensing.position_noise=0.02", "sensing.latency=0.1", "sensing.seed=3", "seed=2"]),
+        scenario("paper-sim-20", &["duration=5", "seed=1"]),
+    ];
+    for s in cases {
+        let net = Net::new().await;
+        let out = tmp.path().join(format!("{}-net", s.name));
+        let monitor = start_monitor(&net).await;
+        let w = start_world(&net, &s, &out, Clock::Lockstep { deadline: Duration::from_secs(20) }).await;
+        let mut agents = Vec::new();
+        for id in 0..s.agents {
+            agents.push(start_agent(&net, id).await);
+        }
+        let summary = w.join().await.unwrap();
+        let seen = monitor.join().await;
+        for a in agents {
+            assert_eq!(a.stop().await, agent::Ended::Shutdown);
+        }
+        let local = simulate(&s, &tmp.path().join(format!("{}-sim", s.name)));
+        assert_same_run(&out, &local);
+        assert_eq!(csv(&seen.rows), std::fs::read(local.join("metrics.csv")).unwrap(), "{}: the live monitor", s.name);
+        let runtime = summary.runtime.unwrap();
+        let events: Vec<_> = runtime.events.iter().filter(|e| e.kind != "joined").collect();
+        assert!(events.is_empty(), "{events:?}");
+        assert_eq!(runtime.dropped_total, 0, "{:?}", runtime.drops);
+        assert_eq!(seen.view.live, s.agents as usize);
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_agent_that_leaves_is_stopped_and_one_that_comes_back_rejoins() {
+    let tmp = tempfile::tempdir().unwrap();
+    let net = Net::new().await;
+    let s = scenario("turtlebot-5", &["duration=6"]);
+    let out = tmp.path().join("run");
+    let monitor = start_monitor(&net).await;
+    let w = start_world(&net, &s, &out, Clock::Realtime { watchdog: Duration::from_millis(500) }).await;
+    let mut agents = Vec::new();
+    for id in 0..s.agents {
+        agents.push(Some(start_agent(&net, id).await));
+    }
+    tokio::time::sleep(Duration::from_secs(2)).await;
+    assert_eq!(agents[2].take().unwrap().stop().await, agent::Ended::Shutdown);
+    tokio::time::sleep(Duration::from_secs(1)).await;
+    agents[2] = Some(start_agent(&net, 2).await);
+    let summary = w.join().await.unwrap();
+    let _ = monitor.join().await;
+    for a in agents.into_iter().flatten() {
+        a.stop().await;
+    }
+    let events = summary.runtime.unwrap().events;
+    let of_2: Vec<&str> = events.iter().filter(|e| e.agent == 2).map(|e| e.kind.as_str()).collect();
+    assert_eq!(of_2, ["joined", "lost", "rejoined"], "{events:?}");
+    assert!(events.iter().all(|e| e.agent == 2 || e.kind == "joined"), "{events:?}");
+    let (lost, back) = (events[events.len() - 2].tick, events[events.len() - 1].tick);
+    assert!(lost > 20 && back > lost + 10, "{events:?}");
+    // While it was gone its robot stood still; once back it moved again.
+    let text = std::fs::read_to_string(out.join("trajectories.csv")).unwrap();
+    let speed_of_2 = |tick: u64| -> f64 {
+        let row =
+            text.lines().find(|l| l.starts_with(&format!("{tick},")) && l.split(',').nth(2) == Some("2")).unwrap();
+        row.split(',').nth(6).unwrap().parse().unwrap()
+    };
+    assert_eq!(speed_of_2(lost + 2), 0.0);
+    assert_eq!(speed_of_2(back - 1), 0.0);
+    assert!(speed_of_2(summary.ticks) > 0.0, "agent 2 moves again after rejoining");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn garbage_is_counted_by_whoever_hears_it_and_changes_nothing() {
+    let tmp = tempfile::tempdir().unwrap();
+    let net = Net::new().await;
+    let s = scenario("turtlebot-5", &["duration=4", "seed=5"]);
+    let out = tmp.path().join("run");
+    let monitor = start_monitor(&net).await;
+    let w = start_world(&net, &s, &out, Clock::Lockstep { deadline: Duration::from_secs(20) }).await;
+    let mut agents = Vec::new();
+    for id in 0..s.agents {
+        agents.push(start_agent(&net, id).await);
+    }
+    let hostile = net.session().await;
+    let (frame, cmd, attention) =
+        (net.swarm.key(Key::Frame), net.swarm.key(Key::Cmd(1)), net.swarm.key(Key::Attention(3)));
+    let mut sent = 0u32;
+    while !w.task.is_finished() && sent < 500 {
+        hostile.put(&frame, vec![PROTOCOL_VERSION + 1, 1, 2, 3]).await.unwrap();
+        hostile.put(&cmd, vec![PROTOCOL_VERSION, 0xFF]).await.unwrap();
+        hostile.put(&attention, vec![PROTOCOL_VERSION, 0xFF]).await.unwrap();
+        sent += 1;
+        tokio::time::sleep(Duration::from_millis(2)).await;
+    }
+    let summary = w.join().await.unwrap();
+    let seen = monitor.join().await;
+    for a in agents {
+        a.stop().await;
+    }
+    hostile.close().await.unwrap();
+    assert!(sent > 5, "the run ended before the garbage started");
+    assert_same_run(&out, &simulate(&s, &tmp.path().join("sim")));
+    let drops = summary.runtime.unwrap().drops;
+    let world = &drops["world"];
+    assert!(world.get("cmd/decode").copied().unwrap_or(0) > 0, "{drops:?}");
+    assert!(world.get("attention/decode").copied().unwrap_or(0) > 0, "{drops:?}");
+    assert!(!world.keys().any(|k| k.starts_with("frame/")), "the world does not hear frames: {drops:?}");
+    for id in 0..s.agents {
+        let mine = &drops[&format!("agent/{id}")];
+        assert!(mine.get("frame/version").copied().unwrap_or(0) > 0, "agent {id}: {drops:?}");
+        assert!(!mine.keys().any(|k| k.starts_with("cmd/")), "agents do not hear commands: {drops:?}");
+    }
+    let monitor_drops = &seen.view.drops["monitor"];
+    assert!(monitor_drops.get("frame/version").copied().unwrap_or(0) > 0, "{:?}", seen.view.drops);
+    assert!(monitor_drops.get("attention/decode").copied().unwrap_or(0) > 0, "{:?}", seen.view.drops);
+}

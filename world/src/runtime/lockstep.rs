@@ -1,0 +1,104 @@
+//! Lockstep: publish tick k, wait for every expected agent (or the deadline), record tick k and,
+//! unless it is the last, integrate to k + 1. Deterministic: the same code as `stmr sim` decides
+//! and integrates, and the world waits for every decision.
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::future::Future;
+use std::pin::Pin;
+use std::time::Duration;
+
+use stmr_proto::{AgentId, AttentionReport, VelocityCommand};
+
+use super::inbound::Inbound;
+use super::presence::Presence;
+use super::{Ctx, Ending, RunError, sim};
+use crate::World;
+
+/// Whether agent `a` needs nothing more for this tick: it has sent both its command and its
+/// report, or it (re)joined after the frame went out.
+fn answered(
+    late: &BTreeSet<AgentId>,
+    cmds: &BTreeMap<AgentId, VelocityCommand>,
+    reports: &BTreeMap<AgentId, AttentionReport>,
+    a: AgentId,
+) -> bool {
+    late.contains(&a) || (cmds.contains_key(&a) && reports.contains_key(&a))
+}
+
+pub(super) async fn run<S: Future<Output = ()>>(
+    ctx: Ctx<'_>,
+    deadline: Duration,
+    ready_by: tokio::time::Instant,
+    wait_monitor: bool,
+    shutdown: &mut Pin<&mut S>,
+) -> Result<Ending, RunError> {
+    let Ctx { scenario, outputs, rx, recorder, events, .. } = ctx;
+    let mut presence = Presence::default();
+    if !sim::assemble(scenario, rx, events, &mut presence, ready_by, wait_monitor, shutdown).await? {
+        return Ok(Ending { tick: 0, stamp: 0.0, interrupted: true, latency: None, error: None });
+    }
+    let mut world = World::new(scenario, scenario.seed);
+    let ticks = scenario.ticks();
+    let deadline_ms = deadline.as_millis();
+    loop {
+        let k = world.frame().tick;
+        let stamp = world.frame().stamp;
+        let ended = |error: RunError| Ending { tick: k, stamp, interrupted: false, latency: None, error: Some(error) };
+        if let Err(e) = outputs.publish(world.frame()).await {
+            return Ok(ended(e));
+        }
+        let deadline = tokio::time::Instant::now() + deadline;
+        let mut cmds: BTreeMap<AgentId, VelocityCommand> = BTreeMap::new();
+        let mut reports: BTreeMap<AgentId, AttentionReport> = BTreeMap::new();
+        // Agents that (re)appear during tick k missed its frame: they are waited for from k + 1.
+        let mut late = BTreeSet::new();
+        loop {
+            if presence.expected().iter().all(|a| answered(&late, &cmds, &reports, *a)) {
+                break;
+            }
+            let msg = tokio::select! {
+                () = &mut *shutdown => return Ok(Ending { tick: k, stamp, interrupted: true, latency: None, error: None }),
+                m = tokio::time::timeout_at(deadline, rx.recv()) => m,
+            };
+            match msg {
+                Err(_) => break,
+                Ok(None) => return Ok(ended(RunError::ChannelClosed)),
+                Ok(Some(Inbound::Cmd { cmd, .. })) if cmd.tick == k => {
+                    if presence.lost.remove(&cmd.agent) && presence.alive.contains(&cmd.agent) {
+                        events.push(k, cmd.agent, "rejoined", "answered again");
+                    }
+                    cmds.insert(cmd.agent, cmd);
+                }
+                Ok(Some(Inbound::Attention(a))) if a.tick == k => {
+                    reports.insert(a.agent, a);
+                }
+                // Another tick's (stale), or odometry (no robots here).
+                Ok(Some(Inbound::Cmd { .. } | Inbound::Attention(_) | Inbound::Odometry { .. })) => {}
+                Ok(Some(Inbound::Agent { agent, up })) => {
+                    let was = presence.alive.contains(&agent);
+                    presence.alive_changed(events, k, agent, up);
+                    if up && !was {
+                        late.insert(agent);
+                    }
+                }
+                Ok(Some(Inbound::Monitor { .. })) => {}
+            }
+        }
+        for a in presence.expected() {
+            if !answered(&late, &cmds, &reports, a) {
+                presence.lost.insert(a);
+                events.push(k, a, "lost", format!("no command for tick {k} within {deadline_ms} ms; stopped"));
+            }
+        }
+        let reports: Vec<AttentionReport> = reports.into_values().collect();
+        let applied: Vec<VelocityCommand> = cmds.values().copied().collect();
+        let recorded = recorder.record(world.frame(), world.time_of(k), &applied, &reports);
+        if let Err(e) = recorded.and_then(|_| events.flush(recorder)) {
+            return Ok(ended(e.into()));
+        }
+        if k >= ticks {
+            return Ok(Ending { tick: k, stamp, interrupted: false, latency: None, error: None });
+        }
+        world.step(|id| cmds.get(&id).copied());
+    }
+}
