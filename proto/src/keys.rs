@@ -1,6 +1,14 @@
-//! Key expressions, all under `stmr/<swarm>/`: builders and a parser that are inverses.
+//! Key expressions, all under `stmr/<swarm>/`: the key table, builders and a parser that are
+//! inverses.
+//!
+//! [`TABLE`] is the one place that says, for every key family, what it carries and who writes
+//! and reads it ([`Key::spec`]). The builders and the parser follow its patterns, the README's
+//! key list is [`markdown_table`] (a test compares them), the site router's access control
+//! (`stmr deploy render --tls`) is derived from [`Swarm::writes`] and [`Swarm::reads`], and a
+//! process gets the key expressions it subscribes to from [`Swarm::reader_key`] and those it
+//! declares from [`Swarm::writer_key`], which refuse what the table does not list.
 
-use std::fmt;
+use std::fmt::{self, Write as _};
 
 use crate::msg::AgentId;
 
@@ -9,12 +17,13 @@ pub const ROOT: &str = "stmr";
 /// Swarm name used when none is given.
 pub const DEFAULT_SWARM: &str = "default";
 
-/// A key of the protocol, without its `stmr/<swarm>/` prefix.
+/// A key of the protocol, without its `stmr/<swarm>/` prefix. What each one carries, and who
+/// writes and reads it, is its [`Key::spec`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum Key {
-    /// `pose/<id>`: one agent's raw pose (per-robot relays).
+    /// `pose/<id>`: one agent's raw pose (reserved for per-robot relays).
     Pose(AgentId),
-    /// `frame`: every raw pose of one tick, from the simulated world.
+    /// `frame`: every raw pose of one tick, from the world.
     Frame,
     /// `cmd/<id>`: an agent's velocity command.
     Cmd(AgentId),
@@ -40,7 +49,308 @@ pub enum Key {
     MonitorDrops,
 }
 
+/// Who takes part in the protocol. A process has one role; what it writes and reads is the
+/// [`TABLE`]'s, nothing else.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum Role {
+    /// The simulated world (`stmr-world`) or, with real robots, the relay (`stmr-world relay`).
+    World,
+    /// An agent (`stmr-agent --id k`). It writes the keys of its own id only.
+    Agent,
+    /// The monitor (`stmr-monitor`).
+    Monitor,
+    /// The launcher `stmr up`, which follows the clock to show progress (local runs only).
+    Launcher,
+    /// Any other Zenoh client: scripts, dashboards, tests (`tests/python/query_report.py`).
+    Tool,
+}
+
+impl Role {
+    /// Every role.
+    pub const ALL: [Self; 5] = [Self::World, Self::Agent, Self::Monitor, Self::Launcher, Self::Tool];
+
+    /// The role's name as the key table's documentation writes it (plural for agents and tools).
+    #[must_use]
+    pub const fn name(self) -> &'static str {
+        match self {
+            Self::World => "world",
+            Self::Agent => "agents",
+            Self::Monitor => "monitor",
+            Self::Launcher => "launcher",
+            Self::Tool => "tools",
+        }
+    }
+
+    /// Whether this role writes only the keys of its own id (`cmd/k` for agent k) rather than
+    /// every id of a family.
+    #[must_use]
+    pub const fn owns_its_id(self) -> bool {
+        matches!(self, Self::Agent)
+    }
+}
+
+impl fmt::Display for Role {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// What a key family is on Zenoh. Writers put, serve or declare it; readers subscribe to it,
+/// query it or watch it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Kind {
+    /// Writers put samples (declared publishers); readers subscribe.
+    Publication,
+    /// Writers declare a queryable and reply; readers query.
+    Queryable,
+    /// Writers declare a liveliness token; readers watch it (liveliness subscriber or query).
+    Token,
+}
+
+impl Kind {
+    #[must_use]
+    pub const fn name(self) -> &'static str {
+        match self {
+            Self::Publication => "publication",
+            Self::Queryable => "queryable",
+            Self::Token => "liveliness token",
+        }
+    }
+}
+
+/// One row of the key table: a key family and everything the protocol says about it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct KeySpec {
+    /// The family, as its key with id 0 when it has an id.
+    pub family: Key,
+    /// The key under `stmr/<swarm>/`, with `<id>` for the agent id: `cmd/<id>`.
+    pub pattern: &'static str,
+    /// What readers subscribe to or query (under `stmr/<swarm>/`): the family's wildcard
+    /// (`cmd/*`), the key itself, or a wider expression (`drops/**`: every process's counters
+    /// in one query).
+    pub read_as: &'static str,
+    pub kind: Kind,
+    /// What a sample or reply carries: a type of this crate, `Scenario` (`stmr-config`), `JSON`,
+    /// or nothing (tokens).
+    pub message: &'static str,
+    /// Who publishes, serves or declares it. An agent only under its own id.
+    pub writers: &'static [Role],
+    /// Who subscribes to it, queries it or watches it.
+    pub readers: &'static [Role],
+    /// One line of documentation (markdown).
+    pub doc: &'static str,
+}
+
+impl KeySpec {
+    /// Whether the family has an agent id (`<id>` in its pattern).
+    #[must_use]
+    pub fn has_id(&self) -> bool {
+        self.family.id().is_some()
+    }
+
+    #[must_use]
+    pub fn is_written_by(&self, role: Role) -> bool {
+        self.writers.contains(&role)
+    }
+
+    #[must_use]
+    pub fn is_read_by(&self, role: Role) -> bool {
+        self.readers.contains(&role)
+    }
+}
+
+/// Every key family of the protocol, one row each, in the order the documentation lists them.
+pub const TABLE: [KeySpec; 13] = [
+    Key::Frame.spec(),
+    Key::Cmd(0).spec(),
+    Key::Attention(0).spec(),
+    Key::Clock.spec(),
+    Key::AliveWorld.spec(),
+    Key::AliveAgent(0).spec(),
+    Key::AliveMonitor.spec(),
+    Key::Scenario.spec(),
+    Key::Report.spec(),
+    Key::WorldDrops.spec(),
+    Key::AgentDrops(0).spec(),
+    Key::MonitorDrops.spec(),
+    Key::Pose(0).spec(),
+];
+
 impl Key {
+    /// This key's row of the key table. The match is exhaustive: a key without a row does not
+    /// compile.
+    #[must_use]
+    pub const fn spec(self) -> KeySpec {
+        use Role::{Agent, Launcher, Monitor, Tool, World};
+        const DROPS: &[Role] = &[World, Monitor];
+        let (family, pattern, read_as, kind, message, writers, readers, doc): (
+            Key,
+            &str,
+            &str,
+            Kind,
+            &str,
+            &'static [Role],
+            &'static [Role],
+            &str,
+        ) = match self {
+            Self::Frame => (
+                Self::Frame,
+                "frame",
+                "frame",
+                Kind::Publication,
+                "PoseFrame",
+                &[World],
+                &[Agent, Monitor],
+                "all raw poses of tick k, sorted by id: **one message per agent per tick**",
+            ),
+            Self::Cmd(_) => (
+                Self::Cmd(0),
+                "cmd/<id>",
+                "cmd/*",
+                Kind::Publication,
+                "VelocityCommand",
+                &[Agent],
+                &[World],
+                "velocity command of tick k",
+            ),
+            Self::Attention(_) => (
+                Self::Attention(0),
+                "attention/<id>",
+                "attention/*",
+                Kind::Publication,
+                "AttentionReport",
+                &[Agent],
+                &[World, Monitor],
+                "tracked target, STMD peak, bearing, switch flag, dwell tokens",
+            ),
+            Self::Clock => (
+                Self::Clock,
+                "clock",
+                "clock",
+                Kind::Publication,
+                "ClockTick",
+                &[World],
+                &[Agent, Monitor, Launcher],
+                "tick, stamp, dt, mode, run length; `finished` on the last one",
+            ),
+            Self::AliveWorld => {
+                (Self::AliveWorld, "alive/world", "alive/world", Kind::Token, "", &[World], &[], "the world's presence")
+            }
+            Self::AliveAgent(_) => (
+                Self::AliveAgent(0),
+                "alive/agent/<id>",
+                "alive/agent/*",
+                Kind::Token,
+                "",
+                &[Agent],
+                &[World, Monitor],
+                "an agent's presence: the world waits for it, and stops it when the token goes",
+            ),
+            Self::AliveMonitor => (
+                Self::AliveMonitor,
+                "alive/monitor",
+                "alive/monitor",
+                Kind::Token,
+                "",
+                &[Monitor],
+                &[World],
+                "the monitor's presence",
+            ),
+            Self::Scenario => (
+                Self::Scenario,
+                "world/scenario",
+                "world/scenario",
+                Kind::Queryable,
+                "Scenario",
+                &[World],
+                &[Agent, Monitor],
+                "the resolved scenario, so an agent needs only `--id` and an endpoint",
+            ),
+            Self::Report => (
+                Self::Report,
+                "monitor/report",
+                "monitor/report",
+                Kind::Queryable,
+                "JSON",
+                &[Monitor],
+                &[Tool],
+                "the monitor's current snapshot",
+            ),
+            Self::WorldDrops => (
+                Self::WorldDrops,
+                "drops/world",
+                "drops/**",
+                Kind::Queryable,
+                "DropCounts",
+                &[World],
+                DROPS,
+                "the world's drop counters by `key/reason`",
+            ),
+            Self::AgentDrops(_) => (
+                Self::AgentDrops(0),
+                "drops/agent/<id>",
+                "drops/**",
+                Kind::Queryable,
+                "DropCounts",
+                &[Agent],
+                DROPS,
+                "an agent's drop counters by `key/reason`",
+            ),
+            Self::MonitorDrops => (
+                Self::MonitorDrops,
+                "drops/monitor",
+                "drops/**",
+                Kind::Queryable,
+                "DropCounts",
+                &[Monitor],
+                DROPS,
+                "the monitor's drop counters by `key/reason`",
+            ),
+            Self::Pose(_) => (
+                Self::Pose(0),
+                "pose/<id>",
+                "pose/*",
+                Kind::Publication,
+                "Pose",
+                &[],
+                &[],
+                "one agent's raw pose: reserved for per-robot relays (the world sends `frame` instead)",
+            ),
+        };
+        KeySpec { family, pattern, read_as, kind, message, writers, readers, doc }
+    }
+
+    /// The agent id of a key that has one (`cmd/3` → 3).
+    #[must_use]
+    pub const fn id(self) -> Option<AgentId> {
+        match self {
+            Self::Pose(id) | Self::Cmd(id) | Self::Attention(id) | Self::AliveAgent(id) | Self::AgentDrops(id) => {
+                Some(id)
+            }
+            Self::Frame
+            | Self::Clock
+            | Self::AliveWorld
+            | Self::AliveMonitor
+            | Self::Scenario
+            | Self::Report
+            | Self::WorldDrops
+            | Self::MonitorDrops => None,
+        }
+    }
+
+    /// The key of the same family with id `id` (itself when the family has no id).
+    #[must_use]
+    pub const fn with_id(self, id: AgentId) -> Self {
+        match self {
+            Self::Pose(_) => Self::Pose(id),
+            Self::Cmd(_) => Self::Cmd(id),
+            Self::Attention(_) => Self::Attention(id),
+            Self::AliveAgent(_) => Self::AliveAgent(id),
+            Self::AgentDrops(_) => Self::AgentDrops(id),
+            other => other,
+        }
+    }
+
     /// The process a `drops/…` key belongs to, as run summaries name it: `world`, `agent/<id>`,
     /// `monitor`; `None` for every other key.
     #[must_use]
@@ -52,6 +362,44 @@ impl Key {
             _ => None,
         }
     }
+}
+
+/// The key table as a markdown table, for the README (between `<!-- keys:begin -->` and
+/// `<!-- keys:end -->`; a test of this crate compares them).
+#[must_use]
+pub fn markdown_table() -> String {
+    let roles = |spec: &KeySpec, roles: &[Role], writing: bool| {
+        let names: Vec<String> = roles
+            .iter()
+            .map(
+                |r| if writing && r.owns_its_id() && spec.has_id() { "agent `<id>`".to_owned() } else { r.to_string() },
+            )
+            .collect();
+        if names.is_empty() { "—".to_owned() } else { names.join(", ") }
+    };
+    let mut out = String::from("| key | kind | payload | written by | read by | what |\n|---|---|---|---|---|---|\n");
+    for spec in &TABLE {
+        let message = match spec.message {
+            "" => "—".to_owned(),
+            "JSON" => "JSON".to_owned(),
+            ty => format!("`{ty}`"),
+        };
+        let read = if spec.read_as == spec.pattern || spec.read_as == spec.pattern.replace("<id>", "*") {
+            String::new()
+        } else {
+            format!(" (as `{}`)", spec.read_as)
+        };
+        let _ = writeln!(
+            out,
+            "| `{}` | {} | {message} | {} | {}{read} | {} |",
+            spec.pattern,
+            spec.kind.name(),
+            roles(spec, spec.writers, true),
+            roles(spec, spec.readers, false),
+            spec.doc,
+        );
+    }
+    out
 }
 
 /// A swarm name: non-empty, ASCII letters, digits, `-` and `_` only (so it never contains key
@@ -70,6 +418,10 @@ pub enum KeyError {
     Unknown(String),
     #[error("key {0:?} has an agent id that is not a decimal u32")]
     BadId(String),
+    #[error("the key table does not let the {role} write `{pattern}`")]
+    NotWriter { role: Role, pattern: &'static str },
+    #[error("the key table does not let the {role} read `{pattern}`")]
+    NotReader { role: Role, pattern: &'static str },
 }
 
 impl Swarm {
@@ -96,21 +448,66 @@ impl Swarm {
     /// key itself when it has no id.
     #[must_use]
     pub fn wildcard(&self, key: Key) -> String {
-        let family = match key {
-            Key::Pose(_) => "pose/*",
-            Key::Cmd(_) => "cmd/*",
-            Key::Attention(_) => "attention/*",
-            Key::AliveAgent(_) => "alive/agent/*",
-            Key::AgentDrops(_) => "drops/agent/*",
-            other => return self.key(other),
-        };
-        format!("{ROOT}/{}/{family}", self.0)
+        format!("{ROOT}/{}/{}", self.0, key.spec().pattern.replace("<id>", "*"))
+    }
+
+    /// The key expression readers of `key`'s family subscribe to or query: its
+    /// [`KeySpec::read_as`] (`stmr/<swarm>/cmd/*`, `…/frame`, `…/drops/**`).
+    #[must_use]
+    pub fn read_expr(&self, key: Key) -> String {
+        format!("{ROOT}/{}/{}", self.0, key.spec().read_as)
+    }
+
+    /// What `role` subscribes to, queries or watches for `key`'s family ([`Self::read_expr`]),
+    /// or an error when the key table does not list `role` among its readers.
+    pub fn reader_key(&self, role: Role, key: Key) -> Result<String, KeyError> {
+        let spec = key.spec();
+        if spec.is_read_by(role) {
+            Ok(self.read_expr(key))
+        } else {
+            Err(KeyError::NotReader { role, pattern: spec.pattern })
+        }
+    }
+
+    /// What `role` publishes, serves or declares for `key` ([`Self::key`]: an agent passes its
+    /// own id), or an error when the key table does not list `role` among its writers.
+    pub fn writer_key(&self, role: Role, key: Key) -> Result<String, KeyError> {
+        let spec = key.spec();
+        if spec.is_written_by(role) {
+            Ok(self.key(key))
+        } else {
+            Err(KeyError::NotWriter { role, pattern: spec.pattern })
+        }
+    }
+
+    /// Every key expression `role` writes, with its row of the table. A role that
+    /// [owns its id](Role::owns_its_id) writes the families with an id under `id` only
+    /// (`cmd/3` for agent 3); any other role, or `id` `None`, every id (`pose/*`).
+    #[must_use]
+    pub fn writes(&self, role: Role, id: Option<AgentId>) -> Vec<(KeySpec, String)> {
+        TABLE
+            .iter()
+            .filter(|spec| spec.is_written_by(role))
+            .map(|spec| {
+                let expr = match id {
+                    Some(id) if role.owns_its_id() => self.key(spec.family.with_id(id)),
+                    _ => self.wildcard(spec.family),
+                };
+                (*spec, expr)
+            })
+            .collect()
+    }
+
+    /// Every key expression `role` reads ([`Self::read_expr`]), with its row of the table.
+    #[must_use]
+    pub fn reads(&self, role: Role) -> Vec<(KeySpec, String)> {
+        TABLE.iter().filter(|spec| spec.is_read_by(role)).map(|spec| (*spec, self.read_expr(spec.family))).collect()
     }
 
     /// Every process's drop-counter queryable (`drops/**`).
     #[must_use]
     pub fn all_drops(&self) -> String {
-        format!("{ROOT}/{}/drops/**", self.0)
+        self.read_expr(Key::WorldDrops)
     }
 
     /// Everything of this swarm.
@@ -134,20 +531,10 @@ impl fmt::Display for Swarm {
 
 impl fmt::Display for Key {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            Self::Pose(id) => write!(f, "pose/{id}"),
-            Self::Frame => f.write_str("frame"),
-            Self::Cmd(id) => write!(f, "cmd/{id}"),
-            Self::Attention(id) => write!(f, "attention/{id}"),
-            Self::Clock => f.write_str("clock"),
-            Self::AliveWorld => f.write_str("alive/world"),
-            Self::AliveAgent(id) => write!(f, "alive/agent/{id}"),
-            Self::AliveMonitor => f.write_str("alive/monitor"),
-            Self::Scenario => f.write_str("world/scenario"),
-            Self::Report => f.write_str("monitor/report"),
-            Self::WorldDrops => f.write_str("drops/world"),
-            Self::AgentDrops(id) => write!(f, "drops/agent/{id}"),
-            Self::MonitorDrops => f.write_str("drops/monitor"),
+        let pattern = self.spec().pattern;
+        match (self.id(), pattern.split_once("<id>")) {
+            (Some(id), Some((before, after))) => write!(f, "{before}{id}{after}"),
+            _ => f.write_str(pattern),
         }
     }
 }
@@ -161,29 +548,25 @@ fn parse_id(s: &str, whole: &str) -> Result<AgentId, KeyError> {
     s.parse().map_err(|_| KeyError::BadId(whole.to_owned()))
 }
 
-/// Parse a full key expression into its swarm and key.
+/// Parse a full key expression into its swarm and key: the inverse of [`Swarm::key`], for
+/// every family of the [`TABLE`].
 pub fn parse(full: &str) -> Result<(Swarm, Key), KeyError> {
     let rest = full.strip_prefix("stmr/").ok_or_else(|| KeyError::NotStmr(full.to_owned()))?;
     let (swarm, tail) = rest.split_once('/').ok_or_else(|| KeyError::NotStmr(full.to_owned()))?;
     let swarm = Swarm::new(swarm).map_err(|_| KeyError::NotStmr(full.to_owned()))?;
-    let parts: Vec<&str> = tail.split('/').collect();
-    let key = match parts.as_slice() {
-        ["pose", id] => Key::Pose(parse_id(id, full)?),
-        ["frame"] => Key::Frame,
-        ["cmd", id] => Key::Cmd(parse_id(id, full)?),
-        ["attention", id] => Key::Attention(parse_id(id, full)?),
-        ["clock"] => Key::Clock,
-        ["alive", "world"] => Key::AliveWorld,
-        ["alive", "agent", id] => Key::AliveAgent(parse_id(id, full)?),
-        ["alive", "monitor"] => Key::AliveMonitor,
-        ["world", "scenario"] => Key::Scenario,
-        ["monitor", "report"] => Key::Report,
-        ["drops", "world"] => Key::WorldDrops,
-        ["drops", "agent", id] => Key::AgentDrops(parse_id(id, full)?),
-        ["drops", "monitor"] => Key::MonitorDrops,
-        _ => return Err(KeyError::Unknown(full.to_owned())),
-    };
-    Ok((swarm, key))
+    for spec in &TABLE {
+        match spec.pattern.split_once("<id>") {
+            None if tail == spec.pattern => return Ok((swarm, spec.family)),
+            None => {}
+            Some((before, after)) => {
+                let id = tail.strip_prefix(before).and_then(|t| t.strip_suffix(after));
+                if let Some(id) = id.filter(|id| !id.contains('/')) {
+                    return Ok((swarm, spec.family.with_id(parse_id(id, full)?)));
+                }
+            }
+        }
+    }
+    Err(KeyError::Unknown(full.to_owned()))
 }
 
 #[cfg(test)]
@@ -214,6 +597,14 @@ mod tests {
         fn build_then_parse_is_identity(name in "[A-Za-z0-9_-]{1,64}", k in key()) {
             let swarm = Swarm::new(&name).unwrap();
             prop_assert_eq!(parse(&swarm.key(k)).unwrap(), (swarm, k));
+        }
+
+        #[test]
+        fn every_key_has_its_family_in_the_table_once(k in key()) {
+            let rows: Vec<&KeySpec> = TABLE.iter().filter(|s| s.family == k.with_id(0)).collect();
+            prop_assert_eq!(rows.len(), 1);
+            prop_assert_eq!(*rows[0], k.spec());
+            prop_assert_eq!(k.id().is_some(), k.spec().pattern.contains("<id>"));
         }
 
         #[test]
@@ -254,5 +645,95 @@ mod tests {
         ] {
             assert!(parse(bad).is_err(), "{bad:?}");
         }
+    }
+
+    #[test]
+    fn the_table_says_who_writes_and_reads_what() {
+        let s = Swarm::new("s").unwrap();
+        let pairs = |v: Vec<(KeySpec, String)>| v.into_iter().map(|(_, e)| e).collect::<Vec<_>>();
+        assert_eq!(
+            pairs(s.writes(Role::Agent, Some(2))),
+            ["stmr/s/cmd/2", "stmr/s/attention/2", "stmr/s/alive/agent/2", "stmr/s/drops/agent/2"]
+        );
+        assert_eq!(
+            pairs(s.writes(Role::World, None)),
+            ["stmr/s/frame", "stmr/s/clock", "stmr/s/alive/world", "stmr/s/world/scenario", "stmr/s/drops/world"]
+        );
+        assert_eq!(
+            pairs(s.writes(Role::Monitor, Some(7))),
+            ["stmr/s/alive/monitor", "stmr/s/monitor/report", "stmr/s/drops/monitor"]
+        );
+        assert_eq!(pairs(s.reads(Role::Agent)), ["stmr/s/frame", "stmr/s/clock", "stmr/s/world/scenario"]);
+        assert_eq!(
+            pairs(s.reads(Role::World)),
+            [
+                "stmr/s/cmd/*",
+                "stmr/s/attention/*",
+                "stmr/s/alive/agent/*",
+                "stmr/s/alive/monitor",
+                "stmr/s/drops/**",
+                "stmr/s/drops/**",
+                "stmr/s/drops/**"
+            ]
+        );
+        assert_eq!(pairs(s.reads(Role::Launcher)), ["stmr/s/clock"]);
+        assert_eq!(pairs(s.reads(Role::Tool)), ["stmr/s/monitor/report"]);
+        assert!(s.writes(Role::Launcher, None).is_empty() && s.writes(Role::Tool, None).is_empty());
+
+        assert_eq!(s.writer_key(Role::Agent, Key::Cmd(4)).unwrap(), "stmr/s/cmd/4");
+        assert_eq!(s.reader_key(Role::World, Key::Cmd(4)).unwrap(), "stmr/s/cmd/*");
+        assert_eq!(s.reader_key(Role::Monitor, Key::AgentDrops(0)).unwrap(), "stmr/s/drops/**");
+        assert_eq!(s.reader_key(Role::Agent, Key::Frame).unwrap(), "stmr/s/frame");
+        assert_eq!(
+            s.writer_key(Role::World, Key::Cmd(4)),
+            Err(KeyError::NotWriter { role: Role::World, pattern: "cmd/<id>" })
+        );
+        assert_eq!(
+            s.reader_key(Role::Agent, Key::Cmd(4)),
+            Err(KeyError::NotReader { role: Role::Agent, pattern: "cmd/<id>" })
+        );
+        assert!(s.writer_key(Role::World, Key::Pose(0)).is_err(), "pose/<id> is reserved");
+    }
+
+    #[test]
+    fn payload_names_are_the_types_of_this_crate() {
+        use std::any::type_name;
+        let ours = [
+            (Key::Frame, type_name::<crate::PoseFrame>()),
+            (Key::Cmd(0), type_name::<crate::VelocityCommand>()),
+            (Key::Attention(0), type_name::<crate::AttentionReport>()),
+            (Key::Clock, type_name::<crate::ClockTick>()),
+            (Key::WorldDrops, type_name::<crate::DropCounts>()),
+            (Key::AgentDrops(0), type_name::<crate::DropCounts>()),
+            (Key::MonitorDrops, type_name::<crate::DropCounts>()),
+            (Key::Pose(0), type_name::<crate::Pose>()),
+        ];
+        for (key, ty) in ours {
+            assert_eq!(ty.rsplit("::").next(), Some(key.spec().message), "{key}");
+        }
+        for spec in &TABLE {
+            let token = spec.kind == Kind::Token;
+            assert_eq!(
+                spec.message.is_empty(),
+                token,
+                "{}: tokens carry nothing, everything else something",
+                spec.pattern
+            );
+        }
+    }
+
+    #[test]
+    fn the_readme_lists_the_key_table() {
+        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../README.md");
+        let readme = std::fs::read_to_string(path).unwrap();
+        let (begin, end) = ("<!-- keys:begin -->\n", "<!-- keys:end -->");
+        let section = readme.split_once(begin).and_then(|(_, rest)| rest.split_once(end)).map(|(s, _)| s);
+        let expected = markdown_table();
+        assert!(
+            section == Some(expected.as_str()),
+            "README.md's key list (between `{}` and `{end}`) is not the key table of \
+             stmr_proto::keys; paste this there:\n\n{expected}",
+            begin.trim_end(),
+        );
     }
 }
