@@ -220,7 +220,7 @@ fn render(args: &RenderArgs) -> anyhow::Result<()> {
     let text = std::fs::read_to_string(&args.fleet).with_context(|| format!("reading {}", args.fleet.display()))?;
     let fleet = stmr_config::fleet::Fleet::from_toml_str(&text, &args.fleet.display().to_string())?;
     let tls = if args.tls { Some(site_credentials(args, &fleet)?) } else { None };
-    let files = stmr_deploy::render::render(&fleet, &text, tls.as_ref());
+    let files = stmr_deploy::render::render(&fleet, &text, tls.as_ref())?;
     for f in &files {
         write_rendered(&args.out, f)?;
     }

@@ -24,19 +24,12 @@ use std::path::PathBuf;
 
 use stmr_config::fleet::{CmdVelType, Fleet, KeyMapping, Robot};
 
-use crate::tls::{Credential, MONITOR_CN, RELAY_CN, SiteCa, TlsError, bridge_cn, endpoint_host, robot_cn};
+use crate::tls::{Credential, MONITOR_CN, RELAY_CN, RouterEndpoint, SiteCa, TlsError, bridge_cn, robot_cn};
 
 /// Where the rendered files are installed on each machine.
 pub const ETC: &str = "/etc/stmr";
 /// Where the binaries are installed.
 pub const BIN: &str = "/usr/local/bin";
-
-/// The `proto/host:port` parts of an endpoint such as `tcp/10.0.0.1:7447` (port 7447 when absent).
-fn split_endpoint(endpoint: &str) -> (&str, &str) {
-    let (proto, rest) = endpoint.split_once('/').unwrap_or(("tcp", endpoint));
-    let port = rest.rsplit_once(':').map_or("7447", |(_, p)| p);
-    (proto, port)
-}
 
 fn json_list(items: &[String]) -> String {
     let quoted: Vec<String> = items.iter().map(|s| format!("{s:?}")).collect();
@@ -52,6 +45,8 @@ pub struct Tls {
     pub clients: Vec<Credential>,
     /// The router endpoint every client connects to: the fleet's, as `tls/host:port`.
     pub endpoint: String,
+    /// The router's access control for the fleet ([`crate::tls::access_control_json5`]).
+    pub access_control: String,
 }
 
 impl Tls {
@@ -59,10 +54,10 @@ impl Tls {
     /// certificate names the fleet's router host and every name in `extra_sans` (e.g. `localhost`,
     /// `127.0.0.1`, another address of the base station).
     pub fn issue(fleet: &Fleet, ca: SiteCa, extra_sans: &[String], days: u32) -> Result<Self, TlsError> {
-        let host = endpoint_host(&fleet.router)?;
-        let (_, port) = split_endpoint(&fleet.router);
-        let endpoint = if host.contains(':') { format!("tls/[{host}]:{port}") } else { format!("tls/{host}:{port}") };
-        let mut sans = vec![host];
+        let router = RouterEndpoint::parse(&fleet.router)?;
+        let endpoint = router.with_protocol("tls")?;
+        let access_control = crate::tls::access_control_json5(fleet)?;
+        let mut sans = vec![router.host];
         for s in extra_sans {
             if !sans.contains(s) {
                 sans.push(s.clone());
@@ -74,7 +69,7 @@ impl Tls {
             clients.push(ca.client(&robot_cn(r.id), days)?);
             clients.push(ca.client(&bridge_cn(r.id), days)?);
         }
-        Ok(Self { ca, router, clients, endpoint })
+        Ok(Self { ca, router, clients, endpoint, access_control })
     }
 
     fn client(&self, cn: &str) -> Option<&Credential> {
@@ -138,16 +133,16 @@ fn client_config(fleet: &Fleet, tls: Option<&Tls>, cn: &str) -> String {
     )
 }
 
-fn router_config(fleet: &Fleet, tls: Option<&Tls>) -> String {
-    let (proto, port) = split_endpoint(&fleet.router);
-    if tls.is_none() {
+fn router_config(router: &RouterEndpoint, tls: Option<&Tls>) -> String {
+    let (proto, port) = (router.protocol(), router.port);
+    let Some(tls) = tls else {
         return format!(
             "// The site's Zenoh router (one per site). Every robot and the base station connect to it.\n\
              {{\n  mode: \"router\",\n  listen: {{ endpoints: [\"{proto}/0.0.0.0:{port}\"] }},\n  \
              scouting: {{ multicast: {{ enabled: false }}, delay: 0 }},\n}}\n"
         );
-    }
-    let acl = crate::tls::access_control_json5(fleet);
+    };
+    let acl = &tls.access_control;
     format!(
         "// The site's Zenoh router (one per site), secured: TLS only, every client must present a\n\
          // certificate of the site CA (mutual TLS), and the access control below allows each identity\n\
@@ -162,8 +157,8 @@ fn router_config(fleet: &Fleet, tls: Option<&Tls>) -> String {
     )
 }
 
-fn router_unit(fleet: &Fleet, tls: Option<&Tls>) -> String {
-    let (proto, port) = split_endpoint(&fleet.router);
+fn router_unit(router: &RouterEndpoint, tls: Option<&Tls>) -> String {
+    let (proto, port) = (router.protocol(), router.port);
     let (proto, exec) = match tls {
         Some(_) => ("tls", format!("{BIN}/stmr router --config {ETC}/zenoh-router.json5")),
         None => (proto, format!("{BIN}/stmr router --listen {proto}/0.0.0.0:{port}")),
@@ -327,15 +322,15 @@ fn credential_files(dir: &std::path::Path, c: &Credential) -> [Rendered; 2] {
 }
 
 /// Every file of the deployment of `fleet` (whose file text is `fleet_text`), secured when `tls`
-/// is given.
-#[must_use]
-pub fn render(fleet: &Fleet, fleet_text: &str, tls: Option<&Tls>) -> Vec<Rendered> {
+/// is given; an error when the fleet's router is not an endpoint `proto/host:port`.
+pub fn render(fleet: &Fleet, fleet_text: &str, tls: Option<&Tls>) -> Result<Vec<Rendered>, TlsError> {
+    let router = RouterEndpoint::parse(&fleet.router)?;
     let base = PathBuf::from("base");
     let mut files = vec![
         file(base.join("fleet.toml"), fleet_text.to_owned()),
-        file(base.join("zenoh-router.json5"), router_config(fleet, tls)),
+        file(base.join("zenoh-router.json5"), router_config(&router, tls)),
         file(base.join("zenoh-client.json5"), client_config(fleet, tls, RELAY_CN)),
-        file(base.join("stmr-router.service"), router_unit(fleet, tls)),
+        file(base.join("stmr-router.service"), router_unit(&router, tls)),
         file(base.join("stmr-relay.service"), relay_unit(fleet, tls)),
     ];
     if let Some(t) = tls {
@@ -372,7 +367,7 @@ pub fn render(fleet: &Fleet, fleet_text: &str, tls: Option<&Tls>) -> Vec<Rendere
         }
     }
     files.push(file(PathBuf::from("INSTALL.md"), install(fleet, tls)));
-    files
+    Ok(files)
 }
 
 #[cfg(test)]
@@ -387,7 +382,7 @@ mod tests {
     #[test]
     fn the_paper_fleet_renders_every_robot_and_the_base_station() {
         let (f, text) = fleet();
-        let files = render(&f, &text, None);
+        let files = render(&f, &text, None).unwrap();
         let get =
             |p: &str| files.iter().find(|r| r.path.as_path() == std::path::Path::new(p)).map(|r| r.contents.as_str());
         assert!(files.iter().all(|r| !r.private && !r.path.starts_with("ca")));
@@ -421,7 +416,7 @@ mod tests {
         let (_, text) = fleet();
         let text = text.replacen("namespace = \"/tb0\"", "namespace = \"/tb0\"\nmapping = \"rmw-zenoh\"", 1);
         let f = Fleet::from_toml_str(&text, "f.toml").unwrap();
-        let files = render(&f, &text, None);
+        let files = render(&f, &text, None).unwrap();
         assert!(files.iter().any(|r| r.path.as_path() == std::path::Path::new("robot-0/rmw-zenoh.env")
             && r.contents.contains("rmw_zenoh_cpp")));
         assert!(!files.iter().any(|r| r.path.as_path() == std::path::Path::new("robot-0/zenoh-bridge-ros2dds.json5")));
@@ -435,7 +430,7 @@ mod tests {
         let ca = SiteCa::generate(10).unwrap();
         let tls = Tls::issue(&f, ca, &["localhost".into(), "192.168.1.10".into()], 10).unwrap();
         assert_eq!(tls.endpoint, "tls/192.168.1.10:7447");
-        let files = render(&f, &text, Some(&tls));
+        let files = render(&f, &text, Some(&tls)).unwrap();
         let get = |p: &str| {
             files.iter().find(|r| r.path.as_path() == std::path::Path::new(p)).unwrap_or_else(|| panic!("no {p}"))
         };
