@@ -14,7 +14,7 @@ use std::time::Duration;
 use stmr_config::Scenario;
 use stmr_net::{NetError, ZenohContext, fetch_scenario, payload, serve_drops};
 use stmr_proto::drops::SharedDrops;
-use stmr_proto::keys::{Key, Swarm};
+use stmr_proto::keys::{Key, KeyError, Role, Swarm};
 use stmr_proto::{AgentId, ClockTick, CodecError, PoseFrame, VelocityCommand, decode, encode};
 use tracing::{info, warn};
 use zenoh::Wait;
@@ -47,6 +47,8 @@ pub struct Options {
 pub enum RunError {
     #[error(transparent)]
     Net(#[from] NetError),
+    #[error(transparent)]
+    Key(#[from] KeyError),
     #[error("agent id {id} is outside the scenario's 0..{agents}")]
     BadId { id: AgentId, agents: u32 },
     #[error("encoding the stop command: {0}")]
@@ -113,12 +115,12 @@ pub async fn run(
     let agent = Agent::new(id, &scenario);
     let block = CongestionControl::Block;
     let cmd_pub = session
-        .declare_publisher(swarm.key(Key::Cmd(id)))
+        .declare_publisher(swarm.writer_key(Role::Agent, Key::Cmd(id))?)
         .congestion_control(block)
         .await
         .context("declaring the command publisher")?;
     let att_pub = session
-        .declare_publisher(swarm.key(Key::Attention(id)))
+        .declare_publisher(swarm.writer_key(Role::Agent, Key::Attention(id))?)
         .congestion_control(block)
         .await
         .context("declaring the attention publisher")?;
@@ -129,7 +131,7 @@ pub async fn run(
     let core = Arc::new(Mutex::new(Core { agent, last_tick: None, cmd_pub, att_pub }));
     let (d, c) = (drops.clone(), core.clone());
     let frames = session
-        .declare_subscriber(swarm.key(Key::Frame))
+        .declare_subscriber(swarm.reader_key(Role::Agent, Key::Frame)?)
         .callback(move |s| {
             let frame = match decode::<PoseFrame>(&payload(&s)) {
                 Ok(f) => f,
@@ -150,19 +152,22 @@ pub async fn run(
         .await
         .context("subscribing to frames")?;
     // Its drop counters, for the world's summary and the monitor.
-    let drops_q = serve_drops(session, &swarm, Key::AgentDrops(id), drops.clone())
+    let drops_q = serve_drops(session, &swarm, Role::Agent, Key::AgentDrops(id), drops.clone())
         .await
         .context("declaring the drops queryable")?;
     // Presence is announced only once the agent can hear frames: the world starts (or waits for
     // it) as soon as the token appears, and the declarations reach the router in this order.
-    let token =
-        session.liveliness().declare_token(swarm.key(Key::AliveAgent(id))).await.context("declaring liveliness")?;
+    let token = session
+        .liveliness()
+        .declare_token(swarm.writer_key(Role::Agent, Key::AliveAgent(id))?)
+        .await
+        .context("declaring liveliness")?;
     // With exit_when_done, the world's last clock message ends the agent too.
     let done = Arc::new(tokio::sync::Notify::new());
     let _clock = if exit_when_done {
         let n = done.clone();
         let sub = session
-            .declare_subscriber(swarm.key(Key::Clock))
+            .declare_subscriber(swarm.reader_key(Role::Agent, Key::Clock)?)
             .callback(move |s| {
                 if decode::<ClockTick>(&payload(&s)).is_ok_and(|c| c.finished) {
                     n.notify_one();

@@ -10,7 +10,7 @@ use std::time::Duration;
 use anyhow::{Context, anyhow};
 use stmr_config::Scenario;
 use stmr_net::{payload, router_config, router_config_file};
-use stmr_proto::keys::{Key, Swarm};
+use stmr_proto::keys::{Key, Role, Swarm};
 use stmr_proto::{ClockTick, decode};
 use tokio::process::{Child, Command};
 use tracing::{debug, warn};
@@ -150,7 +150,7 @@ pub async fn up(
     debug!(%endpoint, "router up");
     let common = vec!["--connect".to_owned(), endpoint.clone(), "--swarm".to_owned(), opts.swarm.clone()];
     let clock = router
-        .declare_subscriber(swarm.key(Key::Clock))
+        .declare_subscriber(swarm.reader_key(Role::Launcher, Key::Clock)?)
         .with(zenoh::handlers::RingChannel::new(64))
         .await
         .map_err(|e| anyhow!("{e}"))?;

@@ -19,7 +19,7 @@ use std::time::Duration;
 use stmr_metrics::{MetricsRow, Tracker};
 use stmr_net::{NetError, ZenohContext, collect_drops, fetch_scenario, payload, serve_drops};
 use stmr_proto::drops::SharedDrops;
-use stmr_proto::keys::{self, Key, Swarm};
+use stmr_proto::keys::{self, Key, KeyError, Role, Swarm};
 use stmr_proto::{AgentId, AttentionReport, ClockTick, PoseFrame, decode};
 use tracing::{info, warn};
 use zenoh::Wait;
@@ -59,6 +59,8 @@ pub struct Options {
 pub enum LiveError {
     #[error(transparent)]
     Net(#[from] NetError),
+    #[error(transparent)]
+    Key(#[from] KeyError),
     #[error(transparent)]
     Dashboard(#[from] dashboard::DashboardError),
 }
@@ -180,7 +182,8 @@ pub async fn run(
     let d = drops.clone();
     // Frames, attention reports and the clock only: commands are the world's business.
     let mut subscriptions = Vec::new();
-    for key in [swarm.key(Key::Frame), swarm.wildcard(Key::Attention(0)), swarm.key(Key::Clock)] {
+    for key in [Key::Frame, Key::Attention(0), Key::Clock] {
+        let key = swarm.reader_key(Role::Monitor, key)?;
         let (d, tx) = (d.clone(), tx.clone());
         subscriptions.push(
             session
@@ -200,7 +203,7 @@ pub async fn run(
     drop(tx);
     let alive = session
         .liveliness()
-        .declare_subscriber(swarm.wildcard(Key::AliveAgent(0)))
+        .declare_subscriber(swarm.reader_key(Role::Monitor, Key::AliveAgent(0))?)
         .history(true)
         .with(RingChannel::new(1024))
         .await
@@ -210,7 +213,7 @@ pub async fn run(
     let current = Arc::new(Mutex::new(view.json().to_string()));
     let served = current.clone();
     let _queryable = session
-        .declare_queryable(swarm.key(Key::Report))
+        .declare_queryable(swarm.writer_key(Role::Monitor, Key::Report)?)
         .callback(move |q| {
             let text = served.lock().unwrap_or_else(PoisonError::into_inner).clone();
             if let Err(e) =
@@ -221,12 +224,12 @@ pub async fn run(
         })
         .await
         .context("declaring the monitor's subscriptions")?;
-    let _drops_q = serve_drops(session, swarm, Key::MonitorDrops, drops.clone())
+    let _drops_q = serve_drops(session, swarm, Role::Monitor, Key::MonitorDrops, drops.clone())
         .await
         .context("declaring the monitor's subscriptions")?;
     let _token = session
         .liveliness()
-        .declare_token(swarm.key(Key::AliveMonitor))
+        .declare_token(swarm.writer_key(Role::Monitor, Key::AliveMonitor)?)
         .await
         .context("declaring the monitor's subscriptions")?;
     info!(swarm = %swarm, agents = scenario.agents, "monitor ready");

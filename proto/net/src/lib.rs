@@ -247,7 +247,7 @@ pub async fn fetch_scenario(
     swarm: &Swarm,
     timeout: std::time::Duration,
 ) -> Result<stmr_config::Scenario, NetError> {
-    let key = swarm.key(stmr_proto::keys::Key::Scenario);
+    let key = swarm.read_expr(stmr_proto::keys::Key::Scenario);
     let deadline = tokio::time::Instant::now() + timeout;
     let mut last_error = String::from("no world answered");
     while tokio::time::Instant::now() < deadline {
@@ -272,15 +272,17 @@ pub async fn fetch_scenario(
     Err(NetError::NoScenario { key, timeout, last: last_error })
 }
 
-/// Declare the drop-counter queryable `key` (a `drops/…` key of `swarm`): every query is answered
-/// with the current counters of `drops`, as [`DropCounts`] under `key` itself.
+/// Declare the drop-counter queryable `key` (a `drops/…` key of `swarm` that the key table lets
+/// `role` serve): every query is answered with the current counters of `drops`, as
+/// [`DropCounts`] under `key` itself.
 pub async fn serve_drops(
     session: &zenoh::Session,
     swarm: &Swarm,
+    role: stmr_proto::keys::Role,
     key: Key,
     drops: SharedDrops,
 ) -> zenoh::Result<zenoh::query::Queryable<()>> {
-    let full = swarm.key(key);
+    let full = swarm.writer_key(role, key)?;
     let reply_key = full.clone();
     session
         .declare_queryable(full)

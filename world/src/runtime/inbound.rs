@@ -8,7 +8,7 @@ use stmr_config::Scenario;
 use stmr_config::fleet::Fleet;
 use stmr_net::{NetError, ZenohArgs, ZenohContext, payload, serve_drops};
 use stmr_proto::drops::SharedDrops;
-use stmr_proto::keys::{self, Key, Swarm};
+use stmr_proto::keys::{self, Key, Role, Swarm};
 use stmr_proto::{AgentId, AttentionReport, Message, VelocityCommand, decode, encode};
 use stmr_ros2::{Odometry, decode_cdr};
 use tokio::sync::mpsc::UnboundedSender;
@@ -94,7 +94,7 @@ pub async fn declare(
 
     let (t, d) = (tx.clone(), drops.clone());
     let cmd = session
-        .declare_subscriber(swarm.wildcard(Key::Cmd(0)))
+        .declare_subscriber(swarm.reader_key(Role::World, Key::Cmd(0))?)
         .callback(move |s| {
             let at = Instant::now();
             match keyed::<VelocityCommand>(&s, n, |k| if let Key::Cmd(i) = k { Some(i) } else { None }, |m| m.agent) {
@@ -109,7 +109,7 @@ pub async fn declare(
 
     let (t, d) = (tx.clone(), drops.clone());
     let attention = session
-        .declare_subscriber(swarm.wildcard(Key::Attention(0)))
+        .declare_subscriber(swarm.reader_key(Role::World, Key::Attention(0))?)
         .callback(move |s| {
             match keyed::<AttentionReport>(
                 &s,
@@ -132,7 +132,7 @@ pub async fn declare(
     let (t, d) = (tx.clone(), drops.clone());
     let agents = session
         .liveliness()
-        .declare_subscriber(swarm.wildcard(Key::AliveAgent(0)))
+        .declare_subscriber(swarm.reader_key(Role::World, Key::AliveAgent(0))?)
         .history(true)
         .callback(move |s| {
             let key = s.key_expr().as_str();
@@ -149,7 +149,7 @@ pub async fn declare(
     let t = tx.clone();
     let monitor = session
         .liveliness()
-        .declare_subscriber(swarm.key(Key::AliveMonitor))
+        .declare_subscriber(swarm.reader_key(Role::World, Key::AliveMonitor)?)
         .history(true)
         .callback(move |s| {
             let _ = t.send(Inbound::Monitor { up: s.kind() == SampleKind::Put });
@@ -159,7 +159,7 @@ pub async fn declare(
 
     let bytes =
         encode(scenario).map_err(|e| NetError::Zenoh { what: "encoding the scenario".into(), reason: e.into() })?;
-    let key = swarm.key(Key::Scenario);
+    let key = swarm.writer_key(Role::World, Key::Scenario)?;
     let scenario_q = session
         .declare_queryable(&key)
         .callback(move |q| {
@@ -170,8 +170,9 @@ pub async fn declare(
         .await
         .context("declaring the world's inputs")?;
 
-    let drops_q =
-        serve_drops(session, swarm, Key::WorldDrops, drops.clone()).await.context("declaring the world's inputs")?;
+    let drops_q = serve_drops(session, swarm, Role::World, Key::WorldDrops, drops.clone())
+        .await
+        .context("declaring the world's inputs")?;
     let odometry = match fleet {
         Some(f) => subscribe_odometry(session, f, tx, drops).await?,
         None => Vec::new(),

@@ -28,7 +28,7 @@ use stmr_config::Scenario;
 use stmr_config::fleet::Fleet;
 use stmr_net::{NetError, ZenohContext, collect_drops};
 use stmr_proto::drops::SharedDrops;
-use stmr_proto::keys::{Key, Swarm};
+use stmr_proto::keys::{Key, KeyError, Role, Swarm};
 use stmr_proto::{AgentId, ClockMode, ClockTick, CodecError, PoseFrame, encode};
 use stmr_rundir::{Event, Latency, Recorder, RunDirError, RuntimeSummary, Summary};
 use tokio::sync::mpsc::UnboundedReceiver;
@@ -85,6 +85,8 @@ pub enum RunError {
     Net(#[from] NetError),
     #[error(transparent)]
     RunDir(#[from] RunDirError),
+    #[error(transparent)]
+    Key(#[from] KeyError),
     #[error("encoding: {0}")]
     Codec(#[from] CodecError),
     /// Stopped by the shutdown signal; the run directory (with `summary.json`) is complete up
@@ -195,12 +197,12 @@ pub async fn run(session: &Session, options: Options, shutdown: impl Future<Outp
     let block = CongestionControl::Block;
     let outputs = Outputs {
         frame: session
-            .declare_publisher(swarm.key(Key::Frame))
+            .declare_publisher(swarm.writer_key(Role::World, Key::Frame)?)
             .congestion_control(block)
             .await
             .context("declaring the frame publisher")?,
         clock: session
-            .declare_publisher(swarm.key(Key::Clock))
+            .declare_publisher(swarm.writer_key(Role::World, Key::Clock)?)
             .congestion_control(block)
             .await
             .context("declaring the clock publisher")?,
@@ -208,8 +210,11 @@ pub async fn run(session: &Session, options: Options, shutdown: impl Future<Outp
         ticks: scenario.ticks(),
         dt: scenario.dt,
     };
-    let _token =
-        session.liveliness().declare_token(swarm.key(Key::AliveWorld)).await.context("declaring liveliness")?;
+    let _token = session
+        .liveliness()
+        .declare_token(swarm.writer_key(Role::World, Key::AliveWorld)?)
+        .await
+        .context("declaring liveliness")?;
     let writer = if fleet.is_some() { "stmr-world relay" } else { "stmr-world" };
     let mut recorder = Recorder::create(&out, &scenario, Some(mode), writer)?;
     let mut events = Events::default();
