@@ -15,6 +15,7 @@ use stmr_config::Scenario;
 use stmr_net::{NetError, ZenohContext, fetch_scenario, payload, serve_drops};
 use stmr_proto::drops::SharedDrops;
 use stmr_proto::keys::{Key, KeyError, Role, Swarm};
+use stmr_proto::ticks::{TickGate, Verdict};
 use stmr_proto::{AgentId, ClockTick, CodecError, PoseFrame, VelocityCommand, decode, encode};
 use tracing::{info, warn};
 use zenoh::Wait;
@@ -66,9 +67,17 @@ pub enum Ended {
     WorldFinished,
 }
 
+/// How far ahead of the last frame a frame may be (s of simulated time), and how many
+/// consecutive frames elsewhere make the agent follow its world there (a restarted world).
+const FRAME_WINDOW_S: f64 = 2.0;
+const FRAME_CONFIRM: u32 = 3;
+
 /// The agent's state and its outputs, driven from the frame callback.
 struct Core {
     agent: Agent,
+    scenario: Scenario,
+    /// Frames are taken only as their ticks move forward plausibly.
+    ticks: TickGate,
     last_tick: Option<u64>,
     cmd_pub: zenoh::pubsub::Publisher<'static>,
     att_pub: zenoh::pubsub::Publisher<'static>,
@@ -78,6 +87,23 @@ impl Core {
     /// Decide on one frame and publish (attention first: the world has both when it sees the
     /// command). Errors are (drop reason, message).
     fn decide(&mut self, frame: &PoseFrame) -> Result<(), (&'static str, String)> {
+        let verdict = self.ticks.check(frame.tick);
+        match verdict {
+            Verdict::Next => {}
+            Verdict::Resynced { backwards } => {
+                info!(agent = self.agent.id(), tick = frame.tick, backwards, "following the world to a new tick");
+                if backwards {
+                    // A new run of a restarted world: start afresh.
+                    self.agent = Agent::new(self.agent.id(), &self.scenario);
+                }
+            }
+            Verdict::Stale | Verdict::Implausible => {
+                return Err((
+                    verdict.reason(),
+                    format!("frame of tick {} after tick {:?}", frame.tick, self.last_tick),
+                ));
+            }
+        }
         let decision = self.agent.decide(frame).map_err(|e| {
             let why = match e {
                 AgentError::MissingSelf { .. } => "missing-self",
@@ -113,6 +139,7 @@ pub async fn run(
         return Err(RunError::BadId { id, agents: scenario.agents });
     }
     let agent = Agent::new(id, &scenario);
+    let window = (FRAME_WINDOW_S / scenario.dt).ceil().max(1.0) as u64;
     let block = CongestionControl::Block;
     let cmd_pub = session
         .declare_publisher(swarm.writer_key(Role::Agent, Key::Cmd(id))?)
@@ -128,7 +155,14 @@ pub async fn run(
     // another thread. Garbage is counted and dropped there and can never delay a real frame. The
     // lock is only ever contended by the final stop command.
     let drops = SharedDrops::default();
-    let core = Arc::new(Mutex::new(Core { agent, last_tick: None, cmd_pub, att_pub }));
+    let core = Arc::new(Mutex::new(Core {
+        agent,
+        scenario: scenario.clone(),
+        ticks: TickGate::new(window, FRAME_CONFIRM),
+        last_tick: None,
+        cmd_pub,
+        att_pub,
+    }));
     let (d, c) = (drops.clone(), core.clone());
     let frames = session
         .declare_subscriber(swarm.reader_key(Role::Agent, Key::Frame)?)
@@ -165,12 +199,21 @@ pub async fn run(
     // With exit_when_done, the world's last clock message ends the agent too.
     let done = Arc::new(tokio::sync::Notify::new());
     let _clock = if exit_when_done {
-        let n = done.clone();
+        let (n, c, d) = (done.clone(), core.clone(), drops.clone());
         let sub = session
             .declare_subscriber(swarm.reader_key(Role::Agent, Key::Clock)?)
             .callback(move |s| {
-                if decode::<ClockTick>(&payload(&s)).is_ok_and(|c| c.finished) {
+                let Ok(clock) = decode::<ClockTick>(&payload(&s)) else { return };
+                if !clock.finished {
+                    return;
+                }
+                // Only the end of the tick this agent is at ends it, not a forged one of
+                // another tick.
+                let last = c.lock().unwrap_or_else(PoisonError::into_inner).last_tick;
+                if last.is_some_and(|l| clock.tick == l || clock.tick == l + 1) {
                     n.notify_one();
+                } else if d.count("clock", "implausible-tick") {
+                    warn!(agent = id, tick = clock.tick, "ignored an end of run for another tick");
                 }
             })
             .await

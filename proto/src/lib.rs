@@ -8,6 +8,7 @@ pub mod codec;
 pub mod drops;
 pub mod keys;
 pub mod msg;
+pub mod ticks;
 
 pub use codec::{CodecError, Invalid, Message, decode, encode};
 pub use msg::*;

@@ -20,6 +20,7 @@ use stmr_metrics::{MetricsRow, Tracker};
 use stmr_net::{NetError, ZenohContext, collect_drops, fetch_scenario, payload, serve_drops};
 use stmr_proto::drops::SharedDrops;
 use stmr_proto::keys::{self, Key, KeyError, Role, Swarm};
+use stmr_proto::ticks::TickGate;
 use stmr_proto::{AgentId, AttentionReport, ClockTick, PoseFrame, decode};
 use tracing::{info, warn};
 use zenoh::Wait;
@@ -128,7 +129,18 @@ fn decode_item(s: &zenoh::sample::Sample, drops: &SharedDrops) -> Option<Item> {
 #[derive(Debug, Default)]
 struct Pending {
     frame: Option<PoseFrame>,
-    reports: Vec<AttentionReport>,
+    /// The first report of each agent for this tick.
+    reports: BTreeMap<AgentId, AttentionReport>,
+}
+
+/// How far from the latest frame (s of simulated time) a frame or a report may be.
+const TICK_WINDOW_S: f64 = 2.0;
+
+/// Count a drop and log it, at most once per 5 s per kind.
+fn dropped(drops: &SharedDrops, what: &str, why: &str) {
+    if drops.count(what, why) {
+        warn!(what, why, "dropped a sample (further drops counted, logged at most every 5 s)");
+    }
 }
 
 /// Where the live view goes. Plain and JSON output skip a line equal to the one before (a
@@ -270,6 +282,12 @@ pub async fn run(
     let mut recent: std::collections::VecDeque<(f64, u64)> = std::collections::VecDeque::new();
     let mut pending: BTreeMap<u64, Pending> = BTreeMap::new();
     let mut first_frame: Option<u64> = None;
+    // Frames are taken only as their ticks move forward plausibly, reports only for ticks near
+    // the frames': no forged tick can hold up the view, and what waits is bounded by the run.
+    #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)] // dt > 0: a validated scenario
+    let window = ((TICK_WINDOW_S / scenario.dt).ceil() as u64).max(1);
+    let mut frames = TickGate::new(window, 3);
+    let max_pending = usize::try_from(2 * window + 4).unwrap_or(usize::MAX);
     let mut rows: Vec<MetricsRow> = Vec::new();
     let mut live = std::collections::BTreeSet::new();
     let mut done = false;
@@ -294,6 +312,11 @@ pub async fn run(
                 let mut complete_before = None;
                 match item {
                     Item::Frame(f) => {
+                        let verdict = frames.check(f.tick);
+                        if !verdict.taken() {
+                            dropped(&drops, "frame", verdict.reason());
+                            continue;
+                        }
                         let tick = f.tick;
                         // Reports of ticks before the first frame heard are from before this
                         // monitor's frame subscription reached the world: not drops, just
@@ -306,7 +329,25 @@ pub async fn run(
                         complete_before = Some(tick);
                         pending.entry(tick).or_default().frame = Some(f);
                     }
-                    Item::Attention(a) => pending.entry(a.tick).or_default().reports.push(a),
+                    Item::Attention(a) => {
+                        let near = frames.last().is_none_or(|l| a.tick + window >= l && a.tick <= l + window);
+                        if a.agent >= scenario.agents {
+                            dropped(&drops, "attention", "unknown-agent");
+                        } else if !near {
+                            let ahead = frames.last().is_some_and(|l| a.tick > l);
+                            dropped(&drops, "attention", if ahead { "implausible-tick" } else { "stale" });
+                        } else {
+                            pending.entry(a.tick).or_default().reports.entry(a.agent).or_insert(a);
+                            while pending.len() > max_pending {
+                                pending.pop_first();
+                                dropped(&drops, "attention", "overflow");
+                            }
+                        }
+                    }
+                    // Only the end of the tick of the latest frame ends the run, not a forged one.
+                    Item::Clock(c) if c.finished && frames.last().is_some_and(|l| c.tick < l || c.tick > l + 1) => {
+                        dropped(&drops, "clock", "implausible-tick");
+                    }
                     Item::Clock(c) => {
                         view.mode = Some(c.mode);
                         view.ticks = c.ticks;
@@ -328,10 +369,8 @@ pub async fn run(
                     if rows.last().is_some_and(|r| r.tick >= tick) {
                         continue;
                     }
-                    // Tracker nodes are the scenario's ids; keep reports in id order.
-                    let mut reports = p.reports;
-                    reports.sort_by_key(|r| r.agent);
-                    reports.dedup_by_key(|r| r.agent);
+                    // Tracker nodes are the scenario's ids; reports in id order.
+                    let reports: Vec<AttentionReport> = p.reports.into_values().collect();
                     let row = tracker.observe(tick, f.stamp, &f.poses, &reports);
                     let switched = reports.iter().filter(|r| r.stmd.is_some_and(|s| s.switched)).count() as u64;
                     recent.push_back((row.t, switched));

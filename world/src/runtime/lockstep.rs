@@ -9,7 +9,7 @@ use std::time::Duration;
 
 use stmr_proto::{AgentId, AttentionReport, VelocityCommand};
 
-use super::inbound::Inbound;
+use super::inbound::{Inbound, dropped};
 use super::presence::Presence;
 use super::{Ctx, Ending, RunError, sim};
 use crate::World;
@@ -32,7 +32,7 @@ pub(super) async fn run<S: Future<Output = ()>>(
     wait_monitor: bool,
     shutdown: &mut Pin<&mut S>,
 ) -> Result<Ending, RunError> {
-    let Ctx { scenario, outputs, rx, recorder, events, .. } = ctx;
+    let Ctx { scenario, outputs, rx, recorder, events, drops } = ctx;
     let mut presence = Presence::default();
     if !sim::assemble(scenario, rx, events, &mut presence, ready_by, wait_monitor, shutdown).await? {
         return Ok(Ending { tick: 0, stamp: 0.0, interrupted: true, latency: None, error: None });
@@ -72,7 +72,17 @@ pub(super) async fn run<S: Future<Output = ()>>(
                 Ok(Some(Inbound::Attention(a))) if a.tick == k => {
                     reports.insert(a.agent, a);
                 }
-                // Another tick's (stale), or odometry (no robots here).
+                // Before this tick's frame went out (late, or forged), or after the next one
+                // (forged: an agent's parting stop says k + 1): counted, and nothing else.
+                Ok(Some(Inbound::Cmd { cmd, .. })) if cmd.tick != k + 1 => {
+                    let why = if cmd.tick > k { "implausible-tick" } else { "stale" };
+                    dropped(drops, "cmd", why, &format!("agent {} tick {} at tick {k}", cmd.agent, cmd.tick));
+                }
+                Ok(Some(Inbound::Attention(a))) if a.tick > k + 1 || a.tick < k => {
+                    let why = if a.tick > k { "implausible-tick" } else { "stale" };
+                    dropped(drops, "attention", why, &format!("agent {} tick {} at tick {k}", a.agent, a.tick));
+                }
+                // A parting stop, or odometry (no robots here).
                 Ok(Some(Inbound::Cmd { .. } | Inbound::Attention(_) | Inbound::Odometry { .. })) => {}
                 Ok(Some(Inbound::Agent { agent, up })) => {
                     let was = presence.alive.contains(&agent);

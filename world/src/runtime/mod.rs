@@ -180,6 +180,14 @@ struct Ending {
     error: Option<RunError>,
 }
 
+/// Ticks of `dt` within `span` (at least 1).
+fn ticks_within(span: Duration, dt: f64) -> u64 {
+    // Both are finite and positive (a validated scenario, a Duration); the ratio fits.
+    #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
+    let n = (span.as_secs_f64() / dt).ceil() as u64;
+    n.max(1)
+}
+
 /// Run the world on `session` until the run ends or `shutdown` resolves. The session stays
 /// open: the caller closes it. Whatever ends a started run, its directory is finished
 /// (`summary.json` included), and the relay's robots are sent zero velocity first.
@@ -233,11 +241,13 @@ pub async fn run(session: &Session, options: Options, shutdown: impl Future<Outp
         Clock::Lockstep { deadline } => lockstep::run(ctx, *deadline, ready_by, wait_monitor, &mut shutdown).await?,
         Clock::Realtime { watchdog } => {
             let backend = sim::Sim::new(&scenario, *watchdog);
-            realtime::run(ctx, backend, ready_by, wait_monitor, &mut shutdown).await?
+            let window = ticks_within(*watchdog, scenario.dt);
+            realtime::run(ctx, backend, window, ready_by, wait_monitor, &mut shutdown).await?
         }
         Clock::Relay { fleet, watchdog } => {
             let backend = relay::Relay::new(session, fleet, *watchdog, start_timeout, started).await?;
-            realtime::run(ctx, backend, ready_by, wait_monitor, &mut shutdown).await?
+            let window = ticks_within(*watchdog, scenario.dt);
+            realtime::run(ctx, backend, window, ready_by, wait_monitor, &mut shutdown).await?
         }
     };
     // Every process's drop counters, asked for while they are all still up (they stop once the

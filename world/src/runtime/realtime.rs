@@ -15,7 +15,7 @@ use stmr_ros2::Odometry;
 use stmr_rundir::Latency;
 use tokio::sync::mpsc::UnboundedReceiver;
 
-use super::inbound::Inbound;
+use super::inbound::{Inbound, dropped};
 use super::{Ctx, Ending, Events, RunError};
 use stmr_config::Scenario;
 
@@ -64,9 +64,12 @@ pub(super) trait Backend {
     async fn stop_all(&mut self);
 }
 
+/// Run `backend` in real time. Commands and reports are taken only for ticks within `window`
+/// before the current one (the watchdog's reach), so none can be held against later ones.
 pub(super) async fn run<B: Backend, S: Future<Output = ()>>(
     ctx: Ctx<'_>,
     mut backend: B,
+    window: u64,
     ready_by: tokio::time::Instant,
     wait_monitor: bool,
     shutdown: &mut Pin<&mut S>,
@@ -119,6 +122,17 @@ pub(super) async fn run<B: Backend, S: Future<Output = ()>>(
                     }
                     m = rx.recv() => match m {
                         None => return Err(RunError::ChannelClosed),
+                        // Decided on a frame not yet published (an agent's parting stop says k + 1):
+                        // forged. Or older than the watchdog: no use. Either way it cannot block
+                        // the agent's real commands.
+                        Some(Inbound::Cmd { cmd, .. }) if cmd.tick > k + 1 || cmd.tick + window < k => {
+                            let why = if cmd.tick > k { "implausible-tick" } else { "stale" };
+                            dropped(drops, "cmd", why, &format!("agent {} tick {} at tick {k}", cmd.agent, cmd.tick));
+                        }
+                        Some(Inbound::Attention(a)) if a.tick > k + 1 || a.tick + window < k => {
+                            let why = if a.tick > k { "implausible-tick" } else { "stale" };
+                            dropped(drops, "attention", why, &format!("agent {} tick {} at tick {k}", a.agent, a.tick));
+                        }
                         Some(Inbound::Cmd { cmd, at }) => {
                             let taken = backend.command(k, cmd, at, events, drops).await;
                             if taken && cmd.tick == k {
