@@ -1,7 +1,7 @@
 //! Control laws: from what the STMD tracks (or, for the classic models, from the neighbours'
 //! poses or the whole flow ring) to a velocity command, before saturation.
 
-use stmr_config::scenario::{ControllerKind, Limits};
+use stmr_config::scenario::ControllerKind;
 use stmr_proto::{AgentId, Pose, wrap_angle};
 
 /// What the agent knows of its tracked target this tick.
@@ -94,26 +94,15 @@ pub fn wfi_a1(azimuths: &[f64], flows: &[f64]) -> f64 {
     azimuths.iter().zip(flows).map(|(g, q)| q * g.cos()).sum::<f64>() * dgamma / std::f64::consts::PI
 }
 
-/// Saturate a command at the robot limits. NaN becomes 0 (stop), so a command is always finite.
-#[must_use]
-pub fn saturate(limits: &Limits, v: f64, omega: f64) -> (f64, f64) {
-    let clamp = |x: f64, m: f64| if x.is_nan() { 0.0 } else { x.clamp(-m, m) };
-    (clamp(v, limits.v_max), clamp(omega, limits.omega_max))
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
 
     #[test]
-    fn pursuit_turns_towards_the_target_and_saturates() {
-        let lim = Limits::default();
+    fn pursuit_turns_towards_the_target() {
         let left = TargetView { gamma: 0.5, flow: 0.0 };
         assert_eq!(turn_rate(ControllerKind::StmrPursuit, 0.1, Some(left), 0.0), 0.05);
         assert_eq!(turn_rate(ControllerKind::StmrPursuit, 0.1, None, 0.3), 0.0);
-        assert_eq!(saturate(&lim, 1.0, -10.0), (0.22, -2.84));
-        assert_eq!(saturate(&lim, f64::NAN, f64::NAN), (0.0, 0.0));
-        assert_eq!(saturate(&lim, -0.1, 0.2), (-0.1, 0.2));
     }
 
     #[test]

@@ -133,7 +133,7 @@ impl Agent {
             ControllerKind::MaWfi => self.wfi(me, &frame.poses),
             ControllerKind::None => (me.v, me.omega, Vec::new()),
         };
-        let (v, omega) = control::saturate(&self.limits, v, omega);
+        let (v, omega) = self.limits.saturate(v, omega);
         Ok(Decision {
             command: VelocityCommand { agent: self.id, tick: frame.tick, v, omega },
             attention: AttentionReport { agent: self.id, tick: frame.tick, edges, stmd: None },
@@ -202,7 +202,7 @@ impl Agent {
             }),
         });
         let omega = control::turn_rate(self.controller.kind, self.gain, view, me.omega);
-        let (v, omega) = control::saturate(&self.limits, self.speed, omega);
+        let (v, omega) = self.limits.saturate(self.speed, omega);
         let edges = gate.target.map(|t| AttentionEdge { neighbour: t, weight: 1.0 }).into_iter().collect();
         let stmd = StmdReport {
             peak_flow: peak.map_or(0.0, |s| s.flow.abs()),

@@ -45,7 +45,7 @@ impl FakeRobot {
 
     /// Take a velocity command (saturated at the robot's limits, as the robot's driver does).
     pub fn command(&mut self, v: f64, omega: f64) {
-        (self.v, self.omega) = kinematics::saturate(&self.robot.limits, v, omega);
+        (self.v, self.omega) = self.robot.limits.saturate(v, omega);
     }
 
     /// Move for `dt` seconds.

@@ -1,7 +1,6 @@
 //! Unicycle kinematics (paper Eq. 11): ẋ = v cos θ, ẏ = v sin θ, θ̇ = ω, integrated exactly over a
 //! step for constant (v, ω).
 
-use stmr_config::scenario::Limits;
 use stmr_proto::wrap_angle;
 
 /// sin(x)/x, accurate near 0.
@@ -24,13 +23,6 @@ pub fn integrate(x: f64, y: f64, theta: f64, v: f64, omega: f64, dt: f64) -> (f6
     let chord = v * dt * sinc(half);
     let mid = theta + half;
     (x + chord * mid.cos(), y + chord * mid.sin(), wrap_angle(theta + omega * dt))
-}
-
-/// Saturate (v, ω) at the robot limits; non-finite values become 0 (stop).
-#[must_use]
-pub fn saturate(limits: &Limits, v: f64, omega: f64) -> (f64, f64) {
-    let clamp = |x: f64, m: f64| if x.is_finite() { x.clamp(-m, m) } else { 0.0 };
-    (clamp(v, limits.v_max), clamp(omega, limits.omega_max))
 }
 
 #[cfg(test)]
@@ -81,13 +73,5 @@ mod tests {
         let (x1, y1, th1) = integrate(1.0, -2.0, 3.0, 0.1, 0.4, 5.0);
         assert!((x - x1).abs() < 1e-12 && (y - y1).abs() < 1e-12 && wrap_angle(th - th1).abs() < 1e-12);
         assert!(th > -PI && th <= PI);
-    }
-
-    #[test]
-    fn saturation_at_the_turtlebot_limits() {
-        let l = Limits::default();
-        assert_eq!(saturate(&l, 0.5, -3.0), (0.22, -2.84));
-        assert_eq!(saturate(&l, f64::INFINITY, f64::NAN), (0.0, 0.0));
-        assert_eq!(saturate(&l, -0.1, 1.0), (-0.1, 1.0));
     }
 }

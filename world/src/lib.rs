@@ -46,7 +46,7 @@ impl World {
         let stamp = self.time_of(tick);
         for p in &mut self.frame.poses {
             let (v, omega) = match command(p.agent) {
-                Some(c) => kinematics::saturate(&self.limits, c.v, c.omega),
+                Some(c) => self.limits.saturate(c.v, c.omega),
                 None => (0.0, 0.0),
             };
             let (x, y, theta) = kinematics::integrate(p.x, p.y, p.theta, v, omega, self.dt);

@@ -8,7 +8,6 @@ use stmr_config::fleet::{CmdVelType, Fleet, KeyMapping, Robot};
 use stmr_proto::{AgentId, Pose};
 use stmr_ros2::{Header, Odometry, RosError, Time, Twist, TwistStamped};
 
-use crate::kinematics;
 
 /// The agent's raw pose at `tick` from the robot's odometry, in the arena frame. `v` and `omega`
 /// are the measured body velocity (forward speed and turn rate), as the odometry reports it.
@@ -20,10 +19,11 @@ pub fn arena_pose(robot: &Robot, odom: &Odometry, agent: AgentId, tick: u64, sta
     Pose { agent, tick, stamp, x, y, theta, v: t.linear.x, omega: t.angular.z }
 }
 
-/// The command saturated at the robot's limits (non-finite values stop it).
+/// The command saturated at the robot's limits: [`stmr_config::scenario::Limits::saturate`] of
+/// `robot.limits` (kept for the relay binary; new code calls that directly).
 #[must_use]
 pub fn saturate(robot: &Robot, v: f64, omega: f64) -> (f64, f64) {
-    kinematics::saturate(&robot.limits, v, omega)
+    robot.limits.saturate(v, omega)
 }
 
 /// The CDR payload of a velocity command for `robot` (Twist or TwistStamped, stamped `stamp`

@@ -323,6 +323,21 @@ impl Default for Limits {
     }
 }
 
+impl Limits {
+    /// The command (v, ω) saturated at these limits: each component clamped to [−max, max].
+    ///
+    /// A component that is not finite (NaN or ±∞) becomes 0: a speed that is not a number never
+    /// drives a robot, a turn rate that is not a number never turns it. Infinity counts as
+    /// garbage rather than as "as fast as allowed": it only arises from an overflow or a division
+    /// by zero upstream, whose sign is no more trustworthy than its magnitude. Finite values are
+    /// clamped exactly (`f64::clamp`), so their results are bit-identical to a plain clamp.
+    #[must_use]
+    pub fn saturate(&self, v: f64, omega: f64) -> (f64, f64) {
+        let clamp = |x: f64, m: f64| if x.is_finite() { x.clamp(-m, m) } else { 0.0 };
+        (clamp(v, self.v_max), clamp(omega, self.omega_max))
+    }
+}
+
 /// Imperfect perception, as on a real robot: every agent perceives the poses of `latency`
 /// seconds ago (rounded to whole ticks), each neighbour's position and heading perturbed by
 /// independent Gaussian noise. The noise stream is seeded per agent from `seed` (default: the
@@ -701,6 +716,27 @@ pub(crate) mod tests {
     use super::*;
 
     pub(crate) const MINIMAL: &str = "name = \"minimal\"\nagents = 3\ndt = 0.05\nduration = 1.0\nspeed = 0.1\n";
+
+    #[test]
+    fn saturate_clamps_finite_commands_and_zeroes_non_finite_ones() {
+        let l = Limits { v_max: 0.22, omega_max: 2.84 };
+        // Finite: clamped componentwise, values inside the limits untouched (bit for bit).
+        assert_eq!(l.saturate(0.5, -3.0), (0.22, -2.84));
+        assert_eq!(l.saturate(1.0, -10.0), (0.22, -2.84));
+        assert_eq!(l.saturate(-0.1, 1.0), (-0.1, 1.0));
+        assert_eq!(l.saturate(-0.1, 0.2), (-0.1, 0.2));
+        assert_eq!(l.saturate(-1e300, 1e-300), (-0.22, 1e-300));
+        assert_eq!(l.saturate(0.22, -2.84), (0.22, -2.84));
+        // Not finite: that component stops, the other is kept.
+        assert_eq!(l.saturate(f64::NAN, 1.0), (0.0, 1.0));
+        assert_eq!(l.saturate(0.1, f64::NAN), (0.1, 0.0));
+        assert_eq!(l.saturate(f64::NAN, f64::NAN), (0.0, 0.0));
+        assert_eq!(l.saturate(f64::INFINITY, f64::NAN), (0.0, 0.0));
+        assert_eq!(l.saturate(f64::INFINITY, f64::NEG_INFINITY), (0.0, 0.0));
+        assert_eq!(l.saturate(f64::NEG_INFINITY, f64::INFINITY), (0.0, 0.0));
+        let (v, w) = l.saturate(-f64::NAN, f64::NAN);
+        assert!(v == 0.0 && w == 0.0);
+    }
 
     #[test]
     fn minimal_file_resolves_defaults() {
