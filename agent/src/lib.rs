@@ -12,6 +12,7 @@ pub mod sensing;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use stmr_config::Scenario;
+use stmr_config::random::{Stream, stream_seed};
 use stmr_config::scenario::{Controller, ControllerKind, FlowForm, Limits, RenderModel};
 use stmr_proto::{AgentId, AttentionEdge, AttentionReport, Pose, PoseFrame, StmdReport, VelocityCommand, wrap_angle};
 
@@ -63,8 +64,7 @@ impl Agent {
     pub fn new(id: AgentId, scenario: &Scenario) -> Self {
         let d = &scenario.dwell;
         let controller = scenario.controller_of(id).clone();
-        // A distinct, reproducible stream per agent (SplitMix-style mixing of seed and id).
-        let stream = scenario.seed ^ (u64::from(id) + 1).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+        let stream = stream_seed(scenario.seed, Stream::Controller, id);
         Self {
             id,
             gain: controller.gain(),

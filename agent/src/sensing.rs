@@ -9,9 +9,10 @@
 
 use std::collections::VecDeque;
 
-use rand::{RngExt, SeedableRng};
+use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use stmr_config::Scenario;
+use stmr_config::random::{Stream, gaussian, stream_seed};
 use stmr_proto::{AgentId, PoseFrame, wrap_angle};
 
 /// One agent's perception state: recent frames and its noise stream.
@@ -34,8 +35,7 @@ impl Sensor {
             return None;
         }
         let seed = s.seed.unwrap_or(scenario.seed);
-        // A stream per agent, distinct from the controller's (another odd multiplier).
-        let stream = seed ^ (u64::from(id) + 1).wrapping_mul(0xD1B5_4A32_D192_ED03);
+        let stream = stream_seed(seed, Stream::Sensing, id);
         let latency = scenario.latency_ticks();
         Some(Self {
             id,
@@ -77,15 +77,6 @@ impl Sensor {
         }
         out
     }
-}
-
-/// A standard normal sample (Box–Muller; the second value is not kept, which keeps the stream's
-/// use per sample fixed and simple).
-fn gaussian(rng: &mut ChaCha8Rng) -> f64 {
-    // 1 − U ∈ (0, 1], so the logarithm is finite.
-    let u1 = 1.0 - rng.random::<f64>();
-    let u2 = rng.random::<f64>();
-    (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
 }
 
 #[cfg(test)]

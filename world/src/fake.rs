@@ -5,9 +5,10 @@
 
 use std::collections::VecDeque;
 
-use rand::{RngExt, SeedableRng};
+use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use stmr_config::fleet::Robot;
+use stmr_config::random::{Stream, gaussian, stream_seed};
 use stmr_ros2::{Header, Odometry, Quaternion, Time, Twist, Vector3};
 
 use crate::kinematics;
@@ -39,7 +40,7 @@ impl FakeRobot {
     #[must_use]
     pub fn new(robot: Robot, noise: Noise, seed: u64) -> Self {
         let o = robot.offset;
-        let rng = ChaCha8Rng::seed_from_u64(seed ^ (u64::from(robot.id) << 32 | 0x5eed));
+        let rng = ChaCha8Rng::seed_from_u64(stream_seed(seed, Stream::Odometry, robot.id));
         Self { robot, x: o.x, y: o.y, theta: o.theta, v: 0.0, omega: 0.0, noise, rng }
     }
 
@@ -53,22 +54,15 @@ impl FakeRobot {
         (self.x, self.y, self.theta) = kinematics::integrate(self.x, self.y, self.theta, self.v, self.omega, dt);
     }
 
-    fn gauss(&mut self) -> f64 {
-        // Box–Muller; 1 − u keeps the logarithm's argument in (0, 1].
-        let u: f64 = self.rng.random();
-        let w: f64 = self.rng.random();
-        (-2.0 * (1.0 - u).ln()).sqrt() * (std::f64::consts::TAU * w).cos()
-    }
-
     /// The odometry it reports now: its true pose in its odometry frame, plus noise.
     pub fn odometry(&mut self, stamp: f64) -> Odometry {
         let (mut x, mut y, mut th) = self.robot.offset.to_odometry(self.x, self.y, self.theta);
         if self.noise.xy > 0.0 {
-            x += self.noise.xy * self.gauss();
-            y += self.noise.xy * self.gauss();
+            x += self.noise.xy * gaussian(&mut self.rng);
+            y += self.noise.xy * gaussian(&mut self.rng);
         }
         if self.noise.theta > 0.0 {
-            th += self.noise.theta * self.gauss();
+            th += self.noise.theta * gaussian(&mut self.rng);
         }
         let mut o = Odometry {
             header: Header { stamp: Time::from_secs_f64(stamp), frame_id: "odom".into() },

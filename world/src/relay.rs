@@ -8,7 +8,6 @@ use stmr_config::fleet::{CmdVelType, Fleet, KeyMapping, Robot};
 use stmr_proto::{AgentId, Pose};
 use stmr_ros2::{Header, Odometry, RosError, Time, Twist, TwistStamped};
 
-
 /// The agent's raw pose at `tick` from the robot's odometry, in the arena frame. `v` and `omega`
 /// are the measured body velocity (forward speed and turn rate), as the odometry reports it.
 #[must_use]

@@ -1,11 +1,12 @@
 //! Configuration of the STMR swarm: scenario files (the schema, its defaults and its errors,
 //! which name the file, the line and the field), fleet files for real robots, and the built-in
-//! scenarios shipped in `deploy/scenarios/`.
+//! scenarios shipped in `deploy/scenarios/`, and the seeds of the run's random streams.
 //!
 //! No I/O: callers read the files and hand over their text.
 
 pub mod builtin;
 pub mod fleet;
+pub mod random;
 pub mod scenario;
 
 pub use scenario::{Scenario, ScenarioError};
