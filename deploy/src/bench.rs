@@ -4,11 +4,25 @@
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
-use anyhow::Context;
 use serde::Serialize;
 use stmr_config::Scenario;
+use stmr_rundir::{RunDirError, Summary};
 
 use crate::up::{UpOptions, up};
+
+/// Why a benchmark could not be completed.
+#[derive(Debug, thiserror::Error)]
+pub enum BenchError {
+    /// `stmr up` itself failed (its error, with its context).
+    #[error("bench run with {agents} agents: {source}")]
+    Up { agents: u32, source: Box<dyn std::error::Error + Send + Sync> },
+    /// The run finished but some of its processes failed.
+    #[error("bench run with {agents} agents failed: {failed:?}")]
+    Failed { agents: u32, failed: Vec<(String, String)> },
+    /// Its `summary.json` could not be read.
+    #[error(transparent)]
+    Summary(#[from] RunDirError),
+}
 
 /// What to measure.
 #[derive(Debug, Clone)]
@@ -97,7 +111,7 @@ async fn one_run(
     agents: u32,
     realtime: bool,
     dir: &Path,
-) -> anyhow::Result<(serde_json::Value, f64, Vec<u64>)> {
+) -> Result<(Summary, f64, Vec<u64>), BenchError> {
     let mut scenario = opts.scenario.clone();
     scenario.agents = agents;
     scenario.duration = opts.seconds;
@@ -128,24 +142,22 @@ async fn one_run(
     let total = start.elapsed().as_secs_f64();
     sampler.abort();
     let rss = samples.lock().unwrap_or_else(std::sync::PoisonError::into_inner).clone();
-    let outcome = outcome?;
+    let outcome = outcome.map_err(|e| BenchError::Up { agents, source: e.into() })?;
     if !outcome.failed.is_empty() {
-        anyhow::bail!("bench run with {agents} agents failed: {:?}", outcome.failed);
+        return Err(BenchError::Failed { agents, failed: outcome.failed });
     }
-    let text = std::fs::read_to_string(&outcome.summary).with_context(|| outcome.summary.display().to_string())?;
-    Ok((serde_json::from_str(&text)?, total, rss))
+    Ok((Summary::read(&outcome.summary)?, total, rss))
 }
 
 /// Run every configured measurement.
-pub async fn bench(opts: &BenchOptions, mut report_row: impl FnMut(&str)) -> anyhow::Result<BenchReport> {
-    let f = |v: &serde_json::Value| v.as_f64().unwrap_or(f64::NAN);
+pub async fn bench(opts: &BenchOptions, mut report_row: impl FnMut(&str)) -> Result<BenchReport, BenchError> {
     let mut lockstep = Vec::new();
     for &n in &opts.lockstep {
         let dir = opts.out.join(format!("lockstep-{n}"));
         let (s, total, _) = one_run(opts, n, false, &dir).await?;
-        let ticks = s["ticks"].as_u64().unwrap_or(0);
-        let simulated = ticks as f64 * f(&s["dt"]);
-        let run = f(&s["wall_seconds"]);
+        let ticks = s.ticks;
+        let simulated = ticks as f64 * s.dt;
+        let run = s.wall_seconds;
         let row = LockstepRow {
             agents: n,
             ticks,
@@ -164,17 +176,18 @@ pub async fn bench(opts: &BenchOptions, mut report_row: impl FnMut(&str)) -> any
     for &n in &opts.realtime {
         let dir = opts.out.join(format!("realtime-{n}"));
         let (s, _, rss) = one_run(opts, n, true, &dir).await?;
-        let l = &s["runtime"]["latency"];
+        let l = s.runtime.as_ref().and_then(|rt| rt.latency.as_ref());
+        let ms = |f: fn(&stmr_rundir::Latency) -> f64| l.map_or(f64::NAN, f);
         let mib = |kb: u64| kb as f64 / 1024.0;
         let row = RealtimeRow {
             agents: n,
-            rate_hz: 1.0 / f(&s["dt"]),
-            samples: l["samples"].as_u64().unwrap_or(0),
-            p50_ms: f(&l["p50_ms"]),
-            p99_ms: f(&l["p99_ms"]),
-            max_ms: f(&l["max_ms"]),
-            missed_agent_ticks: l["missed_ticks"].as_u64().unwrap_or(0),
-            late_world_ticks: l["late_world_ticks"].as_u64().unwrap_or(0),
+            rate_hz: 1.0 / s.dt,
+            samples: l.map_or(0, |l| l.samples),
+            p50_ms: ms(|l| l.p50_ms),
+            p99_ms: ms(|l| l.p99_ms),
+            max_ms: ms(|l| l.max_ms),
+            missed_agent_ticks: l.map_or(0, |l| l.missed_ticks),
+            late_world_ticks: l.map_or(0, |l| l.late_world_ticks),
             agent_rss_mean_mib: if rss.is_empty() { f64::NAN } else { mib(rss.iter().sum::<u64>()) / rss.len() as f64 },
             agent_rss_max_mib: rss.iter().copied().max().map_or(f64::NAN, mib),
         };

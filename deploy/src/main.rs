@@ -7,10 +7,10 @@ use std::path::PathBuf;
 use anyhow::Context;
 use clap::{Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
-use serde_json::Value;
 use stmr_deploy::run::{default_dir, simulate_to_dir};
 use stmr_deploy::scenarios;
 use stmr_deploy::up::{UpOptions, router, up};
+use stmr_rundir::Summary;
 
 /// `println!` that stops quietly when stdout is closed (`stmr scenarios | head`): the command
 /// still finishes its work (a run directory, a report), it just has no one to tell.
@@ -344,9 +344,7 @@ async fn up_cmd(args: UpArgs) -> anyhow::Result<()> {
     };
     let outcome = up(&opts, stmr_net::shutdown_signal(false), |tick, _| bar.set_position(tick + 1)).await?;
     bar.finish_and_clear();
-    if let Ok(text) = std::fs::read_to_string(&outcome.summary)
-        && let Ok(summary) = serde_json::from_str::<Value>(&text)
-    {
+    if let Ok(summary) = Summary::read(&outcome.summary) {
         if args.json {
             out!("{}", serde_json::to_string_pretty(&summary)?);
         } else {
@@ -435,7 +433,6 @@ fn sim(args: &SimArgs) -> anyhow::Result<()> {
     })
     .with_context(|| format!("running {}", scenario.name))?;
     bar.finish_and_clear();
-    let summary = serde_json::to_value(&summary)?;
     if args.json {
         out!("{}", serde_json::to_string_pretty(&summary)?);
     } else {
@@ -451,62 +448,59 @@ fn sim(args: &SimArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn print_table(s: &Value, dir: &std::path::Path) {
-    let f = |v: &Value| v.as_f64().unwrap_or(f64::NAN);
-    let m = &s["final_metrics"];
-    let sc = &s["scenario"];
-    let (ticks, dt) = (s["ticks"].as_u64().unwrap_or(0), f(&s["dt"]));
+/// How a value is spelled in JSON (a kebab-case enum: its name, unquoted).
+fn json_name<T: serde::Serialize>(value: &T) -> String {
+    match serde_json::to_value(value) {
+        Ok(serde_json::Value::String(name)) => name,
+        Ok(other) => other.to_string(),
+        Err(_) => "?".to_owned(),
+    }
+}
+
+fn print_table(s: &Summary, dir: &std::path::Path) {
+    let sc = &s.scenario;
+    let (ticks, dt) = (s.ticks, s.dt);
     let sim_seconds = ticks as f64 * dt;
-    let wall = f(&s["wall_seconds"]);
-    let agents = s["agents"].as_array().cloned().unwrap_or_default();
-    let min_dwell = agents.iter().filter_map(|a| a["average_dwell_time"].as_f64()).fold(f64::INFINITY, f64::min);
-    let max_switches = agents.iter().filter_map(|a| a["switches"].as_u64()).max().unwrap_or(0);
-    let mode = s["runtime"]["mode"].as_str().unwrap_or("in-process");
-    out!(
-        "run        {} (seed {}), {} agents, {ticks} ticks of {dt} s, {mode}",
-        sc["name"].as_str().unwrap_or("?"),
-        s["seed"],
-        s["n"]
-    );
-    out!(
-        "controller {} (gain {}), render {}",
-        sc["controller"]["kind"].as_str().unwrap_or("?"),
-        sc["controller"]["gain"],
-        sc["render"]["model"].as_str().unwrap_or("?")
-    );
+    let wall = s.wall_seconds;
+    let min_dwell = s.agents.iter().filter_map(|a| a.average_dwell_time).fold(f64::INFINITY, f64::min);
+    let max_switches = s.agents.iter().map(|a| a.switches).max().unwrap_or(0);
+    let mode = s.runtime.as_ref().map_or("in-process".to_owned(), |rt| json_name(&rt.mode));
+    out!("run        {} (seed {}), {} agents, {ticks} ticks of {dt} s, {mode}", sc.name, s.seed, s.n);
+    let gain = json_name(&sc.controller.gain);
+    out!("controller {} (gain {gain}), render {}", json_name(&sc.controller.kind), json_name(&sc.render.model));
     out!("wall       {wall:.3} s for {sim_seconds} s simulated ({:.0}x real time)", sim_seconds / wall.max(1e-9));
     out!();
     out!("{:<28} {:>12}", "final metric", "value");
-    for (label, key) in [
-        ("lambda2(G)", "lambda2"),
-        ("lambda2(G union)", "lambda2_union"),
-        ("attentional work", "attentional_work"),
-        ("polarisation", "polarisation"),
-        ("mean heading (rad)", "mean_heading"),
-        ("heading variance (rad^2)", "heading_variance"),
-        ("circular variance", "circular_variance"),
+    let m = s.final_metrics;
+    let metric = |f: fn(&stmr_metrics::MetricsRow) -> f64| m.as_ref().map_or(f64::NAN, f);
+    for (label, value) in [
+        ("lambda2(G)", metric(|m| m.lambda2)),
+        ("lambda2(G union)", metric(|m| m.lambda2_union)),
+        ("attentional work", metric(|m| m.attentional_work)),
+        ("polarisation", metric(|m| m.polarisation)),
+        ("mean heading (rad)", metric(|m| m.mean_heading)),
+        ("heading variance (rad^2)", metric(|m| m.heading_variance)),
+        ("circular variance", metric(|m| m.circular_variance)),
     ] {
-        out!("{label:<28} {:>12.6}", f(&m[key]));
+        out!("{label:<28} {value:>12.6}");
     }
-    out!("{:<28} {:>12}", "switches (total / max)", format!("{} / {max_switches}", s["total_switches"]));
-    if sc["dwell"]["enabled"].as_bool().unwrap_or(false) {
-        out!("{:<28} {:>12.3}", "dwell bound Na (s)", f(&s["average_dwell_time_bound"]));
+    out!("{:<28} {:>12}", "switches (total / max)", format!("{} / {max_switches}", s.total_switches));
+    if sc.dwell.enabled {
+        out!("{:<28} {:>12.3}", "dwell bound Na (s)", s.average_dwell_time_bound);
     } else {
         out!("{:<28} {:>12}", "dwell bound Na (s)", "off");
     }
     if min_dwell.is_finite() {
         out!("{:<28} {:>12.3}", "min average dwell (s)", min_dwell);
     }
-    let rt = &s["runtime"];
-    if rt.is_object() {
-        let events = rt["events"].as_array().cloned().unwrap_or_default();
-        let count = |kind: &str| events.iter().filter(|e| e["kind"] == kind).count();
+    if let Some(rt) = &s.runtime {
+        let count = |kind: &str| rt.events.iter().filter(|e| e.kind == kind).count();
         out!("{:<28} {:>12}", "agents lost / rejoined", format!("{} / {}", count("lost"), count("rejoined")));
-        out!("{:<28} {:>12}", "dropped inbound samples", rt["dropped_total"].to_string());
-        if let Some(l) = rt["latency"].as_object() {
-            out!("{:<28} {:>12.3}", "pose-to-command p50 (ms)", l["p50_ms"].as_f64().unwrap_or(f64::NAN));
-            out!("{:<28} {:>12.3}", "pose-to-command p99 (ms)", l["p99_ms"].as_f64().unwrap_or(f64::NAN));
-            out!("{:<28} {:>12}", "missed agent-ticks", l["missed_ticks"].to_string());
+        out!("{:<28} {:>12}", "dropped inbound samples", rt.dropped_total);
+        if let Some(l) = &rt.latency {
+            out!("{:<28} {:>12.3}", "pose-to-command p50 (ms)", l.p50_ms);
+            out!("{:<28} {:>12.3}", "pose-to-command p99 (ms)", l.p99_ms);
+            out!("{:<28} {:>12}", "missed agent-ticks", l.missed_ticks);
         }
     }
     out!();

@@ -10,4 +10,4 @@ pub mod metrics;
 pub mod tracker;
 
 pub use graph::{Graph, NodeIndex, from_reports, lambda2};
-pub use tracker::{AgentStats, MetricsRow, Tracker};
+pub use tracker::{AgentSummary, MetricsRow, Tracker};

@@ -6,40 +6,56 @@ use stmr_proto::{AgentId, AttentionReport, Pose};
 use crate::graph::{Graph, NodeIndex, from_reports, lambda2};
 use crate::metrics;
 
-/// The monitor's quantities at one tick.
-#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
+/// The monitor's quantities at one tick. In JSON a NaN is written as `null` (serde_json's
+/// rule) and read back as NaN.
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct MetricsRow {
     /// Tick number.
     pub tick: u64,
     /// Time of the tick (s).
+    #[serde(deserialize_with = "nan_if_null")]
     pub t: f64,
     /// λ₂ of the instantaneous graph G(t) over the live agents.
+    #[serde(deserialize_with = "nan_if_null")]
     pub lambda2: f64,
     /// λ₂ of the union graph G∪(t) over the tracker's fixed node set.
+    #[serde(deserialize_with = "nan_if_null")]
     pub lambda2_union: f64,
     /// Attentional work W(t) = ∫ λ₂(G∪) dt (trapezoid; 0 at the first tick).
+    #[serde(deserialize_with = "nan_if_null")]
     pub attentional_work: f64,
     /// Polarisation of the live agents' headings.
+    #[serde(deserialize_with = "nan_if_null")]
     pub polarisation: f64,
     /// Circular mean heading (rad).
+    #[serde(deserialize_with = "nan_if_null")]
     pub mean_heading: f64,
     /// Mean squared wrapped deviation from the mean heading (rad²).
+    #[serde(deserialize_with = "nan_if_null")]
     pub heading_variance: f64,
     /// 1 − polarisation.
+    #[serde(deserialize_with = "nan_if_null")]
     pub circular_variance: f64,
 }
 
-/// Switching statistics of one agent.
-#[derive(Debug, Clone, PartialEq)]
-pub struct AgentStats {
+/// An f64 that JSON may carry as `null` (how serde_json writes NaN).
+fn nan_if_null<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+    use serde::Deserialize;
+    Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
+}
+
+/// Switching statistics of one agent: the tracker's running view, and the `agents` entries of
+/// a run's `summary.json`.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct AgentSummary {
     /// The agent.
     pub agent: AgentId,
     /// Number of reports with `stmd.switched == true`.
     pub switches: u64,
-    /// (t_last − t_first) / switches over the observed ticks; `None` with no switches.
+    /// (t_last − t_first) / switches over the observed ticks (s); `None` (null) with no switch.
     pub average_dwell_time: Option<f64>,
-    /// The latest reported STMD target.
-    pub target: Option<AgentId>,
+    /// The latest reported STMD target (at the end of a run, the final one).
+    pub final_target: Option<AgentId>,
 }
 
 #[derive(Debug, Clone, Copy, Default)]
@@ -144,17 +160,17 @@ impl Tracker {
 
     /// Switching statistics of every agent of the fixed node set, in id order.
     #[must_use]
-    pub fn agent_stats(&self) -> Vec<AgentStats> {
+    pub fn agent_summaries(&self) -> Vec<AgentSummary> {
         let elapsed = self.span.map_or(0.0, |(first, last)| last - first);
         self.index
             .ids()
             .iter()
             .zip(&self.agents)
-            .map(|(&agent, st)| AgentStats {
+            .map(|(&agent, st)| AgentSummary {
                 agent,
                 switches: st.switches,
                 average_dwell_time: metrics::average_dwell_time(elapsed, st.switches),
-                target: st.target,
+                final_target: st.target,
             })
             .collect()
     }
@@ -287,11 +303,11 @@ mod tests {
         }
         let elapsed = 4.5 - 0.5;
         assert_eq!(
-            tr.agent_stats(),
+            tr.agent_summaries(),
             vec![
-                AgentStats { agent: 1, switches: 2, average_dwell_time: Some(elapsed / 2.0), target: Some(2) },
-                AgentStats { agent: 2, switches: 0, average_dwell_time: None, target: Some(3) },
-                AgentStats { agent: 3, switches: 1, average_dwell_time: Some(elapsed), target: Some(1) },
+                AgentSummary { agent: 1, switches: 2, average_dwell_time: Some(elapsed / 2.0), final_target: Some(2) },
+                AgentSummary { agent: 2, switches: 0, average_dwell_time: None, final_target: Some(3) },
+                AgentSummary { agent: 3, switches: 1, average_dwell_time: Some(elapsed), final_target: Some(1) },
             ]
         );
     }

@@ -5,8 +5,9 @@ use std::fs::File;
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use stmr_config::Scenario;
+pub use stmr_metrics::AgentSummary;
 use stmr_metrics::{MetricsRow, Tracker};
 use stmr_proto::{AgentId, AttentionReport, ClockMode, PoseFrame, VelocityCommand};
 
@@ -27,18 +28,8 @@ fn io(path: &Path) -> impl Fn(std::io::Error) -> RunDirError + '_ {
     move |source| RunDirError::Io { path: path.to_owned(), source }
 }
 
-/// Per-agent switching statistics.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct AgentSummary {
-    pub agent: AgentId,
-    pub switches: u64,
-    /// (t − t₀) / N_σ (s); null with no switch.
-    pub average_dwell_time: Option<f64>,
-    pub final_target: Option<AgentId>,
-}
-
 /// Something that happened to an agent during a distributed run.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Event {
     pub tick: u64,
     pub agent: AgentId,
@@ -50,7 +41,7 @@ pub struct Event {
 }
 
 /// Pose-to-command latency statistics (real time), in milliseconds.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Latency {
     pub samples: u64,
     pub p50_ms: f64,
@@ -88,7 +79,7 @@ impl Latency {
 }
 
 /// What a distributed run adds to the summary.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct RuntimeSummary {
     pub mode: ClockMode,
     pub events: Vec<Event>,
@@ -101,7 +92,7 @@ pub struct RuntimeSummary {
 }
 
 /// `summary.json`.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Summary {
     /// The scenario as run, every default resolved.
     pub scenario: Scenario,
@@ -119,6 +110,29 @@ pub struct Summary {
     pub wall_seconds: f64,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub runtime: Option<RuntimeSummary>,
+}
+
+/// The summary's file name in a run directory.
+pub const SUMMARY_FILE: &str = "summary.json";
+
+impl Summary {
+    /// The text of `summary.json`: pretty-printed JSON and a final newline.
+    pub fn to_json(&self) -> Result<String, RunDirError> {
+        let mut text = serde_json::to_string_pretty(self)?;
+        text.push('\n');
+        Ok(text)
+    }
+
+    /// Parse the text of a `summary.json`.
+    pub fn from_json(text: &str) -> Result<Self, RunDirError> {
+        Ok(serde_json::from_str(text)?)
+    }
+
+    /// Read a `summary.json` (`path` is the file, e.g. `dir.join(SUMMARY_FILE)`).
+    pub fn read(path: &Path) -> Result<Self, RunDirError> {
+        let text = std::fs::read_to_string(path).map_err(io(path))?;
+        Self::from_json(&text)
+    }
 }
 
 /// Streams one run into its directory.
@@ -219,17 +233,7 @@ impl Recorder {
         log.write(&Record::End { ticks: self.last.map_or(0, |r| r.tick), wall_seconds }).map_err(io(&self.lpath))?;
         self.traj.finish().map_err(io(&self.tpath))?;
         self.metrics.finish().map_err(io(&self.mpath))?;
-        let agents: Vec<AgentSummary> = self
-            .tracker
-            .agent_stats()
-            .into_iter()
-            .map(|a| AgentSummary {
-                agent: a.agent,
-                switches: a.switches,
-                average_dwell_time: a.average_dwell_time,
-                final_target: a.target,
-            })
-            .collect();
+        let agents = self.tracker.agent_summaries();
         let summary = Summary {
             scenario: scenario.clone(),
             seed: scenario.seed,
@@ -243,17 +247,78 @@ impl Recorder {
             wall_seconds,
             runtime,
         };
-        let spath = self.dir.join("summary.json");
-        let mut text = serde_json::to_string_pretty(&summary)?;
-        text.push('\n');
-        std::fs::write(&spath, text).map_err(io(&spath))?;
+        let spath = self.dir.join(SUMMARY_FILE);
+        std::fs::write(&spath, summary.to_json()?).map_err(io(&spath))?;
         Ok(summary)
     }
 }
 
 #[cfg(test)]
 mod tests {
-    use super::Latency;
+    use super::*;
+
+    fn summary() -> Summary {
+        let text = "name = \"s\"\nagents = 2\ndt = 0.05\nduration = 1.0\nspeed = 0.1\n";
+        let scenario = Scenario::from_toml_str(text, "s.toml").unwrap();
+        let row = MetricsRow { tick: 20, t: 1.0, lambda2: 0.5, polarisation: f64::NAN, ..MetricsRow::default() };
+        let mut drops = BTreeMap::new();
+        drops.insert("world".to_owned(), BTreeMap::from([("cmd/decode".to_owned(), 3)]));
+        Summary {
+            seed: scenario.seed,
+            n: scenario.agents,
+            ticks: 20,
+            dt: scenario.dt,
+            average_dwell_time_bound: scenario.dwell.average_dwell_time(),
+            total_switches: 2,
+            agents: vec![
+                AgentSummary { agent: 0, switches: 2, average_dwell_time: Some(0.5), final_target: Some(1) },
+                AgentSummary { agent: 1, switches: 0, average_dwell_time: None, final_target: None },
+            ],
+            final_metrics: Some(row),
+            wall_seconds: 0.25,
+            runtime: Some(RuntimeSummary {
+                mode: ClockMode::Lockstep,
+                events: vec![Event { tick: 3, agent: 1, kind: "lost".into(), detail: "deadline".into() }],
+                drops,
+                dropped_total: 3,
+                latency: Some(Latency::from_samples(vec![1.0, 2.0], 1, 0)),
+            }),
+            scenario,
+        }
+    }
+
+    #[test]
+    fn summary_json_reads_back_to_the_same_summary_and_the_same_bytes() {
+        let s = summary();
+        let text = s.to_json().unwrap();
+        assert!(text.ends_with("}\n"));
+        // NaN travels as null (serde_json's rule) and comes back as NaN.
+        assert!(text.contains("\"polarisation\": null"), "{text}");
+        let back = Summary::from_json(&text).unwrap();
+        assert_eq!(back.to_json().unwrap(), text);
+        assert!(back.final_metrics.is_some_and(|m| m.polarisation.is_nan() && m.lambda2 == 0.5));
+        let (mut a, mut b) = (s.clone(), back);
+        (a.final_metrics, b.final_metrics) = (None, None);
+        assert_eq!(a, b);
+        // Without a runtime (in process) the key is absent, and still reads back.
+        let mut local = s;
+        local.runtime = None;
+        let text = local.to_json().unwrap();
+        assert!(!text.contains("\"runtime\""));
+        assert_eq!(Summary::from_json(&text).unwrap().runtime, None);
+    }
+
+    #[test]
+    fn a_recorded_summary_is_read_back_from_its_run_directory() {
+        let tmp = tempfile::tempdir().unwrap();
+        let s = summary();
+        let rec = Recorder::create(tmp.path(), &s.scenario, None, "test").unwrap();
+        let written = rec.finish(&s.scenario, 0.5, None).unwrap();
+        let read = Summary::read(&tmp.path().join(SUMMARY_FILE)).unwrap();
+        assert_eq!(read, written);
+        assert_eq!(std::fs::read_to_string(tmp.path().join(SUMMARY_FILE)).unwrap(), written.to_json().unwrap());
+        assert!(matches!(Summary::read(&tmp.path().join("nope.json")), Err(RunDirError::Io { .. })));
+    }
 
     #[test]
     fn latency_percentiles_are_nearest_rank_of_the_sorted_samples() {

@@ -299,9 +299,9 @@ fn markdown(r: &Recomputed, args: &ReportArgs, damage: Option<&LogError>) -> Str
     }
     let _ = writeln!(md, "\n## Switching (N̄ₐ = {:.3} s)\n", s.dwell.average_dwell_time());
     let _ = writeln!(md, "| agent | switches | average dwell time (s) | final target |\n|---|---|---|---|");
-    for a in r.tracker.agent_stats() {
+    for a in r.tracker.agent_summaries() {
         let dwell = a.average_dwell_time.map_or("—".to_owned(), |d| format!("{d:.3}"));
-        let target = a.target.map_or("—".to_owned(), |t| t.to_string());
+        let target = a.final_target.map_or("—".to_owned(), |t| t.to_string());
         let _ = writeln!(md, "| {} | {} | {dwell} | {target} |", a.agent, a.switches);
     }
     let _ = writeln!(md, "\nSwitching signal of agent {} (time → target):\n", args.agent);
@@ -331,12 +331,7 @@ fn markdown(r: &Recomputed, args: &ReportArgs, damage: Option<&LogError>) -> Str
 fn json(r: &Recomputed, damage: Option<&LogError>) -> String {
     use serde_json::json;
     let last = r.rows.last();
-    let agents: Vec<_> = r
-        .tracker
-        .agent_stats()
-        .iter()
-        .map(|a| json!({"agent": a.agent, "switches": a.switches, "average_dwell_time": a.average_dwell_time, "final_target": a.target}))
-        .collect();
+    let agents = r.tracker.agent_summaries();
     let events: Vec<_> = r
         .events
         .iter()
