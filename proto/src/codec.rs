@@ -59,15 +59,19 @@ impl CodecError {
     }
 }
 
-/// A field that failed validation.
-#[derive(Debug, Clone, PartialEq, Eq)]
+/// A field that failed validation: the typed error of every `validate`/`check` (wire messages,
+/// scenarios, fleets, ROS messages).
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("field `{field}`: {reason}")]
 pub struct Invalid {
+    /// Dotted path of the field.
     pub field: &'static str,
     pub reason: String,
 }
 
 impl Invalid {
-    fn new(field: &'static str, reason: impl Into<String>) -> Self {
+    /// `field` is invalid because `reason`.
+    pub fn new(field: &'static str, reason: impl Into<String>) -> Self {
         Self { field, reason: reason.into() }
     }
 }
@@ -261,6 +265,15 @@ mod tests {
                 AttentionReport { agent, tick, edges, stmd }
             },
         )
+    }
+
+    #[test]
+    fn an_invalid_field_is_a_typed_error_naming_the_field() {
+        let e = finite("pose.x", f64::NAN).unwrap_err();
+        assert_eq!(e, Invalid { field: "pose.x", reason: "NaN is not finite".into() });
+        assert_eq!(e.to_string(), "field `pose.x`: NaN is not finite");
+        let boxed: Box<dyn std::error::Error> = Box::new(e);
+        assert!(boxed.source().is_none());
     }
 
     proptest! {

@@ -115,12 +115,12 @@ impl Suite {
 fn finish(mut s: Scenario, source: &str) -> Result<Scenario, LoadError> {
     let checked = s.check();
     s.resolve();
-    checked.map_err(|(field, message)| {
+    checked.map_err(|e| {
         LoadError::Invalid(ScenarioError {
             file: format!("{source} (as edited by stmr paper)"),
             line: None,
-            field: Some(field.to_owned()),
-            message,
+            field: Some(e.field.to_owned()),
+            message: e.reason,
         })
     })?;
     Ok(s)

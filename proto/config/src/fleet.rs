@@ -19,6 +19,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::scenario::{Limits, ScenarioError, header, key_of, line_of_field, toml_error};
+use stmr_proto::Invalid;
 use stmr_proto::keys::Swarm;
 use stmr_ros2::{ODOMETRY_DDS, ODOMETRY_HASH, TWIST_DDS, TWIST_HASH, TWIST_STAMPED_DDS, TWIST_STAMPED_HASH};
 
@@ -297,7 +298,7 @@ impl Fleet {
                 return Err(top(field, format!("must be in 10..=60000 ms, got {ms}")));
             }
         }
-        check_limits(&raw.limits).map_err(|(f, m)| top(f, m))?;
+        check_limits(&raw.limits).map_err(|e| top(e.field, e.reason))?;
         if raw.robots.is_empty() {
             return Err(top("robots", "the fleet has no [[robots]]".into()));
         }
@@ -336,7 +337,7 @@ impl Fleet {
                 return Err(at(i, "offset", "x, y and theta must be finite".into()));
             }
             let limits = r.limits.clone().unwrap_or_else(|| raw.limits.clone());
-            check_limits(&limits).map_err(|(f, m)| at(i, f, m))?;
+            check_limits(&limits).map_err(|e| at(i, e.field, e.reason))?;
             let cmd_vel = r.cmd_vel.unwrap_or(raw.cmd_vel);
             let odom_hash = r.odom_hash.clone().unwrap_or_else(|| ODOMETRY_HASH.into());
             let cmd_vel_hash = r.cmd_vel_hash.clone().unwrap_or_else(|| match cmd_vel {
@@ -401,10 +402,10 @@ impl Fleet {
     }
 }
 
-fn check_limits(l: &Limits) -> Result<(), (&'static str, String)> {
+fn check_limits(l: &Limits) -> Result<(), Invalid> {
     for (field, x) in [("limits.v_max", l.v_max), ("limits.omega_max", l.omega_max)] {
         if !(x.is_finite() && x > 0.0) {
-            return Err((field, format!("must be a finite number > 0, got {x}")));
+            return Err(Invalid::new(field, format!("must be a finite number > 0, got {x}")));
         }
     }
     Ok(())

@@ -15,7 +15,7 @@ pub use scenario::{Scenario, ScenarioError};
 impl stmr_proto::Message for Scenario {
     const KIND: &'static str = "scenario";
     fn validate(&self) -> Result<(), stmr_proto::Invalid> {
-        self.check().map_err(|(field, reason)| stmr_proto::Invalid { field, reason })
+        self.check()
     }
 }
 

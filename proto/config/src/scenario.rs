@@ -7,6 +7,7 @@
 use std::fmt;
 
 use serde::{Deserialize, Serialize};
+use stmr_proto::Invalid;
 
 /// A whole run: swarm size, initial conditions, controller, dwell gate, rendering, limits, time.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -150,26 +151,26 @@ impl Controller {
     }
 
     /// Validate; `at` names the fields (gain, radius, noise, sigma, beta, coupling) in errors.
-    fn check(&self, at: [&'static str; 6]) -> Result<(), (&'static str, String)> {
+    fn check(&self, at: [&'static str; 6]) -> Result<(), Invalid> {
         let [gain, radius, noise, sigma, beta, coupling] = at;
         let g = self.gain();
         if !g.is_finite() {
-            return Err((gain, format!("must be finite, got {g}")));
+            return Err(Invalid::new(gain, format!("must be finite, got {g}")));
         }
         if !(self.radius.is_finite() && self.radius > 0.0) {
-            return Err((radius, format!("must be a finite number > 0, got {}", self.radius)));
+            return Err(Invalid::new(radius, format!("must be a finite number > 0, got {}", self.radius)));
         }
         if !(self.noise.is_finite() && self.noise >= 0.0) {
-            return Err((noise, format!("must be finite and ≥ 0, got {}", self.noise)));
+            return Err(Invalid::new(noise, format!("must be finite and ≥ 0, got {}", self.noise)));
         }
         if !(self.sigma.is_finite() && self.sigma > 0.0) {
-            return Err((sigma, format!("must be a finite number > 0, got {}", self.sigma)));
+            return Err(Invalid::new(sigma, format!("must be a finite number > 0, got {}", self.sigma)));
         }
         if !(self.beta.is_finite() && self.beta >= 0.0) {
-            return Err((beta, format!("must be finite and ≥ 0, got {}", self.beta)));
+            return Err(Invalid::new(beta, format!("must be finite and ≥ 0, got {}", self.beta)));
         }
         if !self.coupling.is_finite() {
-            return Err((coupling, format!("must be finite, got {}", self.coupling)));
+            return Err(Invalid::new(coupling, format!("must be finite, got {}", self.coupling)));
         }
         Ok(())
     }
@@ -424,7 +425,7 @@ impl Scenario {
         }
         let checked = scenario.check();
         scenario.resolve();
-        if let Err((field, message)) = checked {
+        if let Err(Invalid { field, reason: message }) = checked {
             let by_override = overridden.iter().any(|k| k == field || field.starts_with(&format!("{k}.")));
             return Err(if by_override {
                 ScenarioError { file: "--set".into(), line: None, field: Some(field.into()), message }
@@ -476,41 +477,44 @@ impl Scenario {
         t
     }
 
-    /// Semantic validation: `Err((dotted field, reason))`.
-    pub fn check(&self) -> Result<(), (&'static str, String)> {
-        fn positive(field: &'static str, x: f64) -> Result<(), (&'static str, String)> {
+    /// Semantic validation: `Err(Invalid::new(dotted field, reason))`.
+    pub fn check(&self) -> Result<(), Invalid> {
+        fn positive(field: &'static str, x: f64) -> Result<(), Invalid> {
             if x.is_finite() && x > 0.0 {
                 Ok(())
             } else {
-                Err((field, format!("must be a finite number > 0, got {x}")))
+                Err(Invalid::new(field, format!("must be a finite number > 0, got {x}")))
             }
         }
-        fn finite(field: &'static str, x: f64) -> Result<(), (&'static str, String)> {
-            if x.is_finite() { Ok(()) } else { Err((field, format!("must be finite, got {x}"))) }
+        fn finite(field: &'static str, x: f64) -> Result<(), Invalid> {
+            if x.is_finite() { Ok(()) } else { Err(Invalid::new(field, format!("must be finite, got {x}"))) }
         }
         if self.name.is_empty()
             || !self.name.bytes().all(|b| b.is_ascii_alphanumeric() || b == b'-' || b == b'_' || b == b'.')
         {
-            return Err(("name", format!("{:?} must be non-empty and use only [A-Za-z0-9._-]", self.name)));
+            return Err(Invalid::new("name", format!("{:?} must be non-empty and use only [A-Za-z0-9._-]", self.name)));
         }
         if self.agents == 0 || self.agents > MAX_AGENTS {
-            return Err(("agents", format!("must be in 1..={MAX_AGENTS}, got {}", self.agents)));
+            return Err(Invalid::new("agents", format!("must be in 1..={MAX_AGENTS}, got {}", self.agents)));
         }
         positive("dt", self.dt)?;
         if self.dt > 60.0 {
-            return Err(("dt", format!("must be at most 60 s, got {}", self.dt)));
+            return Err(Invalid::new("dt", format!("must be at most 60 s, got {}", self.dt)));
         }
         if !(self.duration.is_finite() && self.duration >= 0.0) {
-            return Err(("duration", format!("must be a finite number ≥ 0, got {}", self.duration)));
+            return Err(Invalid::new("duration", format!("must be a finite number ≥ 0, got {}", self.duration)));
         }
         if self.duration / self.dt > MAX_TICKS as f64 {
-            return Err(("duration", format!("duration / dt exceeds {MAX_TICKS} steps")));
+            return Err(Invalid::new("duration", format!("duration / dt exceeds {MAX_TICKS} steps")));
         }
         positive("limits.v_max", self.limits.v_max)?;
         positive("limits.omega_max", self.limits.omega_max)?;
         finite("speed", self.speed)?;
         if self.speed.abs() > self.limits.v_max {
-            return Err(("speed", format!("|{}| exceeds limits.v_max = {}", self.speed, self.limits.v_max)));
+            return Err(Invalid::new(
+                "speed",
+                format!("|{}| exceeds limits.v_max = {}", self.speed, self.limits.v_max),
+            ));
         }
         let i = &self.initial;
         finite("initial.center_x", i.center_x)?;
@@ -520,10 +524,13 @@ impl Scenario {
             InitialKind::Square => positive("initial.side", i.side)?,
             InitialKind::Poses => {
                 if i.poses.len() != self.agents as usize {
-                    return Err(("initial.poses", format!("has {} poses for {} agents", i.poses.len(), self.agents)));
+                    return Err(Invalid::new(
+                        "initial.poses",
+                        format!("has {} poses for {} agents", i.poses.len(), self.agents),
+                    ));
                 }
                 if i.poses.iter().any(|p| !(p.x.is_finite() && p.y.is_finite() && p.theta.is_finite())) {
-                    return Err(("initial.poses", "every x, y, theta must be finite".into()));
+                    return Err(Invalid::new("initial.poses", "every x, y, theta must be finite"));
                 }
             }
         }
@@ -545,22 +552,25 @@ impl Scenario {
                 "overrides.controller.coupling",
             ])?;
             if let Some(a) = o.agents.iter().find(|&&a| a >= self.agents) {
-                return Err(("overrides.agents", format!("agent {a} is not one of 0..{}", self.agents)));
+                return Err(Invalid::new("overrides.agents", format!("agent {a} is not one of 0..{}", self.agents)));
             }
         }
         let d = &self.dwell;
         if !(d.n0.is_finite() && d.n0 >= 1.0) {
-            return Err(("dwell.n0", format!("must be ≥ 1, got {}", d.n0)));
+            return Err(Invalid::new("dwell.n0", format!("must be ≥ 1, got {}", d.n0)));
         }
         if let Some(na) = d.na {
             positive("dwell.na", na)?;
         } else {
             if !(d.mu.is_finite() && d.mu > 1.0) {
-                return Err(("dwell.mu", format!("must be > 1 (or give dwell.na), got {}", d.mu)));
+                return Err(Invalid::new("dwell.mu", format!("must be > 1 (or give dwell.na), got {}", d.mu)));
             }
             positive("dwell.lambda", d.lambda)?;
             if !(d.epsilon.is_finite() && d.epsilon > 0.0 && d.epsilon < d.lambda) {
-                return Err(("dwell.epsilon", format!("must lie in (0, λ = {}), got {}", d.lambda, d.epsilon)));
+                return Err(Invalid::new(
+                    "dwell.epsilon",
+                    format!("must lie in (0, λ = {}), got {}", d.lambda, d.epsilon),
+                ));
             }
         }
         let sn = &self.sensing;
@@ -570,20 +580,20 @@ impl Scenario {
             ("sensing.latency", sn.latency),
         ] {
             if !(x.is_finite() && x >= 0.0) {
-                return Err((field, format!("must be finite and ≥ 0, got {x}")));
+                return Err(Invalid::new(field, format!("must be finite and ≥ 0, got {x}")));
             }
         }
         if sn.latency > 10.0 {
-            return Err(("sensing.latency", format!("must be at most 10 s, got {}", sn.latency)));
+            return Err(Invalid::new("sensing.latency", format!("must be at most 10 s, got {}", sn.latency)));
         }
         let r = &self.render;
         if !(8..=65_536).contains(&r.pixels) {
-            return Err(("render.pixels", format!("must be in 8..=65536, got {}", r.pixels)));
+            return Err(Invalid::new("render.pixels", format!("must be in 8..=65536, got {}", r.pixels)));
         }
         if r.model == RenderModel::Disc {
             positive("render.radius", r.radius)?;
         } else if !(r.radius.is_finite() && r.radius >= 0.0) {
-            return Err(("render.radius", format!("must be finite and ≥ 0, got {}", r.radius)));
+            return Err(Invalid::new("render.radius", format!("must be finite and ≥ 0, got {}", r.radius)));
         }
         Ok(())
     }

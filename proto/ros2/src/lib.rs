@@ -15,6 +15,7 @@ use std::fmt;
 
 use serde::de::{self, Deserializer, Visitor};
 use serde::{Deserialize, Serialize};
+use stmr_proto::Invalid;
 
 /// Largest ROS payload accepted (an Odometry with short frame ids is about 700 bytes).
 pub const MAX_CDR_PAYLOAD: usize = 64 * 1024;
@@ -221,18 +222,18 @@ pub trait RosMessage: Serialize + for<'de> Deserialize<'de> {
     const DDS: &'static str;
     /// RIHS01 hash of ROS 2 Jazzy.
     const HASH: &'static str;
-    /// Semantic checks: every number finite, strings bounded. `Err((field, reason))`.
-    fn validate(&self) -> Result<(), (&'static str, String)>;
+    /// Semantic checks: every number finite, strings bounded. `Err(Invalid::new(field, reason))`.
+    fn validate(&self) -> Result<(), Invalid>;
 }
 
-fn finite(field: &'static str, xs: &[f64]) -> Result<(), (&'static str, String)> {
+fn finite(field: &'static str, xs: &[f64]) -> Result<(), Invalid> {
     match xs.iter().find(|x| !x.is_finite()) {
-        Some(x) => Err((field, format!("{x} is not finite"))),
+        Some(x) => Err(Invalid::new(field, format!("{x} is not finite"))),
         None => Ok(()),
     }
 }
 
-fn twist_ok(t: &Twist, field: &'static str) -> Result<(), (&'static str, String)> {
+fn twist_ok(t: &Twist, field: &'static str) -> Result<(), Invalid> {
     finite(field, &[t.linear.x, t.linear.y, t.linear.z, t.angular.x, t.angular.y, t.angular.z])
 }
 
@@ -240,7 +241,7 @@ impl RosMessage for Twist {
     const TYPE: &'static str = "geometry_msgs/msg/Twist";
     const DDS: &'static str = TWIST_DDS;
     const HASH: &'static str = TWIST_HASH;
-    fn validate(&self) -> Result<(), (&'static str, String)> {
+    fn validate(&self) -> Result<(), Invalid> {
         twist_ok(self, "twist")
     }
 }
@@ -249,7 +250,7 @@ impl RosMessage for TwistStamped {
     const TYPE: &'static str = "geometry_msgs/msg/TwistStamped";
     const DDS: &'static str = TWIST_STAMPED_DDS;
     const HASH: &'static str = TWIST_STAMPED_HASH;
-    fn validate(&self) -> Result<(), (&'static str, String)> {
+    fn validate(&self) -> Result<(), Invalid> {
         twist_ok(&self.twist, "twist")
     }
 }
@@ -258,14 +259,17 @@ impl RosMessage for Odometry {
     const TYPE: &'static str = "nav_msgs/msg/Odometry";
     const DDS: &'static str = ODOMETRY_DDS;
     const HASH: &'static str = ODOMETRY_HASH;
-    fn validate(&self) -> Result<(), (&'static str, String)> {
+    fn validate(&self) -> Result<(), Invalid> {
         let p = &self.pose.pose;
         finite("pose.pose.position", &[p.position.x, p.position.y, p.position.z])?;
         let q = p.orientation;
         finite("pose.pose.orientation", &[q.x, q.y, q.z, q.w])?;
         let norm2 = q.x * q.x + q.y * q.y + q.z * q.z + q.w * q.w;
         if !(norm2 > 1e-6 && norm2.is_finite()) {
-            return Err(("pose.pose.orientation", format!("quaternion of squared norm {norm2} has no heading")));
+            return Err(Invalid::new(
+                "pose.pose.orientation",
+                format!("quaternion of squared norm {norm2} has no heading"),
+            ));
         }
         finite("pose.covariance", self.pose.covariance.as_flattened())?;
         twist_ok(&self.twist.twist, "twist.twist")?;
@@ -307,7 +311,7 @@ fn ros_string<'de, D: Deserializer<'de>>(d: D) -> Result<String, D::Error> {
 
 /// Encode `msg` as a ROS 2 payload: `00 01 00 00` then little-endian CDR.
 pub fn encode_cdr<M: RosMessage>(msg: &M) -> Result<Vec<u8>, RosError> {
-    msg.validate().map_err(|(field, reason)| RosError::Invalid { kind: M::TYPE, field, reason })?;
+    msg.validate().map_err(|Invalid { field, reason }| RosError::Invalid { kind: M::TYPE, field, reason })?;
     let body = cdr_encoding::to_vec::<M, byteorder::LittleEndian>(msg)
         .map_err(|e| RosError::Encode { kind: M::TYPE, reason: e.to_string() })?;
     let mut out = Vec::with_capacity(4 + body.len());
@@ -340,7 +344,7 @@ pub fn decode_cdr<M: RosMessage>(bytes: &[u8]) -> Result<M, RosError> {
     if rest.len() > 3 || rest.iter().any(|&b| b != 0) {
         return Err(RosError::Trailing { kind: M::TYPE, extra: rest.len() });
     }
-    msg.validate().map_err(|(field, reason)| RosError::Invalid { kind: M::TYPE, field, reason })?;
+    msg.validate().map_err(|Invalid { field, reason }| RosError::Invalid { kind: M::TYPE, field, reason })?;
     Ok(msg)
 }
 
