@@ -41,26 +41,10 @@ pub enum Record {
     ProcessDrops { process: String, counts: Vec<(String, u64)> },
 }
 
-/// CRC-32 (IEEE 802.3, reflected, as zlib and PNG use).
+/// CRC-32 (IEEE 802.3, reflected, as zlib and PNG use), by `crc32fast`.
 #[must_use]
 pub fn crc32(bytes: &[u8]) -> u32 {
-    const fn table() -> [u32; 256] {
-        let mut t = [0u32; 256];
-        let mut i = 0;
-        while i < 256 {
-            let mut c = i as u32;
-            let mut k = 0;
-            while k < 8 {
-                c = if c & 1 != 0 { 0xEDB8_8320 ^ (c >> 1) } else { c >> 1 };
-                k += 1;
-            }
-            t[i] = c;
-            i += 1;
-        }
-        t
-    }
-    static TABLE: [u32; 256] = table();
-    !bytes.iter().fold(!0u32, |c, &b| TABLE[((c ^ u32::from(b)) & 0xFF) as usize] ^ (c >> 8))
+    crc32fast::hash(bytes)
 }
 
 fn config() -> impl bincode::config::Config {
