@@ -84,30 +84,80 @@ impl DwellGate {
     }
 }
 
+/// The window of a switching signal that comes closest to the average-dwell-time bound, or
+/// exceeds it most.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DwellExcess {
+    /// First and last tick of the window (both switches).
+    pub from: u64,
+    pub to: u64,
+    /// N_σ over the window: the switches in [from, to].
+    pub switches: usize,
+    /// N_σ − (N₀ + (t − s)/N_a): the bound holds on every window exactly when this is ≤ 0.
+    pub excess: f64,
+}
+
+/// Tolerance for [`DwellExcess::excess`] when checking the bound: it absorbs only the rounding of
+/// the check itself (times are exact tick multiples k·dt), far below the one-switch granularity
+/// of N_σ.
+pub const DWELL_CHECK_TOLERANCE: f64 = 1e-9;
+
+/// The worst window of a switching signal (`switch_ticks`: the ticks at which it changed from
+/// one target to another, ascending) against N_σ(t, s) ≤ N₀ + (t − s)/N_a, over every window
+/// whose ends are switch times (the binding windows: any other window contains no more switches
+/// and is at least as long). `None` for a signal without switches. Pure; the gate's own test,
+/// `stmr paper`'s claim and the recorded-run test all judge the bound with it.
+#[must_use]
+pub fn worst_dwell_excess(switch_ticks: &[u64], dt: f64, n0: f64, na: f64) -> Option<DwellExcess> {
+    let mut worst: Option<DwellExcess> = None;
+    for (i, &from) in switch_ticks.iter().enumerate() {
+        for (j, &to) in switch_ticks.iter().enumerate().skip(i) {
+            let switches = j - i + 1;
+            let span = to.saturating_sub(from) as f64 * dt;
+            let excess = switches as f64 - (n0 + span / na);
+            if worst.is_none_or(|w| excess > w.excess) {
+                worst = Some(DwellExcess { from, to, switches, excess });
+            }
+        }
+    }
+    worst
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use rand::{RngExt, SeedableRng};
     use rand_chacha::ChaCha8Rng;
 
-    /// Check N_σ(t, s) ≤ N₀ + (t − s)/N_a on every window [s, t] whose ends are switch times (the
-    /// binding windows: any other window contains no more switches and is at least as long).
-    /// Times are exact tick multiples k·dt; 1e-9 absorbs only the rounding of this very check,
-    /// far below the one-switch granularity of N_σ.
+    /// The gate's switches must respect the bound on every window.
     fn assert_dwell_bound(switch_ticks: &[u64], dt: f64, n0: f64, na: f64) {
-        for i in 0..switch_ticks.len() {
-            for j in i..switch_ticks.len() {
-                let count = (j - i + 1) as f64;
-                let span = (switch_ticks[j] - switch_ticks[i]) as f64 * dt;
-                assert!(
-                    count <= n0 + span / na + 1e-9,
-                    "{count} switches in [{}, {}] s exceed N0 + (t-s)/Na = {}",
-                    switch_ticks[i] as f64 * dt,
-                    switch_ticks[j] as f64 * dt,
-                    n0 + span / na
-                );
-            }
+        if let Some(w) = worst_dwell_excess(switch_ticks, dt, n0, na) {
+            assert!(
+                w.excess <= DWELL_CHECK_TOLERANCE,
+                "{} switches in [{}, {}] s exceed N0 + (t-s)/Na by {}",
+                w.switches,
+                w.from as f64 * dt,
+                w.to as f64 * dt,
+                w.excess
+            );
         }
+    }
+
+    #[test]
+    fn dwell_excess_is_positive_exactly_when_a_window_breaks_the_bound() {
+        let excess = |ticks: &[u64]| worst_dwell_excess(ticks, 0.1, 1.0, 1.0).map(|w| w.excess);
+        // N₀ = 1, N_a = 1 s, dt = 0.1 s: two switches need ≥ 1 s between them.
+        assert!(excess(&[0, 10]).unwrap() <= 1e-12);
+        assert!(excess(&[0, 9]).unwrap() > 0.0);
+        // Three switches 1 s apart are fine; the window of all three: 3 ≤ 1 + 2.
+        assert!(excess(&[0, 10, 20]).unwrap() <= 1e-12);
+        assert_eq!(excess(&[]), None);
+        // One switch: 1 − N₀ = 0.
+        assert_eq!(excess(&[5]), Some(0.0));
+        // The worst window is reported: [12, 15] holds 3 switches in 0.3 s, 3 − 1.3 = 1.7 over.
+        let w = worst_dwell_excess(&[0, 12, 14, 15, 40], 0.1, 1.0, 1.0).unwrap();
+        assert_eq!((w.from, w.to, w.switches), (12, 15, 3));
+        assert!((w.excess - 1.7).abs() < 1e-12);
     }
 
     #[test]

@@ -6,6 +6,7 @@
 use std::path::Path;
 use std::process::Command;
 
+use stmr_agent::dwell::{DWELL_CHECK_TOLERANCE, worst_dwell_excess};
 use stmr_tests::bin;
 
 fn sim(args: &[&str], out: &Path) -> std::process::Output {
@@ -182,16 +183,9 @@ fn recorded_switching_signals_respect_the_dwell_bound_on_every_window() {
     let (n0, na, dt) = (1.0, 10f64.ln() / 0.7, 0.05);
     let dwell = switch_ticks(&trajectories(&with), 20);
     for (agent, ticks) in dwell.iter().enumerate() {
-        for i in 0..ticks.len() {
-            for j in i..ticks.len() {
-                let span = (ticks[j] - ticks[i]) as f64 * dt;
-                // 1e-9 absorbs the rounding of this check only; N_σ moves in steps of 1.
-                assert!(
-                    (j - i + 1) as f64 <= n0 + span / na + 1e-9,
-                    "agent {agent}: {} switches in {span} s",
-                    j - i + 1
-                );
-            }
+        // Every window [s, t] between switches: N_σ ≤ N₀ + (t − s)/N_a (up to the check's rounding).
+        if let Some(w) = worst_dwell_excess(ticks, dt, n0, na) {
+            assert!(w.excess <= DWELL_CHECK_TOLERANCE, "agent {agent}: {w:?}");
         }
     }
     let with_count: usize = dwell.iter().map(Vec::len).sum();

@@ -39,31 +39,6 @@ pub fn min_pairwise_distance(points: &[(f64, f64)]) -> f64 {
     pairwise(points).fold(f64::INFINITY, f64::min)
 }
 
-/// Fragmentation: the number of connected components of the proximity graph that links two
-/// agents closer than `link` metres.
-#[must_use]
-pub fn components(points: &[(f64, f64)], link: f64) -> usize {
-    let n = points.len();
-    let mut parent: Vec<usize> = (0..n).collect();
-    fn root(parent: &mut [usize], mut i: usize) -> usize {
-        while parent[i] != i {
-            parent[i] = parent[parent[i]];
-            i = parent[i];
-        }
-        i
-    }
-    for i in 0..n {
-        for j in i + 1..n {
-            let (a, b) = (points[i], points[j]);
-            if (a.0 - b.0).hypot(a.1 - b.1) <= link {
-                let (ri, rj) = (root(&mut parent, i), root(&mut parent, j));
-                parent[ri] = rj;
-            }
-        }
-    }
-    (0..n).filter(|&i| root(&mut parent, i) == i).count()
-}
-
 /// The ticks at which a switching signal changes from one target to another (the first
 /// acquisition, and losing a target, are not switches).
 #[must_use]
@@ -76,24 +51,6 @@ pub fn switch_ticks(targets: &[Option<AgentId>]) -> Vec<usize> {
             _ => None,
         })
         .collect()
-}
-
-/// The worst excess of the average-dwell-time bound over every window [s, t] of a switching
-/// signal: max of N_σ(s, t) − (N₀ + (t − s)/N_a) over windows whose ends are switch times (the
-/// binding ones). The bound holds on every window exactly when the result is ≤ 0; `None` for a
-/// signal without switches.
-#[must_use]
-pub fn worst_dwell_excess(switches: &[usize], dt: f64, n0: f64, na: f64) -> Option<f64> {
-    let mut worst: Option<f64> = None;
-    for i in 0..switches.len() {
-        for j in i..switches.len() {
-            let count = (j - i + 1) as f64;
-            let span = (switches[j] - switches[i]) as f64 * dt;
-            let excess = count - (n0 + span / na);
-            worst = Some(worst.map_or(excess, |w: f64| w.max(excess)));
-        }
-    }
-    worst
 }
 
 /// The average dwell time (t − t₀)/N_σ(t₀, t) at every tick (t₀ = 0), NaN before the first
@@ -211,33 +168,9 @@ mod tests {
     }
 
     #[test]
-    fn components_of_known_configurations() {
-        // Two clusters 5 m apart plus a loner; a chain whose links are each within range.
-        let pts = [(0.0, 0.0), (0.5, 0.0), (5.0, 0.0), (5.4, 0.3), (20.0, 20.0)];
-        assert_eq!(components(&pts, 1.0), 3);
-        assert_eq!(components(&pts, 100.0), 1);
-        assert_eq!(components(&pts, 0.1), 5);
-        let chain: Vec<(f64, f64)> = (0..10).map(|i| (0.9 * f64::from(i), 0.0)).collect();
-        assert_eq!(components(&chain, 1.0), 1);
-        assert_eq!(components(&[], 1.0), 0);
-    }
-
-    #[test]
     fn switches_are_changes_between_targets_only() {
         let s = [None, Some(1), Some(1), Some(2), None, Some(3), Some(1), Some(1)];
         assert_eq!(switch_ticks(&s), vec![3, 6]);
-    }
-
-    #[test]
-    fn dwell_excess_is_positive_exactly_when_a_window_breaks_the_bound() {
-        // N₀ = 1, N_a = 1 s, dt = 0.1 s: two switches need ≥ 1 s between them.
-        assert!(worst_dwell_excess(&[0, 10], 0.1, 1.0, 1.0).unwrap() <= 1e-12);
-        assert!(worst_dwell_excess(&[0, 9], 0.1, 1.0, 1.0).unwrap() > 0.0);
-        // Three switches 1 s apart are fine; the window of all three: 3 ≤ 1 + 2.
-        assert!(worst_dwell_excess(&[0, 10, 20], 0.1, 1.0, 1.0).unwrap() <= 1e-12);
-        assert_eq!(worst_dwell_excess(&[], 0.1, 1.0, 1.0), None);
-        // One switch: 1 − N₀ = 0.
-        assert_eq!(worst_dwell_excess(&[5], 0.1, 1.0, 1.0), Some(0.0));
     }
 
     #[test]

@@ -5,11 +5,13 @@ use stmr_proto::wrap_angle;
 
 use super::claims::Claim;
 use super::measure::{
-    centroid, components, mean, mean_pairwise_distance, min_pairwise_distance, std_dev, swarm_radius, switch_ticks,
-    trial_spread, unwrap, worst_dwell_excess,
+    centroid, mean, mean_pairwise_distance, min_pairwise_distance, std_dev, swarm_radius, switch_ticks, trial_spread,
+    unwrap,
 };
 use super::setups::{COMPARED, label};
 use super::{RunData, Runs};
+use stmr_agent::dwell::{DWELL_CHECK_TOLERANCE, worst_dwell_excess};
+use stmr_metrics::graph::Graph;
 
 /// Two agents closer than this are in the same group (m): about 1.5× the mean spacing of 20
 /// agents in the 3 m square the runs start from (3/√20 ≈ 0.67 m).
@@ -103,10 +105,10 @@ fn sim1(runs: &Runs) -> Vec<Claim> {
     let mut switches = 0usize;
     for r in &runs.dwell {
         for i in 0..r.agents() {
-            let s = switch_ticks(&r.signal(i));
+            let s: Vec<u64> = switch_ticks(&r.signal(i)).into_iter().map(|k| k as u64).collect();
             switches += s.len();
             if let Some(w) = worst_dwell_excess(&s, r.scenario.dt, r.scenario.dwell.n0, na) {
-                worst = worst.max(w);
+                worst = worst.max(w.excess);
             }
         }
     }
@@ -120,7 +122,7 @@ fn sim1(runs: &Runs) -> Vec<Claim> {
             d.n0
         ),
         &[("worst_excess", worst), ("switches", switches as f64)],
-        worst <= 1e-9,
+        worst <= DWELL_CHECK_TOLERANCE,
     ));
 
     let rates_d: Vec<f64> = runs.dwell.iter().map(switch_rate).collect();
@@ -145,7 +147,7 @@ fn sim1(runs: &Runs) -> Vec<Claim> {
         mean(&p_nodwell) >= 0.8,
     ));
     let groups = |rs: &[RunData]| -> Vec<f64> {
-        rs.iter().map(|r| components(&r.final_positions(), GROUP_LINK) as f64).collect()
+        rs.iter().map(|r| Graph::proximity(&r.final_positions(), GROUP_LINK).components() as f64).collect()
     };
     let (gd, gn) = (groups(&runs.dwell), groups(&runs.nodwell));
     out.push(Claim::new(

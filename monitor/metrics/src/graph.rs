@@ -153,28 +153,52 @@ impl Graph {
         DMatrix::from_fn(n, n, |i, j| if i == j { deg[i] } else { -self.w[i * n + j] })
     }
 
-    /// True when every node is reachable from node 0 over positive-weight edges
+    /// True when every node is reachable from every other over positive-weight edges
     /// (true for n ≤ 1). O(n + edges).
     #[must_use]
     pub fn is_connected(&self) -> bool {
-        let n = self.n;
-        if n <= 1 {
-            return true;
-        }
-        let mut seen = vec![false; n];
-        let mut stack = vec![0usize];
-        seen[0] = true;
-        let mut count = 1;
-        while let Some(i) = stack.pop() {
-            for &j in &self.adj[i] {
-                if !seen[j] {
-                    seen[j] = true;
-                    count += 1;
-                    stack.push(j);
+        self.components() <= 1
+    }
+
+    /// Number of connected components over positive-weight edges (0 for the empty graph; an
+    /// isolated node is a component of its own). O(n + edges).
+    #[must_use]
+    pub fn components(&self) -> usize {
+        let mut seen = vec![false; self.n];
+        let mut stack = Vec::new();
+        let mut count = 0;
+        for start in 0..self.n {
+            if seen[start] {
+                continue;
+            }
+            count += 1;
+            seen[start] = true;
+            stack.push(start);
+            while let Some(i) = stack.pop() {
+                for &j in &self.adj[i] {
+                    if !seen[j] {
+                        seen[j] = true;
+                        stack.push(j);
+                    }
                 }
             }
         }
-        count == n
+        count
+    }
+
+    /// The proximity graph of planar `points`: nodes i and j linked (weight 1) when their
+    /// distance is at most `link`.
+    #[must_use]
+    pub fn proximity(points: &[(f64, f64)], link: f64) -> Self {
+        let mut g = Self::new(points.len());
+        for (i, a) in points.iter().enumerate() {
+            for (j, b) in points.iter().enumerate().skip(i + 1) {
+                if (a.0 - b.0).hypot(a.1 - b.1) <= link {
+                    g.set_max(i, j, 1.0);
+                }
+            }
+        }
+        g
     }
 }
 
@@ -284,6 +308,42 @@ mod tests {
     use stmr_proto::AttentionEdge;
 
     const TOL: f64 = 1e-9;
+
+    #[test]
+    fn components_of_known_graphs() {
+        assert_eq!(Graph::new(0).components(), 0);
+        assert_eq!(Graph::new(4).components(), 4);
+        assert_eq!(path(6).components(), 1);
+        assert_eq!(complete(5, 0.5).components(), 1);
+        // Two triangles and an isolated node, edges added in scrambled order.
+        let mut g = Graph::new(7);
+        for (i, j) in [(4, 5), (0, 1), (6, 4), (2, 0), (1, 2), (5, 6)] {
+            g.set_max(i, j, 1.0);
+        }
+        assert_eq!((g.components(), g.is_connected()), (3, false));
+        g.set_max(2, 3, 1.0);
+        g.set_max(3, 4, 1.0);
+        assert_eq!((g.components(), g.is_connected()), (1, true));
+        // Zero and non-finite weights are no edges.
+        let mut h = Graph::new(2);
+        h.set_max(0, 1, 0.0);
+        h.set_max(0, 1, f64::NAN);
+        assert_eq!(h.components(), 2);
+    }
+
+    #[test]
+    fn components_of_known_proximity_configurations() {
+        // Two clusters 5 m apart plus a loner; a chain whose links are each within range.
+        let pts = [(0.0, 0.0), (0.5, 0.0), (5.0, 0.0), (5.4, 0.3), (20.0, 20.0)];
+        assert_eq!(Graph::proximity(&pts, 1.0).components(), 3);
+        assert_eq!(Graph::proximity(&pts, 100.0).components(), 1);
+        assert_eq!(Graph::proximity(&pts, 0.1).components(), 5);
+        let chain: Vec<(f64, f64)> = (0..10).map(|i| (0.9 * f64::from(i), 0.0)).collect();
+        assert_eq!(Graph::proximity(&chain, 1.0).components(), 1);
+        assert_eq!(Graph::proximity(&[], 1.0).components(), 0);
+        // Exactly at the link distance counts as linked.
+        assert_eq!(Graph::proximity(&[(0.0, 0.0), (3.0, 4.0)], 5.0).components(), 1);
+    }
 
     fn path(n: usize) -> Graph {
         let mut g = Graph::new(n);
