@@ -178,25 +178,9 @@ fn series_color(index: usize, count: usize) -> RGBColor {
         // Many series: spread hues with the golden ratio so neighbours differ.
         let hue = (index as f64 * 0.618_033_988_749_895).fract();
         let lightness = if index.is_multiple_of(2) { 0.42 } else { 0.55 };
-        hsl_to_rgb(hue, 0.75, lightness)
+        let (r, g, b) = HSLColor(hue, 0.75, lightness).to_backend_color().rgb;
+        RGBColor(r, g, b)
     }
-}
-
-fn hsl_to_rgb(h: f64, s: f64, l: f64) -> RGBColor {
-    let c = (1.0 - (2.0 * l - 1.0).abs()) * s;
-    let hp = h * 6.0;
-    let x = c * (1.0 - (hp % 2.0 - 1.0).abs());
-    let (r, g, b) = match hp as u32 {
-        0 => (c, x, 0.0),
-        1 => (x, c, 0.0),
-        2 => (0.0, c, x),
-        3 => (0.0, x, c),
-        4 => (x, 0.0, c),
-        _ => (c, 0.0, x),
-    };
-    let m = l - c / 2.0;
-    let to = |v: f64| ((v + m).clamp(0.0, 1.0) * 255.0).round() as u8;
-    RGBColor(to(r), to(g), to(b))
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -713,5 +697,10 @@ mod tests {
         assert_eq!(tick_label(3.0), "3");
         assert_eq!(series_color(13, 3), PALETTE[1]);
         assert_eq!(series_color(5, 20), series_color(5, 20));
+        // Many series: every one of 40 gets its own colour.
+        let many: Vec<RGBColor> = (0..40).map(|i| series_color(i, 40)).collect();
+        for (i, c) in many.iter().enumerate() {
+            assert!(many[..i].iter().all(|d| d != c), "series {i} repeats a colour");
+        }
     }
 }

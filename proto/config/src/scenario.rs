@@ -219,12 +219,6 @@ impl ControllerKind {
             Self::None => "none",
         }
     }
-
-    /// Whether it picks one target with the STMD (and so runs the dwell gate).
-    #[must_use]
-    pub fn uses_stmd(self) -> bool {
-        matches!(self, Self::StmrPursuit | Self::StmrCamouflage)
-    }
 }
 
 /// A different controller for some agents (e.g. one controlled agent in a formation of
