@@ -14,6 +14,7 @@ pub mod sensing;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use stmr_config::Scenario;
+use stmr_config::random::{Stream, stream_seed};
 use stmr_config::scenario::{Controller, ControllerKind, FlowForm, Limits, RenderModel};
 use stmr_proto::{AgentId, AttentionEdge, AttentionReport, Pose, PoseFrame, StmdReport, VelocityCommand, wrap_angle};
 
@@ -65,8 +66,7 @@ impl Agent {
     pub fn new(id: AgentId, scenario: &Scenario) -> Self {
         let d = &scenario.dwell;
         let controller = scenario.controller_of(id).clone();
-        // A distinct, reproducible stream per agent (SplitMix-style mixing of seed and id).
-        let stream = scenario.seed ^ (u64::from(id) + 1).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+        let stream = stream_seed(scenario.seed, Stream::Controller, id);
         Self {
             id,
             gain: controller.gain(),
@@ -135,7 +135,7 @@ impl Agent {
             ControllerKind::MaWfi => self.wfi(me, &frame.poses),
             ControllerKind::None => (me.v, me.omega, Vec::new()),
         };
-        let (v, omega) = control::saturate(&self.limits, v, omega);
+        let (v, omega) = self.limits.saturate(v, omega);
         Ok(Decision {
             command: VelocityCommand { agent: self.id, tick: frame.tick, v, omega },
             attention: AttentionReport { agent: self.id, tick: frame.tick, edges, stmd: None },
@@ -204,7 +204,7 @@ impl Agent {
             }),
         });
         let omega = control::turn_rate(self.controller.kind, self.gain, view, me.omega);
-        let (v, omega) = control::saturate(&self.limits, self.speed, omega);
+        let (v, omega) = self.limits.saturate(self.speed, omega);
         let edges = gate.target.map(|t| AttentionEdge { neighbour: t, weight: 1.0 }).into_iter().collect();
         let stmd = StmdReport {
             peak_flow: peak.map_or(0.0, |s| s.flow.abs()),
