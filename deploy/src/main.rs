@@ -344,11 +344,12 @@ async fn up_cmd(args: UpArgs) -> anyhow::Result<()> {
     };
     let outcome = up(&opts, stmr_net::shutdown_signal(false), |tick, _| bar.set_position(tick + 1)).await?;
     bar.finish_and_clear();
-    if let Ok(summary) = Summary::read(&outcome.summary) {
+    let summary = Summary::read(&outcome.summary).ok();
+    if let Some(summary) = &summary {
         if args.json {
-            out!("{}", serde_json::to_string_pretty(&summary)?);
+            out!("{}", serde_json::to_string_pretty(summary)?);
         } else {
-            print_table(&summary, &out);
+            print_table(summary, &out);
         }
     }
     if !args.no_report && outcome.summary.is_file() {
@@ -356,6 +357,26 @@ async fn up_cmd(args: UpArgs) -> anyhow::Result<()> {
             Ok(()) if !args.json => out!("report in {}/report/report.md", out.display()),
             Ok(()) => {}
             Err(e) => eprintln!("warning: {e:#}"),
+        }
+    }
+    if let Some(rt) = summary.as_ref().and_then(|s| s.runtime.as_ref()) {
+        if let Some(line) = stmr_world::runtime::rejected_line(&rt.drops) {
+            eprintln!("warning: {line} (by process and reason: summary.json, runtime.drops)");
+        }
+        if !rt.problems.is_empty() {
+            eprintln!("run degraded: {}", rt.problems.join("; "));
+        }
+    }
+    if outcome.failed.iter().any(|(n, _)| n == "stmr up") {
+        match &summary {
+            Some(s) => eprintln!(
+                "interrupted: the {} ticks that ran are in {} (summary.json{}); `stmr-monitor report {}` reports on them",
+                s.ticks + 1,
+                out.display(),
+                if args.no_report { "" } else { ", report/" },
+                out.display()
+            ),
+            None => eprintln!("interrupted before the run started: nothing was recorded in {}", out.display()),
         }
     }
     if outcome.failed.is_empty() {

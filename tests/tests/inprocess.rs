@@ -259,3 +259,58 @@ async fn garbage_is_counted_by_whoever_hears_it_and_changes_nothing() {
     assert!(monitor_drops.get("frame/version").copied().unwrap_or(0) > 0, "{:?}", seen.view.drops);
     assert!(monitor_drops.get("attention/decode").copied().unwrap_or(0) > 0, "{:?}", seen.view.drops);
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn forged_ticks_do_no_more_than_their_own_ticks_worth_of_harm() {
+    use stmr_proto::{PoseFrame, VelocityCommand, encode};
+    let tmp = tempfile::tempdir().unwrap();
+    let net = Net::new().await;
+    let s = scenario("turtlebot-5", &["duration=6"]);
+    let out = tmp.path().join("run");
+    let monitor = start_monitor(&net).await;
+    let w = start_world(&net, &s, &out, Clock::Realtime { watchdog: Duration::from_millis(500) }).await;
+    let mut agents = Vec::new();
+    for id in 0..s.agents {
+        agents.push(start_agent(&net, id).await);
+    }
+    let hostile = net.session().await;
+    // Join after a second and a half, as an outsider with a Zenoh client would.
+    tokio::time::sleep(Duration::from_millis(1500)).await;
+    let real = stmr_world::World::new(&s, s.seed).frame().clone();
+    let forged_frame = PoseFrame {
+        tick: 1_000_000_000_000,
+        stamp: 5e10,
+        poses: real.poses.iter().map(|p| stmr_proto::Pose { tick: 1_000_000_000_000, ..*p }).collect(),
+    };
+    for _ in 0..5 {
+        hostile.put(net.swarm.key(Key::Frame), encode(&forged_frame).unwrap()).await.unwrap();
+    }
+    for id in 0..3 {
+        let cmd = VelocityCommand { agent: id, tick: 1_000_000_000, v: 1e9, omega: -1e9 };
+        hostile.put(net.swarm.key(Key::Cmd(id)), encode(&cmd).unwrap()).await.unwrap();
+    }
+    let summary = w.join().await.unwrap_or_else(|e| panic!("the run was degraded: {e}"));
+    let seen = monitor.join().await;
+    for a in agents {
+        a.stop().await;
+    }
+    hostile.close().await.unwrap();
+    assert!(summary.healthy, "{:?}", summary.runtime);
+    let runtime = summary.runtime.unwrap();
+    let latency = runtime.latency.unwrap();
+    let agent_ticks = u64::from(s.agents) * (summary.ticks + 1);
+    assert!(latency.missed_ticks * 100 <= agent_ticks, "{} of {agent_ticks} missed", latency.missed_ticks);
+    for id in 0..s.agents {
+        let n = runtime.drops[&format!("agent/{id}")].get("frame/implausible-tick").copied();
+        assert_eq!(n, Some(5), "agent {id}: {:?}", runtime.drops);
+    }
+    assert_eq!(runtime.drops["world"].get("cmd/implausible-tick").copied(), Some(3), "{:?}", runtime.drops);
+    assert_eq!(seen.view.drops["monitor"].get("frame/implausible-tick").copied(), Some(5), "{:?}", seen.view.drops);
+    // No robot ever moved on a forged command (it would have been saturated to v_max): every
+    // agent kept its constant speed at every tick.
+    let text = std::fs::read_to_string(out.join("trajectories.csv")).unwrap();
+    for line in text.lines().skip(1) {
+        let v: f64 = line.split(',').nth(6).unwrap().parse().unwrap();
+        assert_eq!(v, s.speed, "{line}");
+    }
+}

@@ -391,8 +391,10 @@ impl fmt::Display for ScenarioError {
 
 /// Largest number of steps a scenario may ask for.
 pub const MAX_TICKS: u64 = 100_000_000;
-/// Largest swarm a scenario may ask for.
-pub const MAX_AGENTS: u32 = 100_000;
+/// Largest swarm a scenario may ask for. The metrics keep the instantaneous and the union
+/// interaction graph as dense N × N weights (16·N² bytes: 1.6 GB at 10,000), so this is what a
+/// machine of a few GB can hold; it is checked before anything is allocated.
+pub const MAX_AGENTS: u32 = 10_000;
 
 impl Scenario {
     /// Parse and validate a scenario from TOML text; `source` names it in errors.
@@ -489,7 +491,13 @@ impl Scenario {
             return Err(Invalid::new("name", format!("{:?} must be non-empty and use only [A-Za-z0-9._-]", self.name)));
         }
         if self.agents == 0 || self.agents > MAX_AGENTS {
-            return Err(Invalid::new("agents", format!("must be in 1..={MAX_AGENTS}, got {}", self.agents)));
+            return Err(Invalid::new(
+                "agents",
+                format!(
+                    "must be in 1..={MAX_AGENTS} (the interaction graphs of N agents take 16·N² bytes), got {}",
+                    self.agents
+                ),
+            ));
         }
         positive("dt", self.dt)?;
         if self.dt > 60.0 {
@@ -780,6 +788,18 @@ pub(crate) mod tests {
         let text = MINIMAL.replace("agents = 3", "agents = 0");
         let e = Scenario::from_toml_str(&text, "bad.toml").unwrap_err();
         assert_eq!((e.line, e.field.as_deref()), (Some(2), Some("agents")), "{e}");
+    }
+
+    #[test]
+    fn a_swarm_too_large_to_hold_is_refused_before_anything_is_allocated() {
+        let at_limit = MINIMAL.replace("agents = 3", &format!("agents = {MAX_AGENTS}"));
+        assert_eq!(Scenario::from_toml_str(&at_limit, "big.toml").unwrap().agents, MAX_AGENTS);
+        let text = MINIMAL.replace("agents = 3", "agents = 100000");
+        let e = Scenario::from_toml_str(&text, "huge.toml").unwrap_err();
+        assert_eq!((e.line, e.field.as_deref()), (Some(2), Some("agents")), "{e}");
+        assert!(e.to_string().contains("1..=10000"), "{e}");
+        let e = Scenario::from_toml_with_overrides(MINIMAL, "m.toml", &["agents=100000".to_owned()]).unwrap_err();
+        assert_eq!(e.field.as_deref(), Some("agents"), "{e}");
     }
 
     #[test]

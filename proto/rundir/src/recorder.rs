@@ -89,6 +89,11 @@ pub struct RuntimeSummary {
     /// All of them added up.
     pub dropped_total: u64,
     pub latency: Option<Latency>,
+    /// Why the run was degraded (an agent lost for good, more than 1 % of agent-ticks missed,
+    /// an interruption), one sentence each; empty for a healthy run. Rejected traffic alone is
+    /// not among them: it is in `drops`.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub problems: Vec<String>,
 }
 
 /// `summary.json`.
@@ -108,8 +113,15 @@ pub struct Summary {
     /// The last recorded tick's metrics (null when no tick was recorded).
     pub final_metrics: Option<MetricsRow>,
     pub wall_seconds: f64,
+    /// False when the distributed run was degraded: see `runtime.problems`.
+    #[serde(default = "healthy_by_default")]
+    pub healthy: bool,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub runtime: Option<RuntimeSummary>,
+}
+
+fn healthy_by_default() -> bool {
+    true
 }
 
 /// The summary's file name in a run directory.
@@ -245,6 +257,7 @@ impl Recorder {
             agents,
             final_metrics: self.last,
             wall_seconds,
+            healthy: runtime.as_ref().is_none_or(|r| r.problems.is_empty()),
             runtime,
         };
         let spath = self.dir.join(SUMMARY_FILE);
@@ -276,12 +289,14 @@ mod tests {
             ],
             final_metrics: Some(row),
             wall_seconds: 0.25,
+            healthy: false,
             runtime: Some(RuntimeSummary {
                 mode: ClockMode::Lockstep,
                 events: vec![Event { tick: 3, agent: 1, kind: "lost".into(), detail: "deadline".into() }],
                 drops,
                 dropped_total: 3,
                 latency: Some(Latency::from_samples(vec![1.0, 2.0], 1, 0)),
+                problems: vec!["agent 1 lost at tick 3 and never back".into()],
             }),
             scenario,
         }

@@ -97,6 +97,70 @@ pub enum RunError {
     NoOdometry { robots: Vec<u32>, timeout_s: f64 },
     #[error("inbound channel closed")]
     ChannelClosed,
+    /// The run completed but was degraded; its directory is complete and says why too.
+    #[error("run degraded: {}", .problems.join("; "))]
+    Degraded { problems: Vec<String> },
+}
+
+/// Largest share of agent-ticks a healthy run may miss.
+pub const MISSED_LIMIT: f64 = 0.01;
+
+/// Why a run was degraded: agents lost and never back, more than [`MISSED_LIMIT`] of the
+/// agent-ticks missed (`missed` counted by the real-time loop; in lockstep the ticks agents were
+/// lost for), an interruption. Empty for a healthy run.
+fn problems(agents: u32, ticks: u64, events: &[Event], missed: Option<u64>, interrupted: Option<u64>) -> Vec<String> {
+    let mut out = Vec::new();
+    if let Some(k) = interrupted {
+        out.push(format!("interrupted at tick {k}"));
+    }
+    // Each agent's state along the events: lost since (tick), or present.
+    let mut lost_since: BTreeMap<AgentId, u64> = BTreeMap::new();
+    let mut lost_ticks = 0u64;
+    for e in events {
+        match e.kind.as_str() {
+            "lost" => {
+                lost_since.entry(e.agent).or_insert(e.tick);
+            }
+            "joined" | "rejoined" | "resumed" => {
+                if let Some(t) = lost_since.remove(&e.agent) {
+                    lost_ticks += e.tick.saturating_sub(t);
+                }
+            }
+            _ => {}
+        }
+    }
+    for (agent, t) in &lost_since {
+        out.push(format!("agent {agent} lost at tick {t} and never back"));
+        lost_ticks += (ticks + 1).saturating_sub(*t);
+    }
+    let missed = missed.unwrap_or(lost_ticks);
+    let total = u64::from(agents) * (ticks + 1);
+    if total > 0 && missed as f64 > MISSED_LIMIT * total as f64 {
+        out.push(format!(
+            "{missed} of {total} agent-ticks missed ({:.1} %, more than {:.0} %)",
+            100.0 * missed as f64 / total as f64,
+            100.0 * MISSED_LIMIT
+        ));
+    }
+    out
+}
+
+/// One line on the rejected traffic of a run, by process and reason (most first), or `None`.
+#[must_use]
+pub fn rejected_line(drops: &BTreeMap<String, BTreeMap<String, u64>>) -> Option<String> {
+    let mut all: Vec<(u64, String)> = drops
+        .iter()
+        .flat_map(|(p, c)| c.iter().map(move |(r, n)| (*n, format!("{p} {r}"))))
+        .filter(|(n, _)| *n > 0)
+        .collect();
+    if all.is_empty() {
+        return None;
+    }
+    all.sort_by(|a, b| b.0.cmp(&a.0).then_with(|| a.1.cmp(&b.1)));
+    let total: u64 = all.iter().map(|(n, _)| n).sum();
+    let shown: Vec<String> = all.iter().take(8).map(|(n, what)| format!("{what} {n}")).collect();
+    let more = if all.len() > 8 { format!(", and {} more kinds", all.len() - 8) } else { String::new() };
+    Some(format!("rejected {total} inbound messages: {}{more}", shown.join(", ")))
 }
 
 /// The run's events, as they happen, and how many of them the run log has.
@@ -259,14 +323,82 @@ pub async fn run(session: &Session, options: Options, shutdown: impl Future<Outp
     }
     events.flush(&mut recorder)?;
     let dropped_total = drops_by.values().flat_map(BTreeMap::values).sum();
-    let runtime = RuntimeSummary { mode, events: events.list, drops: drops_by, dropped_total, latency: ending.latency };
+    let missed = ending.latency.as_ref().map(|l| l.missed_ticks);
+    let interrupted = ending.interrupted.then_some(ending.tick);
+    let problems = problems(scenario.agents, ending.tick, &events.list, missed, interrupted);
+    if let Some(line) = rejected_line(&drops_by) {
+        warn!("{line}");
+    }
+    let runtime = RuntimeSummary {
+        mode,
+        events: events.list,
+        drops: drops_by,
+        dropped_total,
+        latency: ending.latency,
+        problems: problems.clone(),
+    };
     let summary = recorder.finish(&scenario, started.elapsed().as_secs_f64(), Some(runtime))?;
-    info!(ticks = summary.ticks, wall = summary.wall_seconds, drops = dropped_total, "world finished");
+    info!(
+        ticks = summary.ticks,
+        wall = summary.wall_seconds,
+        drops = dropped_total,
+        healthy = summary.healthy,
+        "world finished"
+    );
     if let Some(e) = ending.error {
         return Err(e);
     }
     if ending.interrupted {
         return Err(RunError::Interrupted { tick: ending.tick, relay: fleet.is_some() });
     }
+    if !problems.is_empty() {
+        return Err(RunError::Degraded { problems });
+    }
     Ok(summary)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn e(tick: u64, agent: AgentId, kind: &str) -> Event {
+        Event { tick, agent, kind: kind.into(), detail: String::new() }
+    }
+
+    #[test]
+    fn a_clean_run_has_no_problems() {
+        let joined: Vec<Event> = (0..5).map(|a| e(0, a, "joined")).collect();
+        assert!(problems(5, 300, &joined, Some(0), None).is_empty());
+        assert!(problems(5, 300, &joined, None, None).is_empty());
+        // 1 % exactly is still healthy: 5 agents × 301 ticks, 15 missed.
+        assert!(problems(5, 300, &joined, Some(15), None).is_empty());
+    }
+
+    #[test]
+    fn lost_for_good_too_many_missed_and_interrupted_are_problems() {
+        let mut ev: Vec<Event> = (0..5).map(|a| e(0, a, "joined")).collect();
+        ev.push(e(100, 2, "lost"));
+        assert_eq!(
+            problems(5, 300, &ev, None, None),
+            ["agent 2 lost at tick 100 and never back", "201 of 1505 agent-ticks missed (13.4 %, more than 1 %)"]
+        );
+        // Back again after 10 ticks: 10 of 1505 missed in lockstep, healthy.
+        ev.push(e(110, 2, "rejoined"));
+        assert!(problems(5, 300, &ev, None, None).is_empty());
+        // In real time the loop's own count decides.
+        assert_eq!(problems(5, 300, &ev, Some(16), None), ["16 of 1505 agent-ticks missed (1.1 %, more than 1 %)"]);
+        assert_eq!(problems(5, 300, &ev, Some(0), Some(42)), ["interrupted at tick 42"]);
+    }
+
+    #[test]
+    fn rejected_traffic_is_one_line_most_first() {
+        let mut d = BTreeMap::new();
+        assert_eq!(rejected_line(&d), None);
+        d.insert("world".to_owned(), BTreeMap::from([("cmd/stale".to_owned(), 2), ("cmd/decode".to_owned(), 0)]));
+        d.insert("agent/1".to_owned(), BTreeMap::from([("frame/implausible-tick".to_owned(), 5)]));
+        assert_eq!(
+            rejected_line(&d).unwrap(),
+            "rejected 7 inbound messages: agent/1 frame/implausible-tick 5, world cmd/stale 2"
+        );
+    }
 }
