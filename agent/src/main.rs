@@ -58,8 +58,7 @@ async fn run(args: Args) -> anyhow::Result<()> {
         None => ScenarioSource::FromWorld(seconds("--scenario-timeout", args.scenario_timeout)?),
     };
     let options = Options { id: args.id, swarm: args.zenoh.swarm()?, scenario, exit_when_done: args.exit_when_done };
-    let session =
-        zenoh::open(args.zenoh.config(Mode::Client)?).await.map_err(|e| anyhow!("opening zenoh session: {e}"))?;
+    let session = args.zenoh.open(Mode::Client).await?;
     let result = runtime::run(&session, options, shutdown_signal(args.parent_watch)).await;
     session.close().await.map_err(|e| anyhow!("closing session: {e}"))?;
     result?;

@@ -138,16 +138,17 @@ pub async fn up(
     std::fs::write(&scenario_path, text).with_context(|| scenario_path.display().to_string())?;
 
     let (router, endpoint) = match &opts.connect {
-        Some(e) => {
-            let config = stmr_net::ZenohArgs::client(e, &opts.swarm).config(stmr_net::Mode::Client)?;
-            (zenoh::open(config).await.map_err(|err| anyhow!("connecting to {e}: {err}"))?, e.clone())
-        }
+        Some(e) => (stmr_net::ZenohArgs::client(e, &opts.swarm).open(stmr_net::Mode::Client).await?, e.clone()),
         None => {
             let (session, port) = open_router(opts.port).await?;
             (session, format!("tcp/127.0.0.1:{port}"))
         }
     };
     debug!(%endpoint, "router up");
+    eprintln!(
+        "stmr up: router at {endpoint}, swarm {}; attach a monitor with `stmr-monitor --connect {endpoint} --swarm {}`",
+        opts.swarm, opts.swarm
+    );
     let common = vec!["--connect".to_owned(), endpoint.clone(), "--swarm".to_owned(), opts.swarm.clone()];
     let clock = router
         .declare_subscriber(swarm.reader_key(Role::Launcher, Key::Clock)?)

@@ -15,6 +15,8 @@ use stmr_proto::{AgentId, DropCounts};
 
 /// Default router endpoint on this machine.
 pub const DEFAULT_ENDPOINT: &str = "tcp/127.0.0.1:7447";
+/// How long a client waits for its router at start, by default (s).
+pub const DEFAULT_CONNECT_TIMEOUT: f64 = 30.0;
 
 /// Zenoh session role.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -52,6 +54,9 @@ pub struct ZenohArgs {
     /// A Zenoh JSON5 configuration file, applied first (TLS, access control, …).
     #[arg(long, value_name = "FILE")]
     pub config: Option<PathBuf>,
+    /// How long a client waits for its router before giving up (s).
+    #[arg(long, value_name = "SECONDS", default_value_t = 30.0)]
+    pub connect_timeout: f64,
 }
 
 /// Why a configuration could not be built.
@@ -65,7 +70,11 @@ pub enum NetError {
     Swarm(#[from] KeyError),
     #[error("{what}: {reason}")]
     Zenoh { what: String, reason: zenoh::Error },
-    #[error("no scenario from {key} within {timeout:?}: {last}")]
+    #[error(
+        "no router answered at {endpoints} within {timeout_s} s ({reason}): is `stmr up`, `stmr router` or zenohd running there?"
+    )]
+    Connect { endpoints: String, timeout_s: f64, reason: zenoh::Error },
+    #[error("no world answered on {key} within {timeout:?} ({last}): is a world running, with this --swarm?")]
     NoScenario { key: String, timeout: std::time::Duration, last: String },
     #[error("{name} must be a finite number of seconds ≥ 0, got {value}")]
     Seconds { name: String, value: f64 },
@@ -102,7 +111,36 @@ impl ZenohArgs {
             mode: Some(Mode::Client),
             swarm: swarm.to_owned(),
             config: None,
+            connect_timeout: DEFAULT_CONNECT_TIMEOUT,
         }
+    }
+
+    /// Where a client connects: `--connect`, else its configuration file's endpoints, else the
+    /// default endpoint (for messages).
+    #[must_use]
+    pub fn endpoints(&self) -> String {
+        if !self.connect.is_empty() {
+            self.connect.join(", ")
+        } else if let Some(file) = &self.config {
+            format!("the endpoints of {}", file.display())
+        } else {
+            DEFAULT_ENDPOINT.to_owned()
+        }
+    }
+
+    /// Open the session, saying where it connects, and saying clearly when nothing answers there
+    /// within `--connect-timeout`.
+    pub async fn open(&self, default_mode: Mode) -> Result<zenoh::Session, NetError> {
+        let config = self.config(default_mode)?;
+        let mode = self.mode.unwrap_or(default_mode);
+        if mode == Mode::Client {
+            tracing::info!(router = %self.endpoints(), swarm = %self.swarm, "connecting");
+        }
+        zenoh::open(config).await.map_err(|reason| NetError::Connect {
+            endpoints: self.endpoints(),
+            timeout_s: self.connect_timeout,
+            reason,
+        })
     }
 
     /// The validated swarm name.
@@ -137,8 +175,10 @@ impl ZenohArgs {
             set(&mut config, "listen/endpoints", &endpoints(&self.listen))?;
         }
         if mode == Mode::Client {
-            // Wait for the router up to 30 s at start; retry quickly after a router restart.
-            set(&mut config, "connect/timeout_ms", "30000")?;
+            // Wait for the router up to --connect-timeout at start; retry quickly after a router
+            // restart.
+            let ms = seconds("--connect-timeout", self.connect_timeout)?.as_millis();
+            set(&mut config, "connect/timeout_ms", &ms.to_string())?;
             set(&mut config, "connect/retry", "{ period_init_ms: 50, period_max_ms: 500, period_increase_factor: 2 }")?;
         }
         Ok(config)
@@ -159,6 +199,7 @@ pub fn router_config_file(listen: &[String], file: Option<&std::path::Path>) -> 
         mode: Some(Mode::Router),
         swarm: stmr_proto::keys::DEFAULT_SWARM.to_owned(),
         config: file.map(std::path::Path::to_path_buf),
+        connect_timeout: DEFAULT_CONNECT_TIMEOUT,
     };
     args.config(Mode::Router)
 }
@@ -212,16 +253,20 @@ pub fn payload(sample: &zenoh::sample::Sample) -> std::borrow::Cow<'_, [u8]> {
 fn log_filter() -> tracing_subscriber::EnvFilter {
     tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| {
         tracing_subscriber::EnvFilter::new(
-            "warn,stmr=info,stmr_agent=info,stmr_world=info,stmr_monitor=info,stmr_deploy=info",
+            "warn,stmr=info,stmr_agent=info,stmr_world=info,stmr_monitor=info,stmr_deploy=info,stmr_net=info",
         )
     })
 }
 
 /// Log to stderr, filtered by `RUST_LOG` (default: `info` for STMR, `warn` for everything else).
 pub fn init_logging() {
+    use std::io::IsTerminal;
+    // Colour only on a terminal, and never with NO_COLOR set (https://no-color.org).
+    let ansi = std::io::stderr().is_terminal() && std::env::var_os("NO_COLOR").is_none_or(|v| v.is_empty());
     let _ = tracing_subscriber::fmt()
         .with_env_filter(log_filter())
         .with_writer(std::io::stderr)
+        .with_ansi(ansi)
         .with_target(false)
         .try_init();
 }
@@ -248,9 +293,17 @@ pub async fn fetch_scenario(
     timeout: std::time::Duration,
 ) -> Result<stmr_config::Scenario, NetError> {
     let key = swarm.read_expr(stmr_proto::keys::Key::Scenario);
-    let deadline = tokio::time::Instant::now() + timeout;
+    let start = tokio::time::Instant::now();
+    let deadline = start + timeout;
     let mut last_error = String::from("no world answered");
+    tracing::info!(swarm = %swarm, "waiting for the world's scenario (swarm {swarm})…");
+    let mut told = start;
     while tokio::time::Instant::now() < deadline {
+        if told.elapsed() >= std::time::Duration::from_secs(5) {
+            told = tokio::time::Instant::now();
+            let waited = start.elapsed().as_secs();
+            tracing::info!(swarm = %swarm, "still waiting for the world on swarm {swarm} ({waited} s; is a world running, in this swarm?)");
+        }
         match session.get(&key).timeout(std::time::Duration::from_millis(500)).await {
             Ok(replies) => {
                 while let Ok(reply) = replies.recv_async().await {

@@ -233,5 +233,6 @@ pub fn fleet_client(fleet: &Fleet, connect: Option<&str>, config: Option<&std::p
         mode: Some(stmr_net::Mode::Client),
         swarm: fleet.swarm.clone(),
         config: config.map(std::path::Path::to_path_buf),
+        connect_timeout: stmr_net::DEFAULT_CONNECT_TIMEOUT,
     }
 }

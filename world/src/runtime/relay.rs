@@ -208,6 +208,7 @@ impl Backend for Relay {
         self.dt = scenario.dt;
         let n = self.robots.len();
         let mut monitor = false;
+        let mut note = tokio::time::Instant::now() + super::sim::NOTE_EVERY;
         loop {
             let have_odom = self.robots.iter().filter(|r| r.odom.is_some()).count();
             let alive = self.robots.iter().filter(|r| r.watchdog.agent_alive).count();
@@ -216,6 +217,19 @@ impl Backend for Relay {
             }
             tokio::select! {
                 () = &mut *shutdown => return Ok(false),
+                () = tokio::time::sleep_until(note), if note < ready_by => {
+                    note += super::sim::NOTE_EVERY;
+                    let no_odom: Vec<AgentId> =
+                        self.robots.iter().filter(|r| r.odom.is_none()).map(|r| r.out.robot.id).collect();
+                    let no_agent: Vec<AgentId> =
+                        self.robots.iter().filter(|r| !r.watchdog.agent_alive).map(|r| r.out.robot.id).collect();
+                    tracing::info!(
+                        "still waiting before tick 0: odometry of robots {}, agents {}{}",
+                        super::sim::short_list(&no_odom),
+                        super::sim::short_list(&no_agent),
+                        if wait_monitor && !monitor { ", a monitor" } else { "" }
+                    );
+                }
                 () = tokio::time::sleep_until(ready_by) => {
                     let missing: Vec<u32> =
                         self.robots.iter().filter(|r| r.odom.is_none()).map(|r| r.out.robot.id).collect();

@@ -12,13 +12,23 @@ use stmr_proto::drops::SharedDrops;
 use stmr_proto::{AgentId, PoseFrame, VelocityCommand};
 use stmr_ros2::Odometry;
 use tokio::sync::mpsc::UnboundedReceiver;
-use tracing::warn;
+use tracing::{info, warn};
 
 use super::inbound::Inbound;
 use super::presence::Presence;
 use super::realtime::Backend;
 use super::{Events, RunError};
 use crate::World;
+
+/// How often the start-up wait says what it is waiting for.
+pub(super) const NOTE_EVERY: Duration = Duration::from_secs(5);
+
+/// `[0, 1, 2, …]`, at most 10 ids.
+pub(super) fn short_list(ids: &[AgentId]) -> String {
+    let shown: Vec<String> = ids.iter().take(10).map(ToString::to_string).collect();
+    let more = if ids.len() > 10 { format!(", … ({} in all)", ids.len()) } else { String::new() };
+    format!("[{}{more}]", shown.join(", "))
+}
 
 /// Wait for every agent (and the monitor, with `wait_monitor`) until `ready_by`; the absent are
 /// lost from tick 0. `Ok(false)` when `shutdown` came first.
@@ -33,9 +43,22 @@ pub(super) async fn assemble<S: Future<Output = ()>>(
 ) -> Result<bool, RunError> {
     let n = scenario.agents as usize;
     let mut monitor = false;
+    let mut note = tokio::time::Instant::now() + NOTE_EVERY;
     while presence.alive.len() < n || (wait_monitor && !monitor) {
         tokio::select! {
             () = &mut *shutdown => return Ok(false),
+            () = tokio::time::sleep_until(note), if note < ready_by => {
+                note += NOTE_EVERY;
+                let missing: Vec<AgentId> = (0..scenario.agents).filter(|a| !presence.alive.contains(a)).collect();
+                info!(
+                    present = presence.alive.len(),
+                    expected = n,
+                    monitor,
+                    "still waiting for agents {} (and {}) before tick 0",
+                    short_list(&missing),
+                    if wait_monitor && !monitor { "a monitor" } else { "nothing else" }
+                );
+            }
             m = tokio::time::timeout_at(ready_by, rx.recv()) => match m {
                 Ok(Some(Inbound::Agent { agent, up })) => presence.alive_changed(events, 0, agent, up),
                 Ok(Some(Inbound::Monitor { up })) => monitor = up,

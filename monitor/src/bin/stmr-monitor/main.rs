@@ -121,8 +121,7 @@ async fn run(args: Args, logs: Option<LogBuffer>) -> anyhow::Result<()> {
         exit_when_done: args.exit_when_done,
         display,
     };
-    let session =
-        zenoh::open(args.zenoh.config(Mode::Client)?).await.map_err(|e| anyhow!("opening zenoh session: {e}"))?;
+    let session = args.zenoh.open(Mode::Client).await?;
     let result = live::run(&session, options, shutdown_signal(args.parent_watch)).await;
     session.close().await.map_err(|e| anyhow!("closing session: {e}"))?;
     let Some(outcome) = result? else { return Ok(()) };

@@ -108,7 +108,7 @@ pub async fn main(args: FakeArgs) -> anyhow::Result<()> {
         }
     }
     let zargs = stmr_world::runtime::inbound::fleet_client(&fleet, args.connect.as_deref(), args.config.as_deref());
-    let session = zenoh::open(zargs.config(Mode::Client)?).await.map_err(|e| anyhow!("opening zenoh session: {e}"))?;
+    let session = zargs.open(Mode::Client).await?;
     let err = |e: zenoh::Error| anyhow!("zenoh: {e}");
     let noise = Noise { xy: args.noise_xy, theta: args.noise_theta };
     let mut robots: Vec<FakeRobot> = fleet.robots.iter().map(|r| FakeRobot::new(r.clone(), noise, args.seed)).collect();

@@ -131,8 +131,7 @@ async fn start(args: Args) -> anyhow::Result<()> {
         start_timeout: seconds("--start-timeout", args.start_timeout)?,
         wait_monitor: args.wait_monitor,
     };
-    let session =
-        zenoh::open(args.zenoh.config(Mode::Client)?).await.map_err(|e| anyhow!("opening zenoh session: {e}"))?;
+    let session = args.zenoh.open(Mode::Client).await?;
     let result = runtime::run(&session, options, shutdown_signal(args.parent_watch)).await;
     session.close().await.map_err(|e| anyhow!("closing session: {e}"))?;
     result?;

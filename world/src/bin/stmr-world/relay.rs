@@ -89,7 +89,7 @@ pub async fn main(args: RelayArgs) -> anyhow::Result<()> {
     let out = args.out.clone().unwrap_or_else(|| PathBuf::from("runs").join(format!("{}-relay", scenario.name)));
     let zargs = fleet_client(&fleet, args.connect.as_deref(), args.config.as_deref());
     let swarm = zargs.swarm()?;
-    let session = zenoh::open(zargs.config(Mode::Client)?).await.map_err(|e| anyhow!("opening zenoh session: {e}"))?;
+    let session = zargs.open(Mode::Client).await?;
     std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
     std::fs::write(out.join("fleet.toml"), &text).with_context(|| format!("writing {}/fleet.toml", out.display()))?;
     let watchdog = Duration::from_millis(args.watchdog_ms.unwrap_or(fleet.watchdog_ms));

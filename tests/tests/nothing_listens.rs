@@ -1,0 +1,77 @@
+//! Nothing listening must never mean silence: a client with no router says where it tried and
+//! gives up after its connect timeout; with a router but no world, agents and monitors say what
+//! they wait for, and give up after their scenario timeout with a line that says so.
+#![allow(clippy::unwrap_used, clippy::expect_used)] // test code: a failed unwrap is a failed test
+
+use std::process::{Command, Output};
+use std::time::{Duration, Instant};
+
+use stmr_tests::{Reaped, bin, free_port, wait_until};
+
+/// Run `name` with `args` to its end, killing it after `limit`.
+fn run(name: &str, args: &[&str], limit: Duration) -> (Output, Duration) {
+    let start = Instant::now();
+    let child = Command::new(bin(name))
+        .args(args)
+        .env("NO_COLOR", "1")
+        .stdin(std::process::Stdio::null())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let pid = child.id();
+    let guard = std::thread::spawn(move || {
+        std::thread::sleep(limit);
+        let _ = Command::new("kill").arg("-KILL").arg(pid.to_string()).status();
+    });
+    let out = child.wait_with_output().unwrap();
+    drop(guard);
+    (out, start.elapsed())
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+#[test]
+fn without_a_router_clients_say_so_and_stop_after_their_connect_timeout() {
+    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
+    let tmp = tempfile::tempdir().unwrap();
+    let scenario = tmp.path().join("default.toml");
+    std::fs::write(&scenario, stmr_config::builtin::BUILTIN[0].1).unwrap();
+    let out = tmp.path().join("run");
+    let (scenario, out) = (scenario.to_str().unwrap(), out.to_str().unwrap());
+    let cases: [(&str, Vec<&str>); 3] = [
+        ("stmr-agent", vec!["--id", "0", "--connect", &endpoint, "--connect-timeout", "1"]),
+        ("stmr-monitor", vec!["--once", "--connect", &endpoint, "--connect-timeout", "1"]),
+        ("stmr-world", vec!["--scenario", scenario, "--out", out, "--connect", &endpoint, "--connect-timeout", "1"]),
+    ];
+    for (name, args) in cases {
+        let (o, took) = run(name, &args, Duration::from_secs(20));
+        let text = stderr(&o);
+        assert!(!o.status.success(), "{name} succeeded without a router: {text}");
+        assert!(took < Duration::from_secs(15), "{name} took {took:?}: {text}");
+        assert!(text.contains(&format!("no router answered at {endpoint} within 1 s")), "{name}: {text}");
+    }
+}
+
+#[test]
+fn with_a_router_but_no_world_agents_and_monitors_say_what_they_wait_for() {
+    let port = free_port();
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let _router = Reaped::spawn("stmr", &["router", "--listen", &endpoint], None);
+    assert!(wait_until(Duration::from_secs(10), || std::net::TcpStream::connect(("127.0.0.1", port)).is_ok()));
+    for (name, args) in [
+        ("stmr-agent", vec!["--id", "0", "--connect", &endpoint, "--scenario-timeout", "6", "--swarm", "lonely"]),
+        ("stmr-monitor", vec!["--once", "--connect", &endpoint, "--scenario-timeout", "6", "--swarm", "lonely"]),
+    ] {
+        let (o, took) = run(name, &args, Duration::from_secs(30));
+        let text = stderr(&o);
+        assert!(!o.status.success(), "{name}: {text}");
+        assert!(took < Duration::from_secs(20), "{name} took {took:?}: {text}");
+        assert!(text.contains("waiting for the world's scenario (swarm lonely)"), "{name}: {text}");
+        assert!(text.contains("still waiting for the world on swarm lonely"), "{name}: {text}");
+        assert!(text.contains("no world answered on stmr/lonely/world/scenario"), "{name}: {text}");
+        assert!(!text.contains('\u{1b}'), "{name}: colour codes in redirected output: {text:?}");
+    }
+}
