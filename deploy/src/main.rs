@@ -119,7 +119,7 @@ struct UpArgs {
     #[arg(long)]
     seed: Option<u64>,
     /// Simulated duration in seconds (overrides the scenario's).
-    #[arg(long)]
+    #[arg(long, value_parser = positive_seconds)]
     seconds: Option<f64>,
     /// Real-time world instead of lockstep.
     #[arg(long)]
@@ -313,6 +313,15 @@ fn progress_bar(len: u64, message: String) -> ProgressBar {
     );
     bar.set_message(message);
     bar
+}
+
+/// A `--seconds` value: a finite number of seconds > 0.
+fn positive_seconds(s: &str) -> Result<f64, String> {
+    match s.trim().parse::<f64>() {
+        Ok(t) if t.is_finite() && t > 0.0 => Ok(t),
+        Ok(t) => Err(format!("must be a finite number of seconds > 0, got {t}")),
+        Err(e) => Err(format!("{s:?} is not a number of seconds: {e}")),
+    }
 }
 
 async fn up_cmd(args: UpArgs) -> anyhow::Result<()> {

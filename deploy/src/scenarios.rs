@@ -12,14 +12,15 @@ pub use stmr_config::builtin::BUILTIN;
 pub enum LoadError {
     #[error("cannot read scenario file {path}: {source}")]
     Read { path: String, source: std::io::Error },
-    #[error("no scenario file {arg:?}, and no built-in scenario of that name (built-in: {})", builtin_names())]
+    #[error(
+        "no scenario file {arg:?}, and no built-in scenario of that name (built-in: {})",
+        stmr_config::builtin::names()
+    )]
     NotFound { arg: String },
+    #[error("scenario {arg:?} is a directory, not a scenario file")]
+    Directory { arg: String },
     #[error(transparent)]
     Invalid(#[from] ScenarioError),
-}
-
-fn builtin_names() -> String {
-    BUILTIN.iter().map(|(n, _)| *n).collect::<Vec<_>>().join(", ")
 }
 
 /// The text of `arg` and the name to use for it in errors: an existing file path wins, then a
@@ -31,13 +32,11 @@ pub fn read(arg: Option<&str>) -> Result<(String, String), LoadError> {
         let text = std::fs::read_to_string(path).map_err(|source| LoadError::Read { path: arg.to_owned(), source })?;
         return Ok((text, arg.to_owned()));
     }
-    let stem = path.file_name().and_then(|f| f.to_str()).unwrap_or(arg);
-    let stem = stem.strip_suffix(".toml").unwrap_or(stem);
-    BUILTIN
-        .iter()
-        .find(|(name, _)| *name == stem)
-        .map(|(name, text)| ((*text).to_owned(), format!("deploy/scenarios/{name}.toml")))
-        .ok_or_else(|| LoadError::NotFound { arg: arg.to_owned() })
+    match stmr_config::builtin::find(arg) {
+        Some((name, text)) => Ok((text.to_owned(), format!("deploy/scenarios/{name}.toml"))),
+        None if path.is_dir() => Err(LoadError::Directory { arg: arg.to_owned() }),
+        None => Err(LoadError::NotFound { arg: arg.to_owned() }),
+    }
 }
 
 /// Read, override and validate a scenario; `seed` (if given) replaces the file's seed.
@@ -75,5 +74,6 @@ mod tests {
         assert_eq!((t.agents, t.speed, t.dwell.average_dwell_time(), t.duration, t.seed), (5, 0.11, 1.5, 15.0, 4));
         assert_eq!((t.render.pixels, t.render.radius), (360, 0.10));
         assert!(matches!(load(Some("nope"), &[], None), Err(LoadError::NotFound { .. })));
+        assert!(matches!(load(Some("/tmp"), &[], None), Err(LoadError::Directory { .. })));
     }
 }

@@ -3,6 +3,21 @@
 //! directory. One list: `stmr scenarios` prints it.
 
 /// (name, file text) of every built-in scenario.
+/// The built-in scenario `arg` names, with or without `.toml` and a leading directory
+/// (`turtlebot-5`, `turtlebot-5.toml`, `deploy/scenarios/turtlebot-5.toml`): its name and text.
+#[must_use]
+pub fn find(arg: &str) -> Option<(&'static str, &'static str)> {
+    let stem = arg.rsplit('/').next().unwrap_or(arg);
+    let stem = stem.strip_suffix(".toml").unwrap_or(stem);
+    BUILTIN.iter().find(|(name, _)| *name == stem).copied()
+}
+
+/// The built-in scenarios' names, comma-separated (for error messages).
+#[must_use]
+pub fn names() -> String {
+    BUILTIN.iter().map(|(n, _)| *n).collect::<Vec<_>>().join(", ")
+}
+
 pub const BUILTIN: &[(&str, &str)] = &[
     ("default", include_str!("../../../deploy/scenarios/default.toml")),
     ("paper-sim-20", include_str!("../../../deploy/scenarios/paper-sim-20.toml")),

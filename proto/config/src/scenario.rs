@@ -412,11 +412,22 @@ impl Scenario {
             for o in overrides {
                 overridden.push(apply_override(&mut table, o)?);
             }
-            scenario = toml::Value::Table(table).try_into().map_err(|e: toml::de::Error| ScenarioError {
-                file: "--set".into(),
-                line: None,
-                field: field_in_message(e.message()),
-                message: e.message().to_owned(),
+            scenario = toml::Value::Table(table).try_into().map_err(|e: toml::de::Error| {
+                // The message does not always name the field (a wrong type does not): then it is
+                // the first override that cannot be applied on its own.
+                let field = field_in_message(e.message()).or_else(|| {
+                    let base: toml::Table = toml::from_str(text).ok()?;
+                    overrides.iter().zip(&overridden).find_map(|(o, key)| {
+                        let mut t = base.clone();
+                        apply_override(&mut t, o).ok()?;
+                        toml::Value::Table(t).try_into::<Self>().is_err().then(|| key.clone())
+                    })
+                });
+                let message = match &field {
+                    Some(f) => format!("{} (in --set {f}=…)", e.message().trim_end()),
+                    None => e.message().to_owned(),
+                };
+                ScenarioError { file: "--set".into(), line: None, field, message }
             })?;
         }
         let checked = scenario.check();
@@ -788,6 +799,14 @@ pub(crate) mod tests {
         let text = MINIMAL.replace("agents = 3", "agents = 0");
         let e = Scenario::from_toml_str(&text, "bad.toml").unwrap_err();
         assert_eq!((e.line, e.field.as_deref()), (Some(2), Some("agents")), "{e}");
+    }
+
+    #[test]
+    fn a_wrongly_typed_override_names_its_key() {
+        let e = Scenario::from_toml_with_overrides(MINIMAL, "m.toml", &["seed=2".to_owned(), "agents=five".to_owned()])
+            .unwrap_err();
+        assert_eq!((e.file.as_str(), e.field.as_deref()), ("--set", Some("agents")), "{e}");
+        assert!(e.to_string().contains("agents"), "{e}");
     }
 
     #[test]

@@ -73,7 +73,9 @@ pub enum NetError {
     #[error(
         "no router answered at {endpoints} within {timeout_s} s ({reason}): is `stmr up`, `stmr router` or zenohd running there?"
     )]
-    Connect { endpoints: String, timeout_s: f64, reason: zenoh::Error },
+    Connect { endpoints: String, timeout_s: f64, reason: String },
+    #[error("endpoint {endpoint:?} is not of the form PROTOCOL/ADDRESS, e.g. tcp/127.0.0.1:7447 ({reason})")]
+    Endpoint { endpoint: String, reason: String },
     #[error("no world answered on {key} within {timeout:?} ({last}): is a world running, with this --swarm?")]
     NoScenario { key: String, timeout: std::time::Duration, last: String },
     #[error("{name} must be a finite number of seconds ≥ 0, got {value}")]
@@ -94,6 +96,44 @@ impl<T> ZenohContext<T> for zenoh::Result<T> {
 
 fn set(config: &mut zenoh::Config, key: &str, json5: &str) -> Result<(), NetError> {
     config.insert_json5(key, json5).map_err(|e| NetError::ConfigKey { key: key.to_owned(), reason: e.to_string() })
+}
+
+/// Zenoh's error text without the source locations it appends (` at /…/file.rs:123.`).
+#[must_use]
+pub fn reason(e: &zenoh::Error) -> String {
+    let text = e.to_string();
+    let mut out = String::new();
+    let mut rest = text.as_str();
+    while let Some(i) = rest.find(" at /") {
+        let after = &rest[i + 4..];
+        // A location is a path up to ".rs:<digits>", optionally followed by a period.
+        let end = after.find(".rs:").filter(|&j| !after[..j].contains(' ')).map(|j| {
+            let digits = after[j + 4..].bytes().take_while(u8::is_ascii_digit).count();
+            let end = j + 4 + digits;
+            if after[end..].starts_with('.') { end + 1 } else { end }
+        });
+        match end {
+            Some(end) => {
+                out.push_str(&rest[..i]);
+                rest = &after[end..];
+            }
+            None => {
+                out.push_str(&rest[..i + 4]);
+                rest = after;
+            }
+        }
+    }
+    out.push_str(rest);
+    out.trim().to_owned()
+}
+
+/// Every endpoint must parse as Zenoh's `EndPoint` (`tcp/host:port`, `tls/…`, …).
+fn check_endpoints(list: &[String]) -> Result<(), NetError> {
+    for e in list {
+        e.parse::<zenoh::config::EndPoint>()
+            .map_err(|err| NetError::Endpoint { endpoint: e.clone(), reason: reason(&err) })?;
+    }
+    Ok(())
 }
 
 fn endpoints(list: &[String]) -> String {
@@ -136,10 +176,10 @@ impl ZenohArgs {
         if mode == Mode::Client {
             tracing::info!(router = %self.endpoints(), swarm = %self.swarm, "connecting");
         }
-        zenoh::open(config).await.map_err(|reason| NetError::Connect {
+        zenoh::open(config).await.map_err(|e| NetError::Connect {
             endpoints: self.endpoints(),
             timeout_s: self.connect_timeout,
-            reason,
+            reason: reason(&e),
         })
     }
 
@@ -150,6 +190,8 @@ impl ZenohArgs {
 
     /// The Zenoh configuration; `default_mode` applies when `--mode` is not given.
     pub fn config(&self, default_mode: Mode) -> Result<zenoh::Config, NetError> {
+        check_endpoints(&self.connect)?;
+        check_endpoints(&self.listen)?;
         let mut config = match &self.config {
             Some(path) => zenoh::Config::from_file(path)
                 .map_err(|e| NetError::ConfigFile { file: path.display().to_string(), reason: e.to_string() })?,
@@ -419,6 +461,19 @@ pub fn seconds(name: &str, s: f64) -> Result<std::time::Duration, NetError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn endpoints_are_checked_and_zenoh_errors_lose_their_source_paths() {
+        let e = ZenohArgs::client("127.0.0.1:7447", "s").config(Mode::Client).unwrap_err();
+        assert!(matches!(e, NetError::Endpoint { .. }), "{e}");
+        assert!(e.to_string().contains("tcp/127.0.0.1:7447"), "{e}");
+        assert!(!e.to_string().contains(".rs:"), "{e}");
+        let z: zenoh::Error =
+            "Unable to connect. Timeout! at /root/.cargo/registry/src/x/zenoh-1.10.2/src/o.rs:388.".into();
+        assert_eq!(reason(&z), "Unable to connect. Timeout!");
+        let z: zenoh::Error = "look at this: fine".into();
+        assert_eq!(reason(&z), "look at this: fine");
+    }
 
     #[test]
     fn client_defaults_are_explicit_and_scouting_is_off() {

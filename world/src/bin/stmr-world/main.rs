@@ -110,8 +110,22 @@ fn main() -> ExitCode {
 
 async fn start(args: Args) -> anyhow::Result<()> {
     let path = args.scenario.clone().ok_or_else(|| anyhow!("--scenario is required"))?;
-    let text = std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
-    let mut scenario = Scenario::from_toml_with_overrides(&text, &path.display().to_string(), &args.set)?;
+    // A file, or else the name of a built-in scenario (as `stmr sim` and `stmr up` take them).
+    let (text, source) = if path.is_file() {
+        let text = std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
+        (text, path.display().to_string())
+    } else if let Some((name, text)) = path.to_str().and_then(stmr_config::builtin::find) {
+        (text.to_owned(), format!("deploy/scenarios/{name}.toml"))
+    } else if path.is_dir() {
+        anyhow::bail!("--scenario {}: is a directory, not a scenario file", path.display());
+    } else {
+        anyhow::bail!(
+            "--scenario {}: no such file, and no built-in scenario of that name (built-in: {})",
+            path.display(),
+            stmr_config::builtin::names()
+        );
+    };
+    let mut scenario = Scenario::from_toml_with_overrides(&text, &source, &args.set)?;
     if let Some(seed) = args.seed {
         scenario.seed = seed;
     }
