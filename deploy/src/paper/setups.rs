@@ -9,17 +9,10 @@ use crate::scenarios::{self, LoadError};
 pub const COMPARED: [ControllerKind; 4] =
     [ControllerKind::StmrPursuit, ControllerKind::MaWfi, ControllerKind::Vicsek, ControllerKind::CuckerSmale];
 
-/// How a controller is named in figures and claims.
+/// How a controller is named in figures and claims (declared with the kind in `stmr-config`).
 #[must_use]
 pub fn label(kind: ControllerKind) -> &'static str {
-    match kind {
-        ControllerKind::StmrPursuit => "STMR",
-        ControllerKind::StmrCamouflage => "STMR camouflage",
-        ControllerKind::MaWfi => "MA-WFI",
-        ControllerKind::Vicsek => "Vicsek",
-        ControllerKind::CuckerSmale => "Cucker–Smale",
-        ControllerKind::None => "non-reactive",
-    }
+    kind.label()
 }
 
 /// The sensing of the simulated Turtlebot trials: trial r (0-based) sees its neighbours through

@@ -176,49 +176,65 @@ impl Controller {
     }
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum ControllerKind {
-    /// ω = K·γ_target (paper Eq. 4).
-    StmrPursuit,
-    /// Motion camouflage: ω = K_mc·λ̇ to the tracked target.
-    StmrCamouflage,
-    /// Heading alignment with the circular mean heading of neighbours within R (self included).
-    Vicsek,
-    /// Velocity alignment weighted by ψ(r) over every other agent; variable speed.
-    CuckerSmale,
-    /// Wide-field integration of the whole flow ring: ω = K_w·a₁, a₁ = (Δγ/π) Σₖ Q̇ₖ cos γₖ.
-    MaWfi,
-    /// Non-reactive: keeps its velocity.
-    None,
+/// Declares [`ControllerKind`] from one list: for each kind its variant, its name in scenario
+/// files (and on the wire, by position: append new kinds at the end), its default gain and its
+/// label in figures. The laws themselves live in `stmr-agent` (`agent/src/controllers/`).
+macro_rules! controller_kinds {
+    ($($(#[$doc:meta])* $variant:ident = $name:literal, gain $gain:literal, label $label:literal;)+) => {
+        /// Which control law an agent runs (`controller.kind`).
+        #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+        pub enum ControllerKind {
+            $($(#[$doc])* #[serde(rename = $name)] $variant,)+
+        }
+
+        impl ControllerKind {
+            /// Every kind, in declaration order.
+            pub const ALL: &'static [Self] = &[$(Self::$variant),+];
+
+            /// The kind's name in scenario files (`controller.kind = "…"`).
+            #[must_use]
+            pub fn name(self) -> &'static str {
+                match self {
+                    $(Self::$variant => $name,)+
+                }
+            }
+
+            /// The gain in force when a scenario gives none.
+            #[must_use]
+            pub fn default_gain(self) -> f64 {
+                match self {
+                    $(Self::$variant => $gain,)+
+                }
+            }
+
+            /// How the kind is named in figures and claims.
+            #[must_use]
+            pub fn label(self) -> &'static str {
+                match self {
+                    $(Self::$variant => $label,)+
+                }
+            }
+        }
+    };
 }
 
-impl ControllerKind {
-    /// Default gain: K = 0.1 (the paper's simulation); K_mc = 10 (the line of sight to a target
-    /// 1–2 m away at 0.1 m/s settles within ~2 s); K_v = 1 /s; K = 1 (ψ); K_w = 40 (a₁ scales
-    /// with the fraction of the ring that sees a neighbour, a few tens of percent in a formation).
-    #[must_use]
-    pub fn default_gain(self) -> f64 {
-        match self {
-            Self::StmrPursuit => 0.1,
-            Self::StmrCamouflage => 10.0,
-            Self::Vicsek | Self::CuckerSmale => 1.0,
-            Self::MaWfi => 40.0,
-            Self::None => 0.0,
-        }
-    }
-
-    #[must_use]
-    pub fn name(self) -> &'static str {
-        match self {
-            Self::StmrPursuit => "stmr-pursuit",
-            Self::StmrCamouflage => "stmr-camouflage",
-            Self::Vicsek => "vicsek",
-            Self::CuckerSmale => "cucker-smale",
-            Self::MaWfi => "ma-wfi",
-            Self::None => "none",
-        }
-    }
+// One line per controller. Default gains: K = 0.1 (the paper's simulation); K_mc = 10 (the line
+// of sight to a target 1–2 m away at 0.1 m/s settles within ~2 s); K_v = 1 /s; K = 1 (ψ);
+// K_w = 40 (a₁ scales with the fraction of the ring that sees a neighbour, a few tens of percent
+// in a formation).
+controller_kinds! {
+    /// ω = K·γ_target (paper Eq. 4).
+    StmrPursuit = "stmr-pursuit", gain 0.1, label "STMR";
+    /// Motion camouflage: ω = K_mc·λ̇ to the tracked target.
+    StmrCamouflage = "stmr-camouflage", gain 10.0, label "STMR camouflage";
+    /// Heading alignment with the circular mean heading of neighbours within R (self included).
+    Vicsek = "vicsek", gain 1.0, label "Vicsek";
+    /// Velocity alignment weighted by ψ(r) over every other agent; variable speed.
+    CuckerSmale = "cucker-smale", gain 1.0, label "Cucker–Smale";
+    /// Wide-field integration of the whole flow ring: ω = K_w·a₁, a₁ = (Δγ/π) Σₖ Q̇ₖ cos γₖ.
+    MaWfi = "ma-wfi", gain 40.0, label "MA-WFI";
+    /// Non-reactive: keeps its velocity.
+    None = "none", gain 0.0, label "non-reactive";
 }
 
 /// A different controller for some agents (e.g. one controlled agent in a formation of
@@ -834,6 +850,22 @@ pub(crate) mod tests {
         let bad = text.replace("agents = [0]", "agents = [3]");
         let e = Scenario::from_toml_str(&bad, "o.toml").unwrap_err();
         assert_eq!(e.field.as_deref(), Some("overrides.agents"), "{e}");
+    }
+
+    #[test]
+    fn controller_kinds_are_named_as_in_files_and_unknown_ones_are_listed() {
+        for &kind in ControllerKind::ALL {
+            let text = format!("{MINIMAL}[controller]\nkind = \"{}\"\n", kind.name());
+            let s = Scenario::from_toml_str(&text, "k.toml").unwrap();
+            assert_eq!(s.controller.kind, kind);
+            assert_eq!(s.controller.gain, Some(kind.default_gain()));
+        }
+        let text = format!("{MINIMAL}[controller]\nkind = \"circle\"\n");
+        let e = Scenario::from_toml_str(&text, "k.toml").unwrap_err();
+        assert_eq!((e.file.as_str(), e.line, e.field.as_deref()), ("k.toml", Some(7), Some("controller.kind")), "{e}");
+        for &kind in ControllerKind::ALL {
+            assert!(e.message.contains(&format!("`{}`", kind.name())), "{e}");
+        }
     }
 
     #[test]
