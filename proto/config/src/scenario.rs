@@ -860,7 +860,7 @@ pub(crate) mod tests {
             assert_eq!(s.controller.kind, kind);
             assert_eq!(s.controller.gain, Some(kind.default_gain()));
         }
-        let text = format!("{MINIMAL}[controller]\nkind = \"circle\"\n");
+        let text = format!("{MINIMAL}[controller]\nkind = \"no-such-controller\"\n");
         let e = Scenario::from_toml_str(&text, "k.toml").unwrap_err();
         assert_eq!((e.file.as_str(), e.line, e.field.as_deref()), ("k.toml", Some(7), Some("controller.kind")), "{e}");
         for &kind in ControllerKind::ALL {
