@@ -15,7 +15,7 @@ use crate::up::{UpOptions, up};
 pub enum BenchError {
     /// `stmr up` itself failed (its error, with its context).
     #[error("bench run with {agents} agents: {source}")]
-    Up { agents: u32, source: Box<dyn std::error::Error + Send + Sync> },
+    Up { agents: u32, source: crate::up::UpError },
     /// The run finished but some of its processes failed.
     #[error("bench run with {agents} agents failed: {failed:?}")]
     Failed { agents: u32, failed: Vec<(String, String)> },
@@ -125,6 +125,7 @@ async fn one_run(
         bin_dir: opts.bin_dir.clone(),
         no_monitor: false,
         deadline_ms: None,
+        announce: false,
     };
     let start = Instant::now();
     let samples = std::sync::Arc::new(std::sync::Mutex::new(Vec::new()));
@@ -142,11 +143,16 @@ async fn one_run(
     let total = start.elapsed().as_secs_f64();
     sampler.abort();
     let rss = samples.lock().unwrap_or_else(std::sync::PoisonError::into_inner).clone();
-    let outcome = outcome.map_err(|e| BenchError::Up { agents, source: e.into() })?;
-    if !outcome.failed.is_empty() {
+    let outcome = outcome.map_err(|source| BenchError::Up { agents, source })?;
+    let summary = Summary::read(&outcome.summary);
+    // A run that completed but was degraded (too many missed ticks, say) is still a measurement:
+    // its figures say how degraded. Any other failure is not.
+    let degraded_only = summary.as_ref().is_ok_and(|s| !s.healthy && s.runtime.is_some())
+        && outcome.failed.iter().all(|(name, _)| name == "world");
+    if !outcome.failed.is_empty() && !degraded_only {
         return Err(BenchError::Failed { agents, failed: outcome.failed });
     }
-    Ok((Summary::read(&outcome.summary)?, total, rss))
+    Ok((summary?, total, rss))
 }
 
 /// Run every configured measurement.

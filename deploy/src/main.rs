@@ -192,9 +192,9 @@ fn main() -> std::process::ExitCode {
     let result = match cli.command {
         Command::Sim(args) => sim(&args),
         Command::Up(args) => tokio_main(up_cmd(args)),
-        Command::Router(args) => {
-            tokio_main(router(&args.listen, args.config.as_deref(), stmr_net::shutdown_signal(false)))
-        }
+        Command::Router(args) => tokio_main(async {
+            Ok(router(&args.listen, args.config.as_deref(), stmr_net::shutdown_signal(false)).await?)
+        }),
         Command::Bench(args) => tokio_main(bench_cmd(args)),
         Command::Paper(args) => paper_cmd(&args),
         Command::Deploy(DeployCommand::Render(args)) => render(&args),
@@ -350,6 +350,7 @@ async fn up_cmd(args: UpArgs) -> anyhow::Result<()> {
         bin_dir,
         no_monitor: args.no_monitor,
         deadline_ms: args.deadline_ms,
+        announce: true,
     };
     let outcome = up(&opts, stmr_net::shutdown_signal(false), |tick, _| bar.set_position(tick + 1)).await?;
     bar.finish_and_clear();

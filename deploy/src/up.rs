@@ -7,13 +7,29 @@ use std::path::{Path, PathBuf};
 use std::process::{ExitStatus, Stdio};
 use std::time::Duration;
 
-use anyhow::{Context, anyhow};
 use stmr_config::Scenario;
-use stmr_net::{payload, router_config, router_config_file};
-use stmr_proto::keys::{Key, Role, Swarm};
+use stmr_net::{NetError, ZenohContext, payload, router_config, router_config_file};
+use stmr_proto::keys::{Key, KeyError, Role, Swarm};
 use stmr_proto::{ClockTick, decode};
 use tokio::process::{Child, Command};
 use tracing::{debug, warn};
+
+/// Why `stmr up` or `stmr router` could not run.
+#[derive(Debug, thiserror::Error)]
+pub enum UpError {
+    #[error(transparent)]
+    Net(#[from] NetError),
+    #[error(transparent)]
+    Swarm(#[from] KeyError),
+    #[error("could not open the router: {0}")]
+    Router(String),
+    #[error("serialising the scenario: {0}")]
+    Scenario(String),
+    #[error("{} not found: build every binary first (`cargo build --release`)", .0.display())]
+    NoBinary(PathBuf),
+    #[error("{what} {}: {source}", .path.display())]
+    Io { what: &'static str, path: PathBuf, source: std::io::Error },
+}
 
 /// What `stmr up` runs.
 #[derive(Debug, Clone)]
@@ -32,6 +48,8 @@ pub struct UpOptions {
     pub no_monitor: bool,
     /// Lockstep deadline for the world (ms); `None` keeps the world's default.
     pub deadline_ms: Option<u64>,
+    /// Print the router's endpoint and how to attach a monitor (on stderr).
+    pub announce: bool,
 }
 
 /// How the run ended.
@@ -49,25 +67,29 @@ pub fn free_port() -> std::io::Result<u16> {
 }
 
 /// Open an embedded router on `port` (or on a free port, retrying on conflicts).
-pub async fn open_router(port: Option<u16>) -> anyhow::Result<(zenoh::Session, u16)> {
+pub async fn open_router(port: Option<u16>) -> Result<(zenoh::Session, u16), UpError> {
     let mut last = String::new();
     for _ in 0..5 {
         let p = match port {
             Some(p) => p,
-            None => free_port().context("picking a free port")?,
+            None => free_port().map_err(|source| UpError::Io {
+                what: "picking a free port",
+                path: PathBuf::from("127.0.0.1:0"),
+                source,
+            })?,
         };
         let config = router_config(&[format!("tcp/127.0.0.1:{p}")])?;
         match zenoh::open(config).await {
             Ok(s) => return Ok((s, p)),
             Err(e) => {
-                last = e.to_string();
+                last = stmr_net::reason(&e);
                 if port.is_some() {
                     break;
                 }
             }
         }
     }
-    Err(anyhow!("could not open the router: {last}"))
+    Err(UpError::Router(last))
 }
 
 struct Proc {
@@ -78,19 +100,16 @@ struct Proc {
     log: PathBuf,
 }
 
-fn binary(dir: &Path, name: &str) -> anyhow::Result<PathBuf> {
+fn binary(dir: &Path, name: &str) -> Result<PathBuf, UpError> {
     let p = dir.join(format!("{name}{}", std::env::consts::EXE_SUFFIX));
-    if p.is_file() {
-        Ok(p)
-    } else {
-        Err(anyhow!("{} not found: build every binary first (`cargo build --release`)", p.display()))
-    }
+    if p.is_file() { Ok(p) } else { Err(UpError::NoBinary(p)) }
 }
 
-fn spawn(name: &str, exe: &Path, args: &[String], logs: &Path) -> anyhow::Result<Proc> {
+fn spawn(name: &str, exe: &Path, args: &[String], logs: &Path) -> Result<Proc, UpError> {
     let log = logs.join(format!("{name}.log"));
-    let file = std::fs::File::create(&log).with_context(|| log.display().to_string())?;
-    let err = file.try_clone().with_context(|| log.display().to_string())?;
+    let io = |what: &'static str, path: PathBuf| move |source| UpError::Io { what, path, source };
+    let file = std::fs::File::create(&log).map_err(io("creating", log.clone()))?;
+    let err = file.try_clone().map_err(io("opening", log.clone()))?;
     let mut child = Command::new(exe)
         .args(args)
         .arg("--parent-watch")
@@ -99,7 +118,7 @@ fn spawn(name: &str, exe: &Path, args: &[String], logs: &Path) -> anyhow::Result
         .stderr(err)
         .kill_on_drop(true)
         .spawn()
-        .with_context(|| format!("starting {}", exe.display()))?;
+        .map_err(io("starting", exe.to_path_buf()))?;
     let stdin = child.stdin.take();
     Ok(Proc { name: name.to_owned(), child, stdin, log })
 }
@@ -128,14 +147,18 @@ pub async fn up(
     opts: &UpOptions,
     shutdown: impl std::future::Future<Output = ()>,
     mut progress: impl FnMut(u64, u64),
-) -> anyhow::Result<UpOutcome> {
+) -> Result<UpOutcome, UpError> {
     tokio::pin!(shutdown);
     let swarm = Swarm::new(&opts.swarm)?;
     let logs = opts.out.join("logs");
-    std::fs::create_dir_all(&logs).with_context(|| logs.display().to_string())?;
+    std::fs::create_dir_all(&logs).map_err(|source| UpError::Io { what: "creating", path: logs.clone(), source })?;
     let scenario_path = opts.out.join("scenario.toml");
-    let text = toml::to_string(&opts.scenario).context("serialising the scenario")?;
-    std::fs::write(&scenario_path, text).with_context(|| scenario_path.display().to_string())?;
+    let text = toml::to_string(&opts.scenario).map_err(|e| UpError::Scenario(e.to_string()))?;
+    std::fs::write(&scenario_path, text).map_err(|source| UpError::Io {
+        what: "writing",
+        path: scenario_path.clone(),
+        source,
+    })?;
 
     let (router, endpoint) = match &opts.connect {
         Some(e) => (stmr_net::ZenohArgs::client(e, &opts.swarm).open(stmr_net::Mode::Client).await?, e.clone()),
@@ -145,16 +168,18 @@ pub async fn up(
         }
     };
     debug!(%endpoint, "router up");
-    eprintln!(
-        "stmr up: router at {endpoint}, swarm {}; attach a monitor with `stmr-monitor --connect {endpoint} --swarm {}`",
-        opts.swarm, opts.swarm
-    );
+    if opts.announce {
+        eprintln!(
+            "stmr up: router at {endpoint}, swarm {}; attach a monitor with `stmr-monitor --connect {endpoint} --swarm {}`",
+            opts.swarm, opts.swarm
+        );
+    }
     let common = vec!["--connect".to_owned(), endpoint.clone(), "--swarm".to_owned(), opts.swarm.clone()];
     let clock = router
         .declare_subscriber(swarm.reader_key(Role::Launcher, Key::Clock)?)
         .with(zenoh::handlers::RingChannel::new(64))
         .await
-        .map_err(|e| anyhow!("{e}"))?;
+        .context("subscribing to the clock")?;
 
     let mut world_args = common.clone();
     world_args.extend([
@@ -233,7 +258,7 @@ pub async fn up(
         }
     }
     drop(clock);
-    router.close().await.map_err(|e| anyhow!("closing the router: {e}"))?;
+    router.close().await.context("closing the router")?;
     if interrupted {
         failed.push(("stmr up".to_owned(), "interrupted".to_owned()));
     }
@@ -252,12 +277,12 @@ pub async fn router(
     listen: &[String],
     config: Option<&std::path::Path>,
     shutdown: impl std::future::Future<Output = ()>,
-) -> anyhow::Result<()> {
+) -> Result<(), UpError> {
     let listen = if listen.is_empty() && config.is_none() { &["tcp/0.0.0.0:7447".to_owned()][..] } else { listen };
     let config = router_config_file(listen, config)?;
     let endpoints = config.get_json("listen/endpoints").unwrap_or_default();
-    let session = zenoh::open(config).await.map_err(|e| anyhow!("opening the router: {e}"))?;
+    let session = zenoh::open(config).await.map_err(|e| UpError::Router(stmr_net::reason(&e)))?;
     println!("stmr router listening on {endpoints}");
     shutdown.await;
-    session.close().await.map_err(|e| anyhow!("closing the router: {e}"))
+    Ok(session.close().await.context("closing the router")?)
 }
