@@ -25,6 +25,10 @@ pub enum UpError {
     Router(String),
     #[error("serialising the scenario: {0}")]
     Scenario(String),
+    #[error(
+        "{agents} agent processes need about {need_mib} MiB ({AGENT_RSS_MIB} MiB each), and this machine has {available_mib} MiB available: run fewer, or spread them over machines"
+    )]
+    TooMany { agents: u32, need_mib: u64, available_mib: u64 },
     #[error("{} not found: build every binary first (`cargo build --release`)", .0.display())]
     NoBinary(PathBuf),
     #[error("{what} {}: {source}", .path.display())]
@@ -142,6 +146,27 @@ fn tail(path: &Path, lines: usize) -> String {
     all[all.len().saturating_sub(lines)..].join("\n")
 }
 
+/// Resident memory of one agent process, measured by `stmr bench` (12.8–13.3 MiB), rounded up.
+pub const AGENT_RSS_MIB: u64 = 16;
+
+/// `MemAvailable` of `/proc/meminfo` (MiB), when the system says.
+fn available_mib() -> Option<u64> {
+    let text = std::fs::read_to_string("/proc/meminfo").ok()?;
+    let line = text.lines().find(|l| l.starts_with("MemAvailable:"))?;
+    line.split_whitespace().nth(1)?.parse::<u64>().ok().map(|kib| kib / 1024)
+}
+
+/// Refuse, before starting anything, a swarm whose processes this machine cannot hold.
+pub fn check_capacity(agents: u32) -> Result<(), UpError> {
+    let need_mib = u64::from(agents) * AGENT_RSS_MIB;
+    match available_mib() {
+        Some(available_mib) if need_mib > available_mib * 9 / 10 => {
+            Err(UpError::TooMany { agents, need_mib, available_mib })
+        }
+        _ => Ok(()),
+    }
+}
+
 /// Run the swarm; `progress(tick, ticks)` is called for every clock tick the router sees.
 pub async fn up(
     opts: &UpOptions,
@@ -149,6 +174,7 @@ pub async fn up(
     mut progress: impl FnMut(u64, u64),
 ) -> Result<UpOutcome, UpError> {
     tokio::pin!(shutdown);
+    check_capacity(opts.scenario.agents)?;
     let swarm = Swarm::new(&opts.swarm)?;
     let logs = opts.out.join("logs");
     std::fs::create_dir_all(&logs).map_err(|source| UpError::Io { what: "creating", path: logs.clone(), source })?;
@@ -285,4 +311,19 @@ pub async fn router(
     println!("stmr router listening on {endpoints}");
     shutdown.await;
     Ok(session.close().await.context("closing the router")?)
+}
+
+#[cfg(test)]
+mod capacity_tests {
+    use super::*;
+
+    #[test]
+    fn a_swarm_the_machine_cannot_hold_is_refused_with_the_figures() {
+        let available = available_mib().expect("/proc/meminfo");
+        assert!(check_capacity(20).is_ok());
+        let too_many = u32::try_from(available / AGENT_RSS_MIB + 1).unwrap_or(u32::MAX);
+        let e = check_capacity(too_many).unwrap_err();
+        assert!(matches!(e, UpError::TooMany { .. }), "{e}");
+        assert!(e.to_string().contains(&format!("{too_many} agent processes")), "{e}");
+    }
 }

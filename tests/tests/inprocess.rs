@@ -127,6 +127,35 @@ async fn start_monitor(net: &Net) -> Running<live::Outcome> {
     Running { stop: Some(stop), task }
 }
 
+/// A whole swarm on `net`: a monitor, the world (which waits for it) and every agent.
+struct LocalSwarm {
+    monitor: Running<live::Outcome>,
+    world: Running<Result<Summary, String>>,
+    agents: Vec<Option<Running<agent::Ended>>>,
+}
+
+impl LocalSwarm {
+    async fn start(net: &Net, s: &Scenario, out: &Path, clock: Clock) -> Self {
+        let monitor = start_monitor(net).await;
+        let world = start_world(net, s, out, clock).await;
+        let mut agents = Vec::new();
+        for id in 0..s.agents {
+            agents.push(Some(start_agent(net, id).await));
+        }
+        Self { monitor, world, agents }
+    }
+
+    /// Wait for the run's end; then stop the agents. The world's result and what the monitor saw.
+    async fn finish(self) -> (Result<Summary, String>, live::Outcome) {
+        let summary = self.world.join().await;
+        let seen = self.monitor.join().await;
+        for a in self.agents.into_iter().flatten() {
+            assert_eq!(a.stop().await, agent::Ended::Shutdown);
+        }
+        (summary, seen)
+    }
+}
+
 /// The live monitor's rows as `metrics.csv` bytes.
 fn csv(rows: &[stmr_metrics::MetricsRow]) -> Vec<u8> {
     let mut w = MetricsWriter::new(Vec::new()).unwrap();
@@ -153,17 +182,9 @@ async fn a_lockstep_swarm_in_one_process_is_bit_identical_to_the_simulator() {
     for s in cases {
         let net = Net::new().await;
         let out = tmp.path().join(format!("{}-net", s.name));
-        let monitor = start_monitor(&net).await;
-        let w = start_world(&net, &s, &out, Clock::Lockstep { deadline: Duration::from_secs(20) }).await;
-        let mut agents = Vec::new();
-        for id in 0..s.agents {
-            agents.push(start_agent(&net, id).await);
-        }
-        let summary = w.join().await.unwrap();
-        let seen = monitor.join().await;
-        for a in agents {
-            assert_eq!(a.stop().await, agent::Ended::Shutdown);
-        }
+        let swarm = LocalSwarm::start(&net, &s, &out, Clock::Lockstep { deadline: Duration::from_secs(20) }).await;
+        let (summary, seen) = swarm.finish().await;
+        let summary = summary.unwrap();
         let local = simulate(&s, &tmp.path().join(format!("{}-sim", s.name)));
         assert_same_run(&out, &local);
         assert_eq!(csv(&seen.rows), std::fs::read(local.join("metrics.csv")).unwrap(), "{}: the live monitor", s.name);
@@ -181,21 +202,12 @@ async fn an_agent_that_leaves_is_stopped_and_one_that_comes_back_rejoins() {
     let net = Net::new().await;
     let s = scenario("turtlebot-5", &["duration=6"]);
     let out = tmp.path().join("run");
-    let monitor = start_monitor(&net).await;
-    let w = start_world(&net, &s, &out, Clock::Realtime { watchdog: Duration::from_millis(500) }).await;
-    let mut agents = Vec::new();
-    for id in 0..s.agents {
-        agents.push(Some(start_agent(&net, id).await));
-    }
+    let mut swarm = LocalSwarm::start(&net, &s, &out, Clock::Realtime { watchdog: Duration::from_millis(500) }).await;
     tokio::time::sleep(Duration::from_secs(2)).await;
-    assert_eq!(agents[2].take().unwrap().stop().await, agent::Ended::Shutdown);
+    assert_eq!(swarm.agents[2].take().unwrap().stop().await, agent::Ended::Shutdown);
     tokio::time::sleep(Duration::from_secs(1)).await;
-    agents[2] = Some(start_agent(&net, 2).await);
-    let summary = w.join().await.unwrap();
-    let _ = monitor.join().await;
-    for a in agents.into_iter().flatten() {
-        a.stop().await;
-    }
+    swarm.agents[2] = Some(start_agent(&net, 2).await);
+    let summary = swarm.finish().await.0.unwrap();
     let events = summary.runtime.unwrap().events;
     let of_2: Vec<&str> = events.iter().filter(|e| e.agent == 2).map(|e| e.kind.as_str()).collect();
     assert_eq!(of_2, ["joined", "lost", "rejoined"], "{events:?}");
@@ -220,28 +232,20 @@ async fn garbage_is_counted_by_whoever_hears_it_and_changes_nothing() {
     let net = Net::new().await;
     let s = scenario("turtlebot-5", &["duration=4", "seed=5"]);
     let out = tmp.path().join("run");
-    let monitor = start_monitor(&net).await;
-    let w = start_world(&net, &s, &out, Clock::Lockstep { deadline: Duration::from_secs(20) }).await;
-    let mut agents = Vec::new();
-    for id in 0..s.agents {
-        agents.push(start_agent(&net, id).await);
-    }
+    let swarm = LocalSwarm::start(&net, &s, &out, Clock::Lockstep { deadline: Duration::from_secs(20) }).await;
     let hostile = net.session().await;
     let (frame, cmd, attention) =
         (net.swarm.key(Key::Frame), net.swarm.key(Key::Cmd(1)), net.swarm.key(Key::Attention(3)));
     let mut sent = 0u32;
-    while !w.task.is_finished() && sent < 500 {
+    while !swarm.world.task.is_finished() && sent < 500 {
         hostile.put(&frame, vec![PROTOCOL_VERSION + 1, 1, 2, 3]).await.unwrap();
         hostile.put(&cmd, vec![PROTOCOL_VERSION, 0xFF]).await.unwrap();
         hostile.put(&attention, vec![PROTOCOL_VERSION, 0xFF]).await.unwrap();
         sent += 1;
         tokio::time::sleep(Duration::from_millis(2)).await;
     }
-    let summary = w.join().await.unwrap();
-    let seen = monitor.join().await;
-    for a in agents {
-        a.stop().await;
-    }
+    let (summary, seen) = swarm.finish().await;
+    let summary = summary.unwrap();
     hostile.close().await.unwrap();
     assert!(sent > 5, "the run ended before the garbage started");
     assert_same_run(&out, &simulate(&s, &tmp.path().join("sim")));
@@ -267,12 +271,7 @@ async fn forged_ticks_do_no_more_than_their_own_ticks_worth_of_harm() {
     let net = Net::new().await;
     let s = scenario("turtlebot-5", &["duration=6"]);
     let out = tmp.path().join("run");
-    let monitor = start_monitor(&net).await;
-    let w = start_world(&net, &s, &out, Clock::Realtime { watchdog: Duration::from_millis(500) }).await;
-    let mut agents = Vec::new();
-    for id in 0..s.agents {
-        agents.push(start_agent(&net, id).await);
-    }
+    let swarm = LocalSwarm::start(&net, &s, &out, Clock::Realtime { watchdog: Duration::from_millis(500) }).await;
     let hostile = net.session().await;
     // Join after a second and a half, as an outsider with a Zenoh client would.
     tokio::time::sleep(Duration::from_millis(1500)).await;
@@ -289,11 +288,8 @@ async fn forged_ticks_do_no_more_than_their_own_ticks_worth_of_harm() {
         let cmd = VelocityCommand { agent: id, tick: 1_000_000_000, v: 1e9, omega: -1e9 };
         hostile.put(net.swarm.key(Key::Cmd(id)), encode(&cmd).unwrap()).await.unwrap();
     }
-    let summary = w.join().await.unwrap_or_else(|e| panic!("the run was degraded: {e}"));
-    let seen = monitor.join().await;
-    for a in agents {
-        a.stop().await;
-    }
+    let (summary, seen) = swarm.finish().await;
+    let summary = summary.unwrap_or_else(|e| panic!("the run was degraded: {e}"));
     hostile.close().await.unwrap();
     assert!(summary.healthy, "{:?}", summary.runtime);
     let runtime = summary.runtime.unwrap();
