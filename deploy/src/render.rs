@@ -22,6 +22,7 @@
 use std::fmt::Write as _;
 use std::path::PathBuf;
 
+use serde_json::{Value, json};
 use stmr_config::fleet::{CmdVelType, Fleet, KeyMapping, Robot};
 
 use crate::tls::{Credential, MONITOR_CN, RELAY_CN, RouterEndpoint, SiteCa, TlsError, bridge_cn, robot_cn};
@@ -31,9 +32,14 @@ pub const ETC: &str = "/etc/stmr";
 /// Where the binaries are installed.
 pub const BIN: &str = "/usr/local/bin";
 
-fn json_list(items: &[String]) -> String {
-    let quoted: Vec<String> = items.iter().map(|s| format!("{s:?}")).collect();
-    format!("[{}]", quoted.join(", "))
+/// A Zenoh JSON5 configuration file: `//` comment lines, then `value` as (pretty) JSON, which
+/// is JSON5 too. Built as a value, never as text, so nothing can be mis-quoted.
+fn json5_file(comments: &[String], value: &Value) -> String {
+    let mut out: String = comments.iter().map(|c| format!("// {c}\n")).collect();
+    // A `Value` always serialises.
+    out.push_str(&serde_json::to_string_pretty(value).unwrap_or_default());
+    out.push('\n');
+    out
 }
 
 /// The credentials of a secured deployment (`stmr deploy render --tls`).
@@ -45,8 +51,8 @@ pub struct Tls {
     pub clients: Vec<Credential>,
     /// The router endpoint every client connects to: the fleet's, as `tls/host:port`.
     pub endpoint: String,
-    /// The router's access control for the fleet ([`crate::tls::access_control_json5`]).
-    pub access_control: String,
+    /// The router's access control for the fleet ([`crate::tls::access_control`]).
+    pub access_control: Value,
 }
 
 impl Tls {
@@ -56,7 +62,7 @@ impl Tls {
     pub fn issue(fleet: &Fleet, ca: SiteCa, extra_sans: &[String], days: u32) -> Result<Self, TlsError> {
         let router = RouterEndpoint::parse(&fleet.router)?;
         let endpoint = router.with_protocol("tls")?;
-        let access_control = crate::tls::access_control_json5(fleet)?;
+        let access_control = crate::tls::access_control(fleet)?;
         let mut sans = vec![router.host];
         for s in extra_sans {
             if !sans.contains(s) {
@@ -96,64 +102,80 @@ fn tls_path(name: &str) -> String {
     format!("{ETC}/tls/{name}")
 }
 
-/// The `transport.link.tls` section of a client identified by `cn`.
-fn client_tls(cn: &str) -> String {
-    format!(
-        "  transport: {{\n    link: {{\n      tls: {{\n        root_ca_certificate: \"{ca}\",\n        \
-         enable_mtls: true,\n        connect_certificate: \"{cert}\",\n        connect_private_key: \"{key}\",\n        \
-         verify_name_on_connect: true,\n      }},\n    }},\n  }},\n",
-        ca = tls_path("ca.pem"),
-        cert = tls_path(&format!("{cn}.pem")),
-        key = tls_path(&format!("{cn}-key.pem")),
-    )
+/// The `transport` section of a client identified by `cn`.
+fn client_tls(cn: &str) -> Value {
+    json!({ "link": { "tls": {
+        "root_ca_certificate": tls_path("ca.pem"),
+        "enable_mtls": true,
+        "connect_certificate": tls_path(&format!("{cn}.pem")),
+        "connect_private_key": tls_path(&format!("{cn}-key.pem")),
+        "verify_name_on_connect": true,
+    } } })
 }
 
-/// The router endpoint clients connect to, and the TLS section of identity `cn` (TLS only).
-fn link(fleet: &Fleet, tls: Option<&Tls>, cn: &str) -> (String, String) {
+/// The router endpoint clients connect to, and the transport section of identity `cn` (TLS only).
+fn link(fleet: &Fleet, tls: Option<&Tls>, cn: &str) -> (String, Option<Value>) {
     match tls {
-        Some(t) => (t.endpoint.clone(), client_tls(cn)),
-        None => (fleet.router.clone(), String::new()),
+        Some(t) => (t.endpoint.clone(), Some(client_tls(cn))),
+        None => (fleet.router.clone(), None),
     }
 }
 
+/// `config` with the transport section, when there is one.
+fn with_transport(mut config: Value, transport: Option<Value>) -> Value {
+    if let (Some(t), Some(map)) = (transport, config.as_object_mut()) {
+        map.insert("transport".to_owned(), t);
+    }
+    config
+}
+
 fn client_config(fleet: &Fleet, tls: Option<&Tls>, cn: &str) -> String {
-    let (endpoint, tls_section) = link(fleet, tls, cn);
+    let (endpoint, transport) = link(fleet, tls, cn);
     let who = if tls.is_some() {
-        format!(
-            "// Its identity is certificate CN `{cn}`: the router's access control allows it only what `{cn}` needs.\n"
-        )
+        format!("Its identity is certificate CN `{cn}`: the router's access control allows it only what `{cn}` needs.")
     } else {
-        "// Secured deployments: render with `--tls` (see deploy/README.md).\n".to_owned()
+        "Secured deployments: render with `--tls` (see deploy/README.md).".to_owned()
     };
-    format!(
-        "// Zenoh client configuration of an STMR process: it talks to the site router only.\n{who}\
-         {{\n  mode: \"client\",\n  connect: {{\n    endpoints: {},\n    timeout_ms: 30000,\n  }},\n  \
-         scouting: {{ multicast: {{ enabled: false }} }},\n{tls_section}}}\n",
-        json_list(std::slice::from_ref(&endpoint))
+    let config = json!({
+        "mode": "client",
+        "connect": { "endpoints": [endpoint], "timeout_ms": 30000 },
+        "scouting": { "multicast": { "enabled": false } },
+    });
+    json5_file(
+        &["Zenoh client configuration of an STMR process: it talks to the site router only.".to_owned(), who],
+        &with_transport(config, transport),
     )
 }
 
 fn router_config(router: &RouterEndpoint, tls: Option<&Tls>) -> String {
     let (proto, port) = (router.protocol(), router.port);
+    let scouting = json!({ "multicast": { "enabled": false }, "delay": 0 });
     let Some(tls) = tls else {
-        return format!(
-            "// The site's Zenoh router (one per site). Every robot and the base station connect to it.\n\
-             {{\n  mode: \"router\",\n  listen: {{ endpoints: [\"{proto}/0.0.0.0:{port}\"] }},\n  \
-             scouting: {{ multicast: {{ enabled: false }}, delay: 0 }},\n}}\n"
+        return json5_file(
+            &["The site's Zenoh router (one per site). Every robot and the base station connect to it.".to_owned()],
+            &json!({ "mode": "router", "listen": { "endpoints": [format!("{proto}/0.0.0.0:{port}")] }, "scouting": scouting }),
         );
     };
-    let acl = &tls.access_control;
-    format!(
-        "// The site's Zenoh router (one per site), secured: TLS only, every client must present a\n\
-         // certificate of the site CA (mutual TLS), and the access control below allows each identity\n\
-         // (certificate common name) exactly what it needs; everything else is denied.\n\
-         {{\n  mode: \"router\",\n  listen: {{ endpoints: [\"tls/0.0.0.0:{port}\"] }},\n  \
-         scouting: {{ multicast: {{ enabled: false }}, delay: 0 }},\n  transport: {{\n    link: {{\n      tls: {{\n        \
-         root_ca_certificate: \"{ca}\",\n        listen_certificate: \"{cert}\",\n        listen_private_key: \"{key}\",\n        \
-         enable_mtls: true,\n        close_link_on_expiration: true,\n      }},\n    }},\n  }},\n  access_control: {acl},\n}}\n",
-        ca = tls_path("ca.pem"),
-        cert = tls_path("router.pem"),
-        key = tls_path("router-key.pem"),
+    let config = json!({
+        "mode": "router",
+        "listen": { "endpoints": [format!("tls/0.0.0.0:{port}")] },
+        "scouting": scouting,
+        "transport": { "link": { "tls": {
+            "root_ca_certificate": tls_path("ca.pem"),
+            "listen_certificate": tls_path("router.pem"),
+            "listen_private_key": tls_path("router-key.pem"),
+            "enable_mtls": true,
+            "close_link_on_expiration": true,
+        } } },
+        "access_control": tls.access_control,
+    });
+    json5_file(
+        &[
+            "The site's Zenoh router (one per site), secured: TLS only, every client must present a".to_owned(),
+            "certificate of the site CA (mutual TLS), and the access control below allows each identity".to_owned(),
+            "(certificate common name) exactly what it needs; everything else is denied.".to_owned(),
+        ],
+        &config,
     )
 }
 
@@ -217,21 +239,36 @@ fn agent_unit(r: &Robot) -> String {
 }
 
 fn bridge_config(fleet: &Fleet, r: &Robot, tls: Option<&Tls>) -> String {
-    let (endpoint, tls_section) = link(fleet, tls, &bridge_cn(r.id));
-    format!(
-        "// zenoh-bridge-ros2dds on robot {id}: routes only its odometry out and its velocity commands in,\n\
-         // as {ns}/{odom} and {ns}/{cmd} on Zenoh (the robot's own ROS topics stay un-namespaced).\n\
-         {{\n  plugins: {{\n    ros2dds: {{\n      nodename: \"zenoh_bridge_ros2dds\",\n      namespace: \"{ns}\",\n      \
-         domain: {domain},\n      allow: {{\n        publishers: [\".*/{odom}\"],\n        subscribers: [\".*/{cmd}\"],\n        \
-         service_servers: [],\n        service_clients: [],\n        action_servers: [],\n        action_clients: [],\n      }},\n      \
-         pub_priorities: [\".*/{odom}=2:express\"],\n    }},\n  }},\n  mode: \"client\",\n  \
-         connect: {{ endpoints: {router} }},\n  scouting: {{ multicast: {{ enabled: false }} }},\n{tls_section}}}\n",
-        id = r.id,
-        ns = r.ros_namespace(),
-        domain = r.domain_id,
-        odom = r.odom_topic,
-        cmd = r.cmd_vel_topic,
-        router = json_list(std::slice::from_ref(&endpoint))
+    let (endpoint, transport) = link(fleet, tls, &bridge_cn(r.id));
+    let (ns, odom, cmd) = (r.ros_namespace(), &r.odom_topic, &r.cmd_vel_topic);
+    let config = json!({
+        "plugins": { "ros2dds": {
+            "nodename": "zenoh_bridge_ros2dds",
+            "namespace": ns,
+            "domain": r.domain_id,
+            "allow": {
+                "publishers": [format!(".*/{odom}")],
+                "subscribers": [format!(".*/{cmd}")],
+                "service_servers": [],
+                "service_clients": [],
+                "action_servers": [],
+                "action_clients": [],
+            },
+            "pub_priorities": [format!(".*/{odom}=2:express")],
+        } },
+        "mode": "client",
+        "connect": { "endpoints": [endpoint] },
+        "scouting": { "multicast": { "enabled": false } },
+    });
+    json5_file(
+        &[
+            format!(
+                "zenoh-bridge-ros2dds on robot {}: routes only its odometry out and its velocity commands in,",
+                r.id
+            ),
+            format!("as {ns}/{odom} and {ns}/{cmd} on Zenoh (the robot's own ROS topics stay un-namespaced)."),
+        ],
+        &with_transport(config, transport),
     )
 }
 
@@ -267,12 +304,16 @@ fn rmw_env(r: &Robot) -> String {
 }
 
 fn rmw_router(fleet: &Fleet, r: &Robot, tls: Option<&Tls>) -> String {
-    let (endpoint, tls_section) = link(fleet, tls, &bridge_cn(r.id));
-    format!(
-        "// rmw_zenohd on the robot: local ROS 2 nodes use it, and it connects to the site router.\n\
-         {{\n  mode: \"router\",\n  listen: {{ endpoints: [\"tcp/localhost:7447\"] }},\n  \
-         connect: {{ endpoints: {} }},\n  scouting: {{ multicast: {{ enabled: false }} }},\n{tls_section}}}\n",
-        json_list(std::slice::from_ref(&endpoint))
+    let (endpoint, transport) = link(fleet, tls, &bridge_cn(r.id));
+    let config = json!({
+        "mode": "router",
+        "listen": { "endpoints": ["tcp/localhost:7447"] },
+        "connect": { "endpoints": [endpoint] },
+        "scouting": { "multicast": { "enabled": false } },
+    });
+    json5_file(
+        &["rmw_zenohd on the robot: local ROS 2 nodes use it, and it connects to the site router.".to_owned()],
+        &with_transport(config, transport),
     )
 }
 
@@ -393,7 +434,9 @@ mod tests {
             assert!(env.contains(&format!("STMR_ID={id}\n")) && env.contains("STMR_CONNECT=tcp/192.168.1.10:7447"));
             assert!(env.contains("STMR_SWARM=turtlebot"));
             let bridge = get(&format!("robot-{id}/zenoh-bridge-ros2dds.json5")).unwrap();
-            assert!(bridge.contains(&format!("namespace: \"/tb{id}\"")), "{bridge}");
+            let json: String = bridge.lines().filter(|l| !l.starts_with("//")).collect::<Vec<_>>().join("\n");
+            let value: Value = serde_json::from_str(&json).unwrap_or_else(|e| panic!("{e}: {bridge}"));
+            assert_eq!(value["plugins"]["ros2dds"]["namespace"], format!("/tb{id}"), "{bridge}");
             assert!(bridge.contains("\"tcp/192.168.1.10:7447\""));
             assert!(
                 get(&format!("robot-{id}/stmr-agent.service")).unwrap().contains("ExecStart=/usr/local/bin/stmr-agent")

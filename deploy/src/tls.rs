@@ -340,23 +340,6 @@ pub fn access_control(fleet: &Fleet) -> Result<Value, TlsError> {
     }))
 }
 
-/// [`access_control`] as JSON5 text indented for the router configuration: one rule, subject
-/// or policy per line.
-pub fn access_control_json5(fleet: &Fleet) -> Result<String, TlsError> {
-    let acl = access_control(fleet)?;
-    let list = |name: &str| {
-        let items: Vec<String> =
-            acl[name].as_array().map(|a| a.iter().map(|v| format!("      {v},\n")).collect()).unwrap_or_default();
-        format!("    {name}: [\n{}    ],\n", items.concat())
-    };
-    Ok(format!(
-        "{{\n    enabled: true,\n    default_permission: \"deny\",\n{}{}{}  }}",
-        list("rules"),
-        list("subjects"),
-        list("policies")
-    ))
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;

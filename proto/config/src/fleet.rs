@@ -18,7 +18,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::scenario::{Limits, ScenarioError, header, key_of, line_of_field, toml_error};
+use crate::scenario::{Limits, ScenarioError, line_of_field, toml_error};
 use stmr_proto::Invalid;
 use stmr_proto::keys::Swarm;
 use stmr_ros2::{ODOMETRY_DDS, ODOMETRY_HASH, TWIST_DDS, TWIST_HASH, TWIST_STAMPED_DDS, TWIST_STAMPED_HASH};
@@ -241,33 +241,7 @@ fn hash_ok(s: &str) -> bool {
 
 /// 1-based line of `field` in the `index`-th `[[table]]` entry (or of the entry's header).
 fn line_in_entry(text: &str, table: &str, index: usize, field: &str) -> Option<usize> {
-    let mut entry: Option<usize> = None;
-    let mut count = 0usize;
-    let mut header_line = None;
-    let nested = format!("{table}.");
-    for (i, line) in text.lines().enumerate() {
-        if let Some(h) = header(line) {
-            if h == table && line.trim_start().starts_with("[[") {
-                entry = Some(count);
-                count += 1;
-                if entry == Some(index) {
-                    header_line = Some(i + 1);
-                }
-                continue;
-            }
-            if !h.starts_with(&nested) {
-                entry = None;
-            }
-            continue;
-        }
-        if entry == Some(index)
-            && let Some(k) = key_of(line)
-            && (k == field || field.starts_with(&format!("{k}.")))
-        {
-            return Some(i + 1);
-        }
-    }
-    header_line
+    crate::spans::Spans::of(text).line_of(&format!("{table}.{field}"), Some(index))
 }
 
 impl Fleet {

@@ -8,6 +8,7 @@ pub mod builtin;
 pub mod fleet;
 pub mod random;
 pub mod scenario;
+mod spans;
 
 pub use scenario::{Scenario, ScenarioError};
 

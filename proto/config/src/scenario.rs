@@ -7,6 +7,8 @@
 use std::fmt;
 
 use serde::{Deserialize, Serialize};
+
+use crate::spans::Spans;
 use stmr_proto::Invalid;
 
 /// A whole run: swarm size, initial conditions, controller, dwell gate, rendering, limits, time.
@@ -630,11 +632,12 @@ impl Scenario {
 
 /// Turn a toml error into one that names file, line and field.
 pub(crate) fn toml_error(text: &str, source: &str, e: &toml::de::Error) -> ScenarioError {
+    let spans = Spans::of(text);
     let offset = e.span().map(|s| s.start);
-    let line = offset.map(|o| line_of_offset(text, o));
+    let line = offset.map(|o| spans.line_of_offset(o));
     let mut field = field_in_message(e.message());
     if let Some(o) = offset {
-        let (table, key) = table_and_key_at(text, o);
+        let (table, key) = spans.table_and_key_at(o);
         field = match (field, key) {
             // "unknown field `x`" / "missing field `x`": qualify with the table at the error.
             (Some(f), _) => Some(join(&table, &f)),
@@ -657,68 +660,9 @@ fn field_in_message(msg: &str) -> Option<String> {
     Some(msg[start..start + len].to_owned())
 }
 
-fn line_of_offset(text: &str, offset: usize) -> usize {
-    text.as_bytes()[..offset.min(text.len())].iter().filter(|&&b| b == b'\n').count() + 1
-}
-
-/// Header of a `[table]` line, if it is one.
-pub(crate) fn header(line: &str) -> Option<String> {
-    let t = line.trim();
-    let inner = t
-        .strip_prefix("[[")
-        .and_then(|r| r.split("]]").next())
-        .or_else(|| t.strip_prefix('[').and_then(|r| r.split(']').next()))?;
-    Some(inner.trim().to_owned())
-}
-
-/// Key of a `key = value` line, if it is one.
-pub(crate) fn key_of(line: &str) -> Option<String> {
-    let t = line.trim_start();
-    if t.starts_with('#') || t.starts_with('[') {
-        return None;
-    }
-    let (k, _) = t.split_once('=')?;
-    let k = k.trim().trim_matches('"');
-    (!k.is_empty()).then(|| k.to_owned())
-}
-
-/// The table in force and the key defined on the line holding `offset`.
-fn table_and_key_at(text: &str, offset: usize) -> (String, Option<String>) {
-    let target = line_of_offset(text, offset);
-    let mut table = String::new();
-    for (i, line) in text.lines().enumerate() {
-        if let Some(h) = header(line) {
-            table = h;
-        }
-        if i + 1 == target {
-            return (table, key_of(line));
-        }
-    }
-    (table, None)
-}
-
 /// 1-based line where dotted `field` is defined (or its table, or its nearest parent).
 pub(crate) fn line_of_field(text: &str, field: &str) -> Option<usize> {
-    let mut table = String::new();
-    let mut table_line = None;
-    for (i, line) in text.lines().enumerate() {
-        if let Some(h) = header(line) {
-            if h == field {
-                return Some(i + 1);
-            }
-            table = h;
-            if field.starts_with(&format!("{table}.")) && table_line.is_none() {
-                table_line = Some(i + 1);
-            }
-            continue;
-        }
-        if let Some(k) = key_of(line)
-            && join(&table, &k) == field
-        {
-            return Some(i + 1);
-        }
-    }
-    table_line
+    Spans::of(text).line_of(field, None)
 }
 
 /// Apply one `a.b.c=value` override to the table; returns the dotted key.

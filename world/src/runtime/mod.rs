@@ -104,8 +104,12 @@ pub enum RunError {
 
 /// Largest share of agent-ticks a healthy run may miss.
 pub const MISSED_LIMIT: f64 = 0.01;
+/// A run is never degraded by fewer missed agent-ticks than this (one late command in a short
+/// run of one robot is not 1 % of anything that matters).
+pub const MISSED_FLOOR: u64 = 3;
 
-/// Why a run was degraded: agents lost and never back, more than [`MISSED_LIMIT`] of the
+/// Why a run was degraded: agents lost and never back, more than [`MISSED_LIMIT`] (and at least
+/// [`MISSED_FLOOR`]) of the
 /// agent-ticks missed (`missed` counted by the real-time loop; in lockstep the ticks agents were
 /// lost for), an interruption. Empty for a healthy run.
 fn problems(agents: u32, ticks: u64, events: &[Event], missed: Option<u64>, interrupted: Option<u64>) -> Vec<String> {
@@ -135,7 +139,7 @@ fn problems(agents: u32, ticks: u64, events: &[Event], missed: Option<u64>, inte
     }
     let missed = missed.unwrap_or(lost_ticks);
     let total = u64::from(agents) * (ticks + 1);
-    if total > 0 && missed as f64 > MISSED_LIMIT * total as f64 {
+    if total > 0 && missed >= MISSED_FLOOR && missed as f64 > MISSED_LIMIT * total as f64 {
         out.push(format!(
             "{missed} of {total} agent-ticks missed ({:.1} %, more than {:.0} %)",
             100.0 * missed as f64 / total as f64,
@@ -388,6 +392,10 @@ mod tests {
         // In real time the loop's own count decides.
         assert_eq!(problems(5, 300, &ev, Some(16), None), ["16 of 1505 agent-ticks missed (1.1 %, more than 1 %)"]);
         assert_eq!(problems(5, 300, &ev, Some(0), Some(42)), ["interrupted at tick 42"]);
+        // A short run of one robot: one or two late commands are not a degraded run, three are.
+        let one: Vec<Event> = vec![e(0, 0, "joined")];
+        assert!(problems(1, 60, &one, Some(2), None).is_empty());
+        assert_eq!(problems(1, 60, &one, Some(3), None), ["3 of 61 agent-ticks missed (4.9 %, more than 1 %)"]);
     }
 
     #[test]
