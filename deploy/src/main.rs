@@ -2,7 +2,7 @@
 //! Zenoh (`stmr up`), or host a router for agents on other machines (`stmr router`).
 
 use std::io::IsTerminal;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 use clap::{Parser, Subcommand};
@@ -94,9 +94,12 @@ struct SimArgs {
     /// Seed of the initial conditions (overrides the file's).
     #[arg(long)]
     seed: Option<u64>,
-    /// Run directory [default: runs/<scenario>-<seed>/].
+    /// Run directory [default: runs/<scenario>-<seed>/, or the first free runs/<scenario>-<seed>-<k>/].
     #[arg(long)]
     out: Option<PathBuf>,
+    /// Replace the run directory given with --out if it already holds a run.
+    #[arg(long)]
+    force: bool,
     /// Override a scenario value, e.g. `--set agents=50 --set render.model=point`.
     #[arg(long = "set", value_name = "KEY=VALUE")]
     set: Vec<String>,
@@ -124,9 +127,12 @@ struct UpArgs {
     /// Real-time world instead of lockstep.
     #[arg(long)]
     realtime: bool,
-    /// Run directory [default: runs/<scenario>-<seed>/].
+    /// Run directory [default: runs/<scenario>-<seed>/, or the first free runs/<scenario>-<seed>-<k>/].
     #[arg(long)]
     out: Option<PathBuf>,
+    /// Replace the run directory given with --out if it already holds a run.
+    #[arg(long)]
+    force: bool,
     /// Override a scenario value (KEY=VALUE).
     #[arg(long = "set", value_name = "KEY=VALUE")]
     set: Vec<String>,
@@ -315,6 +321,39 @@ fn progress_bar(len: u64, message: String) -> ProgressBar {
     bar
 }
 
+/// The directory a new run writes: `--out` when it is free (with `--force`, emptied first), else
+/// the default `runs/<scenario>-<seed>/` or, when that holds an earlier run, the first free
+/// `runs/<scenario>-<seed>-<k>/`. A run never writes over another, nor beside its files.
+fn run_dir(out: Option<&Path>, scenario: &stmr_config::Scenario, force: bool) -> anyhow::Result<PathBuf> {
+    let free = |p: &Path| std::fs::read_dir(p).map_or(true, |mut d| d.next().is_none());
+    match out {
+        Some(dir) if free(dir) => Ok(dir.to_path_buf()),
+        Some(dir) if force => {
+            if dir.is_dir() {
+                std::fs::remove_dir_all(dir).with_context(|| format!("clearing {}", dir.display()))?;
+            } else {
+                anyhow::bail!("--out {}: not a directory", dir.display());
+            }
+            Ok(dir.to_path_buf())
+        }
+        Some(dir) => anyhow::bail!(
+            "--out {}: holds an earlier run (or other files); choose another directory, or add --force to replace it",
+            dir.display()
+        ),
+        None => {
+            let base = default_dir(scenario);
+            if free(&base) {
+                return Ok(base);
+            }
+            let name = base.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+            (2..10_000)
+                .map(|k| base.with_file_name(format!("{name}-{k}")))
+                .find(|p| free(p))
+                .ok_or_else(|| anyhow::anyhow!("no free run directory next to {}", base.display()))
+        }
+    }
+}
+
 /// A `--seconds` value: a finite number of seconds > 0.
 fn positive_seconds(s: &str) -> Result<f64, String> {
     match s.trim().parse::<f64>() {
@@ -333,7 +372,7 @@ async fn up_cmd(args: UpArgs) -> anyhow::Result<()> {
         overrides.push(format!("duration={t:?}"));
     }
     let scenario = scenarios::load(args.scenario.as_deref(), &overrides, args.seed)?;
-    let out = args.out.clone().unwrap_or_else(|| default_dir(&scenario));
+    let out = run_dir(args.out.as_deref(), &scenario, args.force)?;
     let exe = std::env::current_exe().context("locating the stmr binary")?;
     let bin_dir = exe.parent().map(PathBuf::from).unwrap_or_default();
     let bar = progress_bar(
@@ -455,7 +494,7 @@ fn paper_cmd(args: &PaperArgs) -> anyhow::Result<()> {
 
 fn sim(args: &SimArgs) -> anyhow::Result<()> {
     let scenario = scenarios::load(args.scenario.as_deref(), &args.set, args.seed)?;
-    let dir = args.out.clone().unwrap_or_else(|| default_dir(&scenario));
+    let dir = run_dir(args.out.as_deref(), &scenario, args.force)?;
     let bar = progress_bar(scenario.ticks() + 1, format!("{} seed {}", scenario.name, scenario.seed));
     let summary = simulate_to_dir(&scenario, &dir, |tick| {
         if tick % 20 == 0 {
