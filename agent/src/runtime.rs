@@ -52,6 +52,10 @@ pub enum RunError {
     Key(#[from] KeyError),
     #[error("agent id {id} is outside the scenario's 0..{agents}")]
     BadId { id: AgentId, agents: u32 },
+    #[error(
+        "agent {id} is already running in swarm {swarm} (its liveliness token is present): give this one another --id"
+    )]
+    DuplicateId { id: AgentId, swarm: String },
     #[error("encoding the stop command: {0}")]
     Encode(#[from] CodecError),
 }
@@ -137,6 +141,19 @@ pub async fn run(
     };
     if id >= scenario.agents {
         return Err(RunError::BadId { id, agents: scenario.agents });
+    }
+    // Two agents with one id would both steer one robot: the second one refuses to start.
+    let alive = swarm.writer_key(Role::Agent, Key::AliveAgent(id))?;
+    let replies = session
+        .liveliness()
+        .get(&alive)
+        .timeout(Duration::from_millis(500))
+        .await
+        .context("asking for agent tokens")?;
+    while let Ok(reply) = replies.recv_async().await {
+        if reply.result().is_ok() {
+            return Err(RunError::DuplicateId { id, swarm: swarm.to_string() });
+        }
     }
     let agent = Agent::new(id, &scenario);
     let window = (FRAME_WINDOW_S / scenario.dt).ceil().max(1.0) as u64;

@@ -74,20 +74,24 @@ fn stopper() -> (oneshot::Sender<()>, impl Future<Output = ()>) {
 }
 
 async fn start_agent(net: &Net, id: u32) -> Running<agent::Ended> {
+    start_agent_from(net, id, ScenarioSource::FromWorld(Duration::from_secs(30))).await
+}
+
+async fn start_agent_from(net: &Net, id: u32, scenario: ScenarioSource) -> Running<agent::Ended> {
     let session = net.session().await;
     let (stop, shutdown) = stopper();
-    let options = agent::Options {
-        id,
-        swarm: net.swarm.clone(),
-        scenario: ScenarioSource::FromWorld(Duration::from_secs(30)),
-        exit_when_done: false,
-    };
+    let options = agent::Options { id, swarm: net.swarm.clone(), scenario, exit_when_done: false };
     let task = tokio::spawn(async move {
         let r = agent::run(&session, options, shutdown).await.unwrap();
         session.close().await.unwrap();
         r
     });
     Running { stop: Some(stop), task }
+}
+
+/// An agent with its scenario given (no world needed).
+async fn start_agent_with(net: &Net, id: u32, s: &Scenario) -> Running<agent::Ended> {
+    start_agent_from(net, id, ScenarioSource::Given(Box::new(s.clone()))).await
 }
 
 async fn start_world(net: &Net, scenario: &Scenario, out: &Path, clock: Clock) -> Running<Result<Summary, String>> {
@@ -309,4 +313,33 @@ async fn forged_ticks_do_no_more_than_their_own_ticks_worth_of_harm() {
         let v: f64 = line.split(',').nth(6).unwrap().parse().unwrap();
         assert_eq!(v, s.speed, "{line}");
     }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_second_agent_with_the_same_id_refuses_to_start() {
+    let net = Net::new().await;
+    let s = scenario("turtlebot-5", &[]);
+    let first = start_agent_with(&net, 3, &s).await;
+    // The first one's token has to reach the router before the second asks.
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    let session = net.session().await;
+    let options = agent::Options {
+        id: 3,
+        swarm: net.swarm.clone(),
+        scenario: ScenarioSource::Given(Box::new(s.clone())),
+        exit_when_done: false,
+    };
+    let e = tokio::time::timeout(Duration::from_secs(10), agent::run(&session, options, std::future::pending()))
+        .await
+        .expect("a second agent 3 started instead of refusing")
+        .unwrap_err();
+    assert!(matches!(e, agent::RunError::DuplicateId { id: 3, .. }), "{e}");
+    assert!(e.to_string().contains("agent 3 is already running in swarm default"), "{e}");
+    session.close().await.unwrap();
+    assert_eq!(first.stop().await, agent::Ended::Shutdown);
+    // Once it has gone, the id is free again.
+    let again = start_agent_with(&net, 3, &s).await;
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    assert!(!again.task.is_finished(), "the id was free again");
+    assert_eq!(again.stop().await, agent::Ended::Shutdown);
 }
