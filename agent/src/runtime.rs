@@ -227,7 +227,7 @@ pub async fn run(
                 // Only the end of the tick this agent is at ends it, not a forged one of
                 // another tick.
                 let last = c.lock().unwrap_or_else(PoisonError::into_inner).last_tick;
-                if last.is_some_and(|l| clock.tick == l || clock.tick == l + 1) {
+                if last.is_some_and(|l| clock.tick == l || Some(clock.tick) == l.checked_add(1)) {
                     n.notify_one();
                 } else if d.count("clock", "implausible-tick") {
                     warn!(agent = id, tick = clock.tick, "ignored an end of run for another tick");
@@ -251,7 +251,7 @@ pub async fn run(
     drop(drops_q);
     {
         let core = core.lock().unwrap_or_else(PoisonError::into_inner);
-        let stop = VelocityCommand::stop(id, core.last_tick.map_or(0, |t| t + 1));
+        let stop = VelocityCommand::stop(id, core.last_tick.map_or(0, |t| t.saturating_add(1)));
         if let Err(e) = core.cmd_pub.put(encode(&stop)?).wait() {
             warn!(agent = id, error = %e, "could not publish the stop command");
         }

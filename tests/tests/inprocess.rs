@@ -292,6 +292,24 @@ async fn forged_ticks_do_no_more_than_their_own_ticks_worth_of_harm() {
         let cmd = VelocityCommand { agent: id, tick: 1_000_000_000, v: 1e9, omega: -1e9 };
         hostile.put(net.swarm.key(Key::Cmd(id)), encode(&cmd).unwrap()).await.unwrap();
     }
+    // The largest tick there is, on every key, including an end of run: no receiver may
+    // overflow on it (a debug build would panic), and none may end early.
+    let last = u64::MAX;
+    let far = PoseFrame { tick: last, stamp: 0.0, poses: vec![] };
+    hostile.put(net.swarm.key(Key::Frame), encode(&far).unwrap()).await.unwrap();
+    let report = stmr_proto::AttentionReport { agent: 1, tick: last, edges: vec![], stmd: None };
+    hostile.put(net.swarm.key(Key::Attention(1)), encode(&report).unwrap()).await.unwrap();
+    let cmd = VelocityCommand { agent: 4, tick: last, v: 0.0, omega: 0.0 };
+    hostile.put(net.swarm.key(Key::Cmd(4)), encode(&cmd).unwrap()).await.unwrap();
+    let end = stmr_proto::ClockTick {
+        tick: last,
+        stamp: 0.0,
+        dt: s.dt,
+        mode: stmr_proto::ClockMode::Realtime,
+        ticks: Some(last),
+        finished: true,
+    };
+    hostile.put(net.swarm.key(Key::Clock), encode(&end).unwrap()).await.unwrap();
     let (summary, seen) = swarm.finish().await;
     let summary = summary.unwrap_or_else(|e| panic!("the run was degraded: {e}"));
     hostile.close().await.unwrap();
@@ -302,10 +320,15 @@ async fn forged_ticks_do_no_more_than_their_own_ticks_worth_of_harm() {
     assert!(latency.missed_ticks * 100 <= agent_ticks, "{} of {agent_ticks} missed", latency.missed_ticks);
     for id in 0..s.agents {
         let n = runtime.drops[&format!("agent/{id}")].get("frame/implausible-tick").copied();
-        assert_eq!(n, Some(5), "agent {id}: {:?}", runtime.drops);
+        assert_eq!(n, Some(6), "agent {id}: {:?}", runtime.drops);
     }
-    assert_eq!(runtime.drops["world"].get("cmd/implausible-tick").copied(), Some(3), "{:?}", runtime.drops);
-    assert_eq!(seen.view.drops["monitor"].get("frame/implausible-tick").copied(), Some(5), "{:?}", seen.view.drops);
+    assert_eq!(runtime.drops["world"].get("cmd/implausible-tick").copied(), Some(4), "{:?}", runtime.drops);
+    let monitor = &seen.view.drops["monitor"];
+    assert_eq!(monitor.get("frame/implausible-tick").copied(), Some(6), "{monitor:?}");
+    assert_eq!(monitor.get("attention/implausible-tick").copied(), Some(1), "{monitor:?}");
+    assert_eq!(monitor.get("clock/implausible-tick").copied(), Some(1), "{monitor:?}");
+    // The forged end of run ended nothing: the monitor saw every tick to the real end.
+    assert_eq!(seen.rows.last().map(|r| r.tick), Some(summary.ticks), "the monitor stopped early");
     // No robot ever moved on a forged command (it would have been saturated to v_max): every
     // agent kept its constant speed at every tick.
     let text = std::fs::read_to_string(out.join("trajectories.csv")).unwrap();

@@ -330,7 +330,7 @@ pub async fn run(
                         pending.entry(tick).or_default().frame = Some(f);
                     }
                     Item::Attention(a) => {
-                        let near = frames.last().is_none_or(|l| a.tick + window >= l && a.tick <= l + window);
+                        let near = frames.last().is_none_or(|l| a.tick.saturating_add(window) >= l && a.tick <= l + window);
                         if a.agent >= scenario.agents {
                             dropped(&drops, "attention", "unknown-agent");
                         } else if !near {
@@ -353,7 +353,7 @@ pub async fn run(
                         view.ticks = c.ticks;
                         if c.finished {
                             view.finished = true;
-                            complete_before = Some(c.tick + 1);
+                            complete_before = Some(c.tick.saturating_add(1));
                             done = exit_when_done;
                         }
                     }

@@ -125,11 +125,11 @@ pub(super) async fn run<B: Backend, S: Future<Output = ()>>(
                         // Decided on a frame not yet published (an agent's parting stop says k + 1):
                         // forged. Or older than the watchdog: no use. Either way it cannot block
                         // the agent's real commands.
-                        Some(Inbound::Cmd { cmd, .. }) if cmd.tick > k + 1 || cmd.tick + window < k => {
+                        Some(Inbound::Cmd { cmd, .. }) if cmd.tick > k + 1 || cmd.tick.saturating_add(window) < k => {
                             let why = if cmd.tick > k { "implausible-tick" } else { "stale" };
                             dropped(drops, "cmd", why, &format!("agent {} tick {} at tick {k}", cmd.agent, cmd.tick));
                         }
-                        Some(Inbound::Attention(a)) if a.tick > k + 1 || a.tick + window < k => {
+                        Some(Inbound::Attention(a)) if a.tick > k + 1 || a.tick.saturating_add(window) < k => {
                             let why = if a.tick > k { "implausible-tick" } else { "stale" };
                             dropped(drops, "attention", why, &format!("agent {} tick {} at tick {k}", a.agent, a.tick));
                         }
