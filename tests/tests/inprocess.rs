@@ -95,6 +95,16 @@ async fn start_agent_with(net: &Net, id: u32, s: &Scenario) -> Running<agent::En
 }
 
 async fn start_world(net: &Net, scenario: &Scenario, out: &Path, clock: Clock) -> Running<Result<Summary, String>> {
+    start_world_waiting(net, scenario, out, clock, true).await
+}
+
+async fn start_world_waiting(
+    net: &Net,
+    scenario: &Scenario,
+    out: &Path,
+    clock: Clock,
+    wait_monitor: bool,
+) -> Running<Result<Summary, String>> {
     let session = net.session().await;
     let (stop, shutdown) = stopper();
     let options = world::Options {
@@ -103,7 +113,7 @@ async fn start_world(net: &Net, scenario: &Scenario, out: &Path, clock: Clock) -
         out: out.to_path_buf(),
         clock,
         start_timeout: Duration::from_secs(60),
-        wait_monitor: true,
+        wait_monitor,
     };
     let task = tokio::spawn(async move {
         let r = world::run(&session, options, shutdown).await.map_err(|e| e.to_string());
@@ -365,4 +375,36 @@ async fn a_second_agent_with_the_same_id_refuses_to_start() {
     tokio::time::sleep(Duration::from_millis(300)).await;
     assert!(!again.task.is_finished(), "the id was free again");
     assert_eq!(again.stop().await, agent::Ended::Shutdown);
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_monitor_that_joins_late_says_since_when_it_counts() {
+    let tmp = tempfile::tempdir().unwrap();
+    let net = Net::new().await;
+    let s = scenario("turtlebot-5", &["duration=4"]);
+    let world = start_world_waiting(
+        &net,
+        &s,
+        &tmp.path().join("run"),
+        Clock::Realtime { watchdog: Duration::from_secs(1) },
+        false,
+    )
+    .await;
+    let mut agents = Vec::new();
+    for id in 0..s.agents {
+        agents.push(start_agent(&net, id).await);
+    }
+    tokio::time::sleep(Duration::from_millis(1500)).await;
+    let seen = start_monitor(&net).await.join().await;
+    let summary = world.join().await.unwrap();
+    for a in agents {
+        a.stop().await;
+    }
+    let since = seen.view.since_tick.expect("the monitor saw frames");
+    assert!(since > 10, "joined at tick {since}");
+    assert_eq!(seen.rows.first().map(|r| r.tick), Some(since));
+    assert_eq!(seen.view.json()["since_tick"].as_u64(), Some(since));
+    let line = seen.view.line().unwrap();
+    assert!(line.contains(&format!("since tick {since}: joined late")), "{line}");
+    assert_eq!(seen.rows.last().map(|r| r.tick), Some(summary.ticks));
 }

@@ -46,6 +46,9 @@ fn the_monitor_answers_python_and_survives_being_killed_and_restarted() {
     let snap = once(&endpoint);
     assert_eq!((snap["scenario"].as_str(), snap["agents"].as_u64()), (Some("turtlebot-5"), Some(5)));
     assert!(snap["tick"].as_u64().is_some() && snap["lambda2_union"].as_f64().is_some(), "{snap}");
+    // It came from the run's own monitor, which has watched since tick 0, not from a monitor
+    // that joined just now.
+    assert_eq!(snap["since_tick"].as_u64(), Some(0), "{snap}");
 
     // The queryable, from Python.
     let interpreter = python();

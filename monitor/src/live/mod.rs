@@ -324,6 +324,10 @@ pub async fn run(
                         // racing the subscription's propagation).
                         if first_frame.is_none() {
                             first_frame = Some(tick);
+                            view.since_tick = Some(tick);
+                            if tick > 0 {
+                                info!(tick, "joined the run at tick {tick}: the union graph, attentional work and switch counts start there");
+                            }
                             pending.retain(|&t, _| t >= tick);
                         }
                         complete_before = Some(tick);

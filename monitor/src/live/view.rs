@@ -58,6 +58,9 @@ pub struct View {
     pub history: History,
     /// The world announced the end of the run.
     pub finished: bool,
+    /// The first tick this monitor saw: the union graph, the attentional work and the switch
+    /// counts cover the run from there on (a monitor that joined late says so).
+    pub since_tick: Option<u64>,
 }
 
 impl View {
@@ -75,6 +78,7 @@ impl View {
             drops: DropTable::new(),
             history: History::new(600),
             finished: false,
+            since_tick: None,
         }
     }
 
@@ -121,6 +125,7 @@ impl View {
             "switches_per_second": self.switches_per_second,
             "dropped": self.dropped_total(),
             "drops": self.drops,
+            "since_tick": self.since_tick,
         })
     }
 
@@ -128,22 +133,28 @@ impl View {
     #[must_use]
     pub fn line(&self) -> Option<String> {
         let r = self.row.as_ref()?;
-        Some(format!(
-            "tick {:>6}  t {:>8.2} s  live {:>4}/{}  lambda2 {:>8.4}  lambda2_union {:>8.4}  work {:>10.3}  \
+        Some(
+            format!(
+                "tick {:>6}  t {:>8.2} s  live {:>4}/{}  lambda2 {:>8.4}  lambda2_union {:>8.4}  work {:>10.3}  \
              polarisation {:.3}  mean_heading {:>7.2} deg  heading_variance {:.4} rad2  switches/s {:>5.1}  drops {}",
-            r.tick,
-            r.t,
-            self.live,
-            self.agents,
-            r.lambda2,
-            r.lambda2_union,
-            r.attentional_work,
-            r.polarisation,
-            r.mean_heading.to_degrees(),
-            r.heading_variance,
-            self.switches_per_second,
-            self.dropped_total()
-        ))
+                r.tick,
+                r.t,
+                self.live,
+                self.agents,
+                r.lambda2,
+                r.lambda2_union,
+                r.attentional_work,
+                r.polarisation,
+                r.mean_heading.to_degrees(),
+                r.heading_variance,
+                self.switches_per_second,
+                self.dropped_total()
+            ) + &self
+                .since_tick
+                .filter(|&t| t > 0)
+                .map(|t| format!("  (union and work since tick {t}: joined late)"))
+                .unwrap_or_default(),
+        )
     }
 }
 

@@ -108,6 +108,24 @@ fn main() -> ExitCode {
     }
 }
 
+/// The JSON snapshot of a monitor already running in `swarm`, if one answers within a second.
+async fn running_monitor(session: &zenoh::Session, swarm: &stmr_proto::keys::Swarm) -> Option<String> {
+    let replies = session
+        .get(swarm.read_expr(stmr_proto::keys::Key::Report))
+        .timeout(std::time::Duration::from_secs(1))
+        .await
+        .ok()?;
+    while let Ok(reply) = replies.recv_async().await {
+        let Ok(sample) = reply.result() else { continue };
+        let text = String::from_utf8(sample.payload().to_bytes().into_owned()).ok()?;
+        // Only a snapshot with a complete tick is worth more than watching.
+        if serde_json::from_str::<serde_json::Value>(&text).is_ok_and(|v| v["tick"].is_u64()) {
+            return Some(text);
+        }
+    }
+    None
+}
+
 async fn run(args: Args, logs: Option<LogBuffer>) -> anyhow::Result<()> {
     let display = match logs {
         Some(logs) => Display::Dashboard(logs),
@@ -122,6 +140,15 @@ async fn run(args: Args, logs: Option<LogBuffer>) -> anyhow::Result<()> {
         display,
     };
     let session = args.zenoh.open(Mode::Client).await?;
+    // A monitor already watching this swarm has seen more of the run than one starting now
+    // (its union graph and attentional work start earlier): `--once` asks it first.
+    if args.once
+        && let Some(report) = running_monitor(&session, &options.swarm).await
+    {
+        session.close().await.map_err(|e| anyhow!("closing session: {e}"))?;
+        println!("{report}");
+        return Ok(());
+    }
     let result = live::run(&session, options, shutdown_signal(args.parent_watch)).await;
     session.close().await.map_err(|e| anyhow!("closing session: {e}"))?;
     let Some(outcome) = result? else { return Ok(()) };
