@@ -38,7 +38,7 @@ enum Command {
     Router(RouterArgs),
     /// Measure the distributed runtime with real processes (build with --release first).
     Bench(BenchArgs),
-    /// Regenerate the paper's figures and test its claims (every set-up of SPEC §7, in process).
+    /// Regenerate the paper's figures and test its claims (every set-up of its experiments, in process).
     Paper(PaperArgs),
     /// List the built-in scenarios.
     Scenarios,
@@ -61,7 +61,7 @@ struct RenderArgs {
     /// Output directory (created; existing files are overwritten).
     #[arg(long)]
     out: PathBuf,
-    /// Secured deployment (SPEC §9): TLS with a certificate per process, signed by a site CA
+    /// Secured deployment: TLS with a certificate per process, signed by a site CA
     /// (made in OUT/ca/, or reused from there), and access control on the router.
     #[arg(long)]
     tls: bool,
