@@ -17,7 +17,7 @@ use std::sync::{Arc, Mutex, PoisonError};
 use std::time::Duration;
 
 use stmr_metrics::{MetricsRow, Tracker};
-use stmr_net::{NetError, ZenohContext, collect_drops, fetch_scenario, payload, serve_drops};
+use stmr_net::{NetError, ZenohContext, collect_drops, dropped, fetch_scenario, payload, serve_drops};
 use stmr_proto::drops::SharedDrops;
 use stmr_proto::keys::{self, Key, KeyError, Role, Swarm};
 use stmr_proto::ticks::TickGate;
@@ -135,13 +135,6 @@ struct Pending {
 
 /// How far from the latest frame (s of simulated time) a frame or a report may be.
 const TICK_WINDOW_S: f64 = 2.0;
-
-/// Count a drop and log it, at most once per 5 s per kind.
-fn dropped(drops: &SharedDrops, what: &str, why: &str) {
-    if drops.count(what, why) {
-        warn!(what, why, "dropped a sample (further drops counted, logged at most every 5 s)");
-    }
-}
 
 /// Where the live view goes. Plain and JSON output skip a line equal to the one before (a
 /// finished or stalled run does not repeat itself every second).
@@ -314,7 +307,7 @@ pub async fn run(
                     Item::Frame(f) => {
                         let verdict = frames.check(f.tick);
                         if !verdict.taken() {
-                            dropped(&drops, "frame", verdict.reason());
+                            dropped(&drops, "frame", verdict.reason(), &format!("tick {} after {:?}", f.tick, frames.last()));
                             continue;
                         }
                         let tick = f.tick;
@@ -336,21 +329,21 @@ pub async fn run(
                     Item::Attention(a) => {
                         let near = frames.last().is_none_or(|l| a.tick.saturating_add(window) >= l && a.tick <= l + window);
                         if a.agent >= scenario.agents {
-                            dropped(&drops, "attention", "unknown-agent");
+                            dropped(&drops, "attention", "unknown-agent", &format!("agent {}", a.agent));
                         } else if !near {
                             let ahead = frames.last().is_some_and(|l| a.tick > l);
-                            dropped(&drops, "attention", if ahead { "implausible-tick" } else { "stale" });
+                            dropped(&drops, "attention", if ahead { "implausible-tick" } else { "stale" }, &format!("tick {}", a.tick));
                         } else {
                             pending.entry(a.tick).or_default().reports.entry(a.agent).or_insert(a);
                             while pending.len() > max_pending {
                                 pending.pop_first();
-                                dropped(&drops, "attention", "overflow");
+                                dropped(&drops, "attention", "overflow", &"too many ticks waiting");
                             }
                         }
                     }
                     // Only the end of the tick of the latest frame ends the run, not a forged one.
                     Item::Clock(c) if c.finished && frames.last().is_some_and(|l| c.tick < l || c.tick > l + 1) => {
-                        dropped(&drops, "clock", "implausible-tick");
+                        dropped(&drops, "clock", "implausible-tick", &format!("end of run at tick {}", c.tick));
                     }
                     Item::Clock(c) => {
                         view.mode = Some(c.mode);

@@ -327,6 +327,14 @@ where
         .try_init();
 }
 
+/// Count an inbound sample that could not be used, by key and reason, and log it at most once
+/// per 5 s per kind (the counters say how many).
+pub fn dropped(drops: &SharedDrops, what: &str, why: &str, detail: &dyn std::fmt::Display) {
+    if drops.count(what, why) {
+        tracing::warn!(what, why, %detail, "dropped an inbound sample (drops of this kind are counted, logged at most every 5 s)");
+    }
+}
+
 /// Fetch the run's scenario from the world's `world/scenario` queryable, retrying until
 /// `timeout` (the world may start after its agents).
 pub async fn fetch_scenario(

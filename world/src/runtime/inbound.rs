@@ -39,12 +39,7 @@ pub enum Inbound {
     },
 }
 
-/// Count a drop and log it, at most once per 5 s per kind.
-pub fn dropped(drops: &SharedDrops, what: &str, why: &str, detail: &dyn std::fmt::Display) {
-    if drops.count(what, why) {
-        warn!(what, why, %detail, "dropped an inbound sample (drops of this kind are counted, logged at most every 5 s)");
-    }
-}
+pub use stmr_net::dropped;
 
 /// Decode an agent-keyed sample (`cmd/<id>`, `attention/<id>`): the key must parse, the id must
 /// be one of the scenario's, and the message must name the same agent as its key.

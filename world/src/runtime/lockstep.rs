@@ -11,7 +11,7 @@ use stmr_proto::{AgentId, AttentionReport, VelocityCommand};
 
 use super::inbound::{Inbound, dropped};
 use super::presence::Presence;
-use super::{Ctx, Ending, RunError, sim};
+use super::{Ctx, Ending, RunError, sim, unwanted};
 use crate::World;
 
 /// Whether agent `a` needs nothing more for this tick: it has sent both its command and its
@@ -75,12 +75,20 @@ pub(super) async fn run<S: Future<Output = ()>>(
                 // Before this tick's frame went out (late, or forged), or after the next one
                 // (forged: an agent's parting stop says k + 1): counted, and nothing else.
                 Ok(Some(Inbound::Cmd { cmd, .. })) if cmd.tick != k + 1 => {
-                    let why = if cmd.tick > k { "implausible-tick" } else { "stale" };
-                    dropped(drops, "cmd", why, &format!("agent {} tick {} at tick {k}", cmd.agent, cmd.tick));
+                    dropped(
+                        drops,
+                        "cmd",
+                        unwanted(cmd.tick, k),
+                        &format!("agent {} tick {} at tick {k}", cmd.agent, cmd.tick),
+                    );
                 }
                 Ok(Some(Inbound::Attention(a))) if a.tick > k + 1 || a.tick < k => {
-                    let why = if a.tick > k { "implausible-tick" } else { "stale" };
-                    dropped(drops, "attention", why, &format!("agent {} tick {} at tick {k}", a.agent, a.tick));
+                    dropped(
+                        drops,
+                        "attention",
+                        unwanted(a.tick, k),
+                        &format!("agent {} tick {} at tick {k}", a.agent, a.tick),
+                    );
                 }
                 // A parting stop, or odometry (no robots here).
                 Ok(Some(Inbound::Cmd { .. } | Inbound::Attention(_) | Inbound::Odometry { .. })) => {}

@@ -248,6 +248,12 @@ struct Ending {
     error: Option<RunError>,
 }
 
+/// Drop reason of a command or report of tick `tick` that the world, at tick `k`, will not use:
+/// ahead of any frame it published (forged), or behind.
+fn unwanted(tick: u64, k: u64) -> &'static str {
+    if tick > k { "implausible-tick" } else { "stale" }
+}
+
 /// Ticks of `dt` within `span` (at least 1).
 fn ticks_within(span: Duration, dt: f64) -> u64 {
     // Both are finite and positive (a validated scenario, a Duration); the ratio fits.

@@ -16,7 +16,7 @@ use stmr_rundir::Latency;
 use tokio::sync::mpsc::UnboundedReceiver;
 
 use super::inbound::{Inbound, dropped};
-use super::{Ctx, Ending, Events, RunError};
+use super::{Ctx, Ending, Events, RunError, unwanted};
 use stmr_config::Scenario;
 
 /// What moves the agents in real time.
@@ -126,12 +126,10 @@ pub(super) async fn run<B: Backend, S: Future<Output = ()>>(
                         // forged. Or older than the watchdog: no use. Either way it cannot block
                         // the agent's real commands.
                         Some(Inbound::Cmd { cmd, .. }) if cmd.tick > k + 1 || cmd.tick.saturating_add(window) < k => {
-                            let why = if cmd.tick > k { "implausible-tick" } else { "stale" };
-                            dropped(drops, "cmd", why, &format!("agent {} tick {} at tick {k}", cmd.agent, cmd.tick));
+                                                        dropped(drops, "cmd", unwanted(cmd.tick, k), &format!("agent {} tick {} at tick {k}", cmd.agent, cmd.tick));
                         }
                         Some(Inbound::Attention(a)) if a.tick > k + 1 || a.tick.saturating_add(window) < k => {
-                            let why = if a.tick > k { "implausible-tick" } else { "stale" };
-                            dropped(drops, "attention", why, &format!("agent {} tick {} at tick {k}", a.agent, a.tick));
+                                                        dropped(drops, "attention", unwanted(a.tick, k), &format!("agent {} tick {} at tick {k}", a.agent, a.tick));
                         }
                         Some(Inbound::Cmd { cmd, at }) => {
                             let taken = backend.command(k, cmd, at, events, drops).await;
