@@ -36,10 +36,19 @@ struct Args {
     parent_watch: bool,
 }
 
-#[tokio::main(flavor = "multi_thread", worker_threads = 1)]
-async fn main() -> ExitCode {
+fn main() -> ExitCode {
+    // An agent decides on one frame at a time: Zenoh's runtimes on one thread.
+    stmr_net::with_zenoh_runtime(stmr_net::SINGLE_THREAD_RUNTIME);
     init_logging();
-    match run(Args::parse()).await {
+    let args = Args::parse();
+    let runtime = match tokio::runtime::Builder::new_multi_thread().worker_threads(1).enable_all().build() {
+        Ok(r) => r,
+        Err(e) => {
+            eprintln!("stmr-agent: error: starting the async runtime: {e}");
+            return ExitCode::FAILURE;
+        }
+    };
+    match runtime.block_on(run(args)) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("stmr-agent: error: {e:#}");

@@ -8,7 +8,9 @@ use serde::Serialize;
 use stmr_config::Scenario;
 use stmr_rundir::{RunDirError, Summary};
 
-use crate::up::{UpOptions, up};
+use crate::floor::Floor;
+use crate::procstat::{self, Snapshot, Usage};
+use crate::up::{Topology, UpOptions, open_router, up};
 
 /// Why a benchmark could not be completed.
 #[derive(Debug, thiserror::Error)]
@@ -22,6 +24,9 @@ pub enum BenchError {
     /// Its `summary.json` could not be read.
     #[error(transparent)]
     Summary(#[from] RunDirError),
+    /// The Zenoh floor could not be measured.
+    #[error("measuring the zenoh floor: {0}")]
+    Floor(String),
 }
 
 /// What to measure.
@@ -35,6 +40,8 @@ pub struct BenchOptions {
     pub realtime: Vec<u32>,
     /// Simulated seconds per run.
     pub seconds: f64,
+    /// Where the runs' router lives.
+    pub topology: Topology,
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -48,6 +55,102 @@ pub struct LockstepRow {
     pub speedup: f64,
     /// Wall time of the whole `stmr up`, start-up and shut-down included.
     pub total_wall_s: f64,
+    /// Wall time per tick of the run loop (ms).
+    pub tick_ms: f64,
+    /// The floor's round trip (of the run's topology) over the tick's wall time: 1 would be a
+    /// tick costing one round trip.
+    pub of_floor: f64,
+    pub steady: Option<Steady>,
+}
+
+/// What the processes of a run used in its steady state: from 20 % to 90 % of its ticks, so that
+/// start-up and shut-down are left out.
+#[derive(Debug, Clone, Serialize)]
+pub struct Steady {
+    pub from_tick: u64,
+    pub to_tick: u64,
+    pub agent_ticks: u64,
+    /// CPU time of every process of the run (agents, world, monitor, launcher with its router)
+    /// per agent-tick (µs).
+    pub cpu_per_agent_tick_us: f64,
+    /// The agent processes' CPU time per agent-tick (µs).
+    pub agent_cpu_per_agent_tick_us: f64,
+    /// The world's and the router's (the launcher's) CPU time per tick (ms).
+    pub fixed_cpu_per_tick_ms: f64,
+    /// The monitor's CPU time per tick (ms).
+    pub monitor_cpu_per_tick_ms: f64,
+    /// The agent processes' context switches per agent-tick.
+    pub agent_switches_per_agent_tick: f64,
+    /// The world's and the launcher's context switches per tick.
+    pub fixed_switches_per_tick: f64,
+    /// The monitor's context switches per tick.
+    pub monitor_switches_per_tick: f64,
+    /// Every process group's usage over the window.
+    pub by_process: std::collections::BTreeMap<String, UsageRow>,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct UsageRow {
+    pub processes: usize,
+    pub cpu_s: f64,
+    pub voluntary_switches: u64,
+    pub involuntary_switches: u64,
+}
+
+fn steady(agents: u32, a: &(u64, Snapshot), b: &(u64, Snapshot)) -> Option<Steady> {
+    let ticks = b.0.checked_sub(a.0).filter(|&t| t > 0)?;
+    let used = procstat::between(&a.1, &b.1);
+    let get = |k: &str| used.get(k).copied().unwrap_or_default();
+    let (agent, world, launcher, monitor) =
+        (get("stmr-agent"), get("stmr-world"), get("launcher"), get("stmr-monitor"));
+    let all = used.values().fold(Usage::default(), |acc, u| Usage {
+        cpu_s: acc.cpu_s + u.cpu_s,
+        voluntary: acc.voluntary + u.voluntary,
+        involuntary: acc.involuntary + u.involuntary,
+    });
+    let agent_ticks = ticks * u64::from(agents);
+    let per_tick = |u: Usage| u.cpu_s * 1e3 / ticks as f64;
+    Some(Steady {
+        from_tick: a.0,
+        to_tick: b.0,
+        agent_ticks,
+        cpu_per_agent_tick_us: all.cpu_s * 1e6 / agent_ticks as f64,
+        agent_cpu_per_agent_tick_us: agent.cpu_s * 1e6 / agent_ticks as f64,
+        fixed_cpu_per_tick_ms: per_tick(world) + per_tick(launcher),
+        monitor_cpu_per_tick_ms: per_tick(monitor),
+        agent_switches_per_agent_tick: agent.switches() as f64 / agent_ticks as f64,
+        fixed_switches_per_tick: (world.switches() + launcher.switches()) as f64 / ticks as f64,
+        monitor_switches_per_tick: monitor.switches() as f64 / ticks as f64,
+        by_process: used
+            .iter()
+            .map(|(k, u)| {
+                let processes = procstat::processes(&b.1, k);
+                (
+                    k.clone(),
+                    UsageRow {
+                        processes,
+                        cpu_s: u.cpu_s,
+                        voluntary_switches: u.voluntary,
+                        involuntary_switches: u.involuntary,
+                    },
+                )
+            })
+            .collect(),
+    })
+}
+
+fn steady_line(s: Option<&Steady>) -> String {
+    s.map_or_else(String::new, |s| {
+        format!(
+            "\n                  steady state: {:.0} µs CPU per agent-tick ({:.0} in agents), world+router {:.2} ms/tick, monitor {:.2} ms/tick; {:.1} switches per agent-tick, {:.1} per tick fixed",
+            s.cpu_per_agent_tick_us,
+            s.agent_cpu_per_agent_tick_us,
+            s.fixed_cpu_per_tick_ms,
+            s.monitor_cpu_per_tick_ms,
+            s.agent_switches_per_agent_tick,
+            s.fixed_switches_per_tick + s.monitor_switches_per_tick,
+        )
+    })
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -63,6 +166,7 @@ pub struct RealtimeRow {
     /// Resident memory of the agent processes, sampled during the run (MiB).
     pub agent_rss_mean_mib: f64,
     pub agent_rss_max_mib: f64,
+    pub steady: Option<Steady>,
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -70,6 +174,10 @@ pub struct BenchReport {
     pub machine: String,
     pub cores: usize,
     pub scenario: String,
+    /// Where the runs' router was.
+    pub topology: Topology,
+    /// Round trips through the same router set-up as the runs.
+    pub floors: Floors,
     pub lockstep: Vec<LockstepRow>,
     pub realtime: Vec<RealtimeRow>,
 }
@@ -111,7 +219,7 @@ async fn one_run(
     agents: u32,
     realtime: bool,
     dir: &Path,
-) -> Result<(Summary, f64, Vec<u64>), BenchError> {
+) -> Result<(Summary, f64, Vec<u64>, Option<Steady>), BenchError> {
     let mut scenario = opts.scenario.clone();
     scenario.agents = agents;
     scenario.duration = opts.seconds;
@@ -122,27 +230,44 @@ async fn one_run(
         swarm: "bench".to_owned(),
         port: None,
         connect: None,
+        topology: opts.topology,
         bin_dir: opts.bin_dir.clone(),
         no_monitor: false,
         deadline_ms: None,
         announce: false,
     };
     let start = Instant::now();
-    let samples = std::sync::Arc::new(std::sync::Mutex::new(Vec::new()));
-    let sink = samples.clone();
-    let sampler = tokio::spawn(async move {
-        loop {
-            tokio::time::sleep(Duration::from_millis(500)).await;
-            let rss = children_rss("stmr-agent");
-            if rss.len() == agents as usize {
-                sink.lock().unwrap_or_else(std::sync::PoisonError::into_inner).extend(rss);
+    // Snapshots of every process's usage at 20 % and 90 % of the ticks, and the agents' resident
+    // memory at both (sampled there only, so that measuring costs nothing in between).
+    let mut marks: Vec<(u64, Snapshot)> = Vec::new();
+    let mut rss = Vec::new();
+    let outcome = up(&up_opts, std::future::pending(), |tick, ticks| {
+        let due = match marks.len() {
+            0 => ticks / 5,
+            1 => ticks * 9 / 10,
+            _ => return,
+        };
+        if ticks > 0 && tick >= due {
+            // Outside the window: before its start, after its end.
+            let first = marks.is_empty();
+            if !first {
+                marks.push((tick, procstat::snapshot()));
+            }
+            let now = children_rss("stmr-agent");
+            if now.len() == agents as usize {
+                rss.extend(now);
+            }
+            if first {
+                marks.push((tick, procstat::snapshot()));
             }
         }
-    });
-    let outcome = up(&up_opts, std::future::pending(), |_, _| {}).await;
+    })
+    .await;
     let total = start.elapsed().as_secs_f64();
-    sampler.abort();
-    let rss = samples.lock().unwrap_or_else(std::sync::PoisonError::into_inner).clone();
+    let steady = match marks.as_slice() {
+        [a, b] => steady(agents, a, b),
+        _ => None,
+    };
     let outcome = outcome.map_err(|source| BenchError::Up { agents, source })?;
     let summary = Summary::read(&outcome.summary);
     // A run that completed but was degraded (too many missed ticks, say) is still a measurement:
@@ -152,15 +277,27 @@ async fn one_run(
     if !outcome.failed.is_empty() && !degraded_only {
         return Err(BenchError::Failed { agents, failed: outcome.failed });
     }
-    Ok((summary?, total, rss))
+    Ok((summary?, total, rss, steady))
 }
 
 /// Run every configured measurement.
 pub async fn bench(opts: &BenchOptions, mut report_row: impl FnMut(&str)) -> Result<BenchReport, BenchError> {
+    let floors = measure_floors(&opts.bin_dir, 2000).await?;
+    for (what, f) in [
+        ("a client and the router's process          ", floors.to_router),
+        ("the same, one round trip every 50 ms       ", floors.to_router_paced),
+        ("two clients through the router             ", floors.via_router),
+    ] {
+        report_row(&format!(
+            "zenoh floor, {what}: round trip p50 {:.3} ms, p99 {:.3} ms; the echo's CPU {:.0} µs and {:.1} switches per round trip ({} round trips)",
+            f.p50_ms, f.p99_ms, f.echo_cpu_per_round_trip_us, f.echo_switches_per_round_trip, f.round_trips
+        ));
+    }
+    let floor = *floors.of(opts.topology);
     let mut lockstep = Vec::new();
     for &n in &opts.lockstep {
         let dir = opts.out.join(format!("lockstep-{n}"));
-        let (s, total, _) = one_run(opts, n, false, &dir).await?;
+        let (s, total, _, steady) = one_run(opts, n, false, &dir).await?;
         let ticks = s.ticks;
         let simulated = ticks as f64 * s.dt;
         let run = s.wall_seconds;
@@ -171,17 +308,23 @@ pub async fn bench(opts: &BenchOptions, mut report_row: impl FnMut(&str)) -> Res
             run_wall_s: run,
             speedup: simulated / run,
             total_wall_s: total,
+            tick_ms: run * 1e3 / ticks.max(1) as f64,
+            of_floor: floor.p50_ms / (run * 1e3 / ticks.max(1) as f64),
+            steady,
         };
         report_row(&format!(
-            "lockstep  N = {n:>4}: {:>7.1}x real time ({simulated} s in {run:.2} s; {total:.2} s with start-up)",
-            row.speedup
+            "lockstep  N = {n:>4}: {:>7.1}x real time ({simulated} s in {run:.2} s; {total:.2} s with start-up); {:.2} ms per tick, {:.0} % of the floor's speed{}",
+            row.speedup,
+            row.tick_ms,
+            row.of_floor * 100.0,
+            steady_line(row.steady.as_ref()),
         ));
         lockstep.push(row);
     }
     let mut realtime = Vec::new();
     for &n in &opts.realtime {
         let dir = opts.out.join(format!("realtime-{n}"));
-        let (s, _, rss) = one_run(opts, n, true, &dir).await?;
+        let (s, _, rss, steady) = one_run(opts, n, true, &dir).await?;
         let l = s.runtime.as_ref().and_then(|rt| rt.latency.as_ref());
         let ms = |f: fn(&stmr_rundir::Latency) -> f64| l.map_or(f64::NAN, f);
         let mib = |kb: u64| kb as f64 / 1024.0;
@@ -196,9 +339,10 @@ pub async fn bench(opts: &BenchOptions, mut report_row: impl FnMut(&str)) -> Res
             late_world_ticks: l.map_or(0, |l| l.late_world_ticks),
             agent_rss_mean_mib: if rss.is_empty() { f64::NAN } else { mib(rss.iter().sum::<u64>()) / rss.len() as f64 },
             agent_rss_max_mib: rss.iter().copied().max().map_or(f64::NAN, mib),
+            steady,
         };
         report_row(&format!(
-            "realtime  N = {n:>4} at {:.0} Hz: p50 {:.2} ms, p99 {:.2} ms, max {:.1} ms, missed {} of {} agent-ticks, agent RSS {:.1} MiB (max {:.1})",
+            "realtime  N = {n:>4} at {:.0} Hz: p50 {:.2} ms, p99 {:.2} ms, max {:.1} ms, missed {} of {} agent-ticks, agent RSS {:.1} MiB (max {:.1}){}",
             row.rate_hz,
             row.p50_ms,
             row.p99_ms,
@@ -206,7 +350,8 @@ pub async fn bench(opts: &BenchOptions, mut report_row: impl FnMut(&str)) -> Res
             row.missed_agent_ticks,
             row.samples + row.missed_agent_ticks,
             row.agent_rss_mean_mib,
-            row.agent_rss_max_mib
+            row.agent_rss_max_mib,
+            steady_line(row.steady.as_ref()),
         ));
         realtime.push(row);
     }
@@ -214,7 +359,97 @@ pub async fn bench(opts: &BenchOptions, mut report_row: impl FnMut(&str)) -> Res
         machine: cpu_model(),
         cores: std::thread::available_parallelism().map_or(1, std::num::NonZero::get),
         scenario: opts.scenario.name.clone(),
+        topology: opts.topology,
+        floors,
         lockstep,
         realtime,
     })
+}
+
+/// The floors of both topologies, in one router like `stmr up`'s.
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct Floors {
+    /// A client process and the process hosting the router (the echo is the router's own
+    /// subscriber): a tick's path when the world hosts the router.
+    pub to_router: Floor,
+    /// Two client processes through the router: a tick's path when the router is a process of
+    /// its own.
+    pub via_router: Floor,
+    /// As `to_router`, one round trip every 50 ms: a real-time tick's path at 20 Hz.
+    pub to_router_paced: Floor,
+}
+
+impl Floors {
+    /// The floor of a run with this topology.
+    #[must_use]
+    pub fn of(&self, topology: Topology) -> &Floor {
+        match topology {
+            Topology::World => &self.to_router,
+            Topology::Launcher => &self.via_router,
+        }
+    }
+}
+
+/// The floors: an embedded router like `stmr up`'s, `stmr floor --role echo` client processes
+/// (with an agent's Zenoh runtimes), and a pinger in the router's own session or in a second
+/// client process.
+pub async fn measure_floors(bin_dir: &Path, count: u64) -> Result<Floors, BenchError> {
+    let err = |e: &dyn std::fmt::Display| BenchError::Floor(e.to_string());
+    let (router, port) = open_router(None).await.map_err(|e| err(&e))?;
+    let exe = bin_dir.join(format!("stmr{}", std::env::consts::EXE_SUFFIX));
+    let client = |role: &str, swarm: &str, count: u64| {
+        let mut c = tokio::process::Command::new(&exe);
+        c.args(["floor", "--connect", &format!("tcp/127.0.0.1:{port}"), "--swarm", swarm, "--role", role])
+            .args(["--count", &count.to_string(), "--parent-watch"])
+            .stdin(std::process::Stdio::piped())
+            .stdout(std::process::Stdio::piped())
+            .kill_on_drop(true);
+        c.spawn().map_err(|e| err(&format!("starting {}: {e}", exe.display())))
+    };
+    let series = |swarm: &'static str, count: u64, gap_ms: u64| {
+        let (router, client) = (router.clone(), &client);
+        async move {
+            let mut echo = client("echo", swarm, 0)?;
+            let pid = echo.id().unwrap_or(0);
+            let mut marks = Vec::new();
+            let rtts = if swarm.ends_with("via") {
+                // The pinger's whole life: its warm-up (a tenth more round trips) is counted in.
+                marks.extend(procstat::usage(pid));
+                let out = client("ping", swarm, count)?.wait_with_output().await.map_err(|e| err(&e))?;
+                marks.extend(procstat::usage(pid));
+                if !out.status.success() {
+                    return Err(err(&format!("stmr floor --role ping: {}", out.status)));
+                }
+                serde_json::from_slice::<Vec<f64>>(&out.stdout)
+                    .map_err(|e| err(&format!("reading the pinger's figures: {e}")))?
+            } else {
+                let gap = Duration::from_millis(gap_ms);
+                crate::floor::ping(&router, swarm, count, gap, || marks.extend(procstat::usage(pid)))
+                    .await
+                    .map_err(|e| err(&e))?
+            };
+            drop(echo.stdin.take());
+            let _ = tokio::time::timeout(Duration::from_secs(3), echo.wait()).await;
+            let _ = echo.kill().await;
+            let used = match marks.as_slice() {
+                [a, b] => Some(b.since(a)),
+                _ => None,
+            };
+            let n = if swarm.ends_with("via") { count + count / 10 } else { count }.max(1) as f64;
+            let (p50_ms, p99_ms) = crate::floor::quantiles(rtts);
+            Ok(Floor {
+                round_trips: count,
+                gap_ms: gap_ms as f64,
+                p50_ms,
+                p99_ms,
+                echo_cpu_per_round_trip_us: used.map_or(f64::NAN, |u| u.cpu_s * 1e6 / n),
+                echo_switches_per_round_trip: used.map_or(f64::NAN, |u| u.switches() as f64 / n),
+            })
+        }
+    };
+    let to_router = series("floor-to", count, 0).await;
+    let to_router_paced = series("floor-paced", 100, 50).await;
+    let via_router = series("floor-via", count, 0).await;
+    let _ = router.close().await;
+    Ok(Floors { to_router: to_router?, to_router_paced: to_router_paced?, via_router: via_router? })
 }

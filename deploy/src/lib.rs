@@ -2,7 +2,9 @@
 //! run directories, and the paper's figure suite (`stmr paper`). The binary in `main.rs` only parses arguments and prints.
 
 pub mod bench;
+pub mod floor;
 pub mod paper;
+pub mod procstat;
 pub mod render;
 pub mod run;
 pub mod scenarios;

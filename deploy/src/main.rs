@@ -9,7 +9,7 @@ use clap::{Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
 use stmr_deploy::run::{default_dir, simulate_to_dir};
 use stmr_deploy::scenarios;
-use stmr_deploy::up::{UpOptions, router, up};
+use stmr_deploy::up::{Topology, UpOptions, router, up};
 use stmr_rundir::Summary;
 
 /// `println!` that stops quietly when stdout is closed (`stmr scenarios | head`): the command
@@ -38,6 +38,9 @@ enum Command {
     Router(RouterArgs),
     /// Measure the distributed runtime with real processes (build with --release first).
     Bench(BenchArgs),
+    /// One side of the Zenoh floor measurement of `stmr bench` (a ping-pong through a router).
+    #[command(hide = true)]
+    Floor(FloorArgs),
     /// Regenerate the paper's figures and test its claims (every set-up of its experiments, in process).
     Paper(PaperArgs),
     /// List the built-in scenarios.
@@ -145,6 +148,10 @@ struct UpArgs {
     /// Use an existing router (e.g. `stmr router`) instead of embedding one.
     #[arg(long, value_name = "ENDPOINT")]
     connect: Option<String>,
+    /// Which process hosts the router: the world (one hop from each agent to the world, the
+    /// fastest) or the launcher (two hops, every process a client).
+    #[arg(long, value_enum, default_value = "world", conflicts_with = "connect")]
+    router: Topology,
     /// Start no monitor process.
     #[arg(long)]
     no_monitor: bool,
@@ -165,20 +172,41 @@ struct BenchArgs {
     #[arg(long, default_value = "default")]
     scenario: String,
     /// Agent counts for the lockstep runs.
-    #[arg(long, value_delimiter = ',', default_value = "20,50,100")]
+    #[arg(long, value_delimiter = ',', default_value = "1,20,50,100")]
     lockstep: Vec<u32>,
     /// Agent counts for the real-time runs.
     #[arg(long, value_delimiter = ',', default_value = "20,50,100,200")]
     realtime: Vec<u32>,
     /// Simulated seconds per run.
-    #[arg(long, default_value_t = 10.0)]
+    #[arg(long, default_value_t = 20.0)]
     seconds: f64,
+    /// Which process hosts the router of the runs (as `stmr up --router`).
+    #[arg(long, value_enum, default_value = "world")]
+    router: Topology,
     /// Scratch directory for the runs.
     #[arg(long, default_value = "runs/bench")]
     out: PathBuf,
     /// Print the report as JSON (the table goes to stderr).
     #[arg(long)]
     json: bool,
+}
+
+#[derive(Debug, clap::Args)]
+struct FloorArgs {
+    #[command(flatten)]
+    zenoh: stmr_net::ZenohArgs,
+    /// `echo` answers pings until its stdin closes; `ping` prints its round-trip times (ms) as JSON.
+    #[arg(long, value_parser = ["echo", "ping"])]
+    role: String,
+    /// Round trips to measure.
+    #[arg(long, default_value_t = 2000)]
+    count: u64,
+    /// Milliseconds from one round trip's start to the next (0: back to back).
+    #[arg(long, default_value_t = 0)]
+    gap_ms: u64,
+    /// Stop when stdin closes (set by `stmr bench`).
+    #[arg(long)]
+    parent_watch: bool,
 }
 
 #[derive(Debug, clap::Args)]
@@ -202,6 +230,11 @@ fn main() -> std::process::ExitCode {
             Ok(router(&args.listen, args.config.as_deref(), stmr_net::shutdown_signal(false)).await?)
         }),
         Command::Bench(args) => tokio_main(bench_cmd(args)),
+        Command::Floor(args) => {
+            // A client like an agent, with an agent's Zenoh runtimes.
+            stmr_net::with_zenoh_runtime(stmr_net::SINGLE_THREAD_RUNTIME);
+            tokio_main(floor_cmd(args))
+        }
         Command::Paper(args) => paper_cmd(&args),
         Command::Deploy(DeployCommand::Render(args)) => render(&args),
         Command::Scenarios => {
@@ -386,6 +419,7 @@ async fn up_cmd(args: UpArgs) -> anyhow::Result<()> {
         swarm: args.swarm.clone(),
         port: args.port,
         connect: args.connect.clone(),
+        topology: args.router,
         bin_dir,
         no_monitor: args.no_monitor,
         deadline_ms: args.deadline_ms,
@@ -439,6 +473,20 @@ async fn up_cmd(args: UpArgs) -> anyhow::Result<()> {
     }
 }
 
+async fn floor_cmd(args: FloorArgs) -> anyhow::Result<()> {
+    use stmr_deploy::floor;
+    let session = args.zenoh.open(stmr_net::Mode::Client).await?;
+    if args.role == "echo" {
+        floor::echo(&session, &args.zenoh.swarm, stmr_net::shutdown_signal(args.parent_watch)).await?;
+    } else {
+        let gap = std::time::Duration::from_millis(args.gap_ms);
+        let rtts = floor::ping(&session, &args.zenoh.swarm, args.count, gap, || {}).await?;
+        out!("{}", serde_json::to_string(&rtts)?);
+    }
+    session.close().await.map_err(|e| anyhow::anyhow!("closing the session: {}", stmr_net::reason(&e)))?;
+    Ok(())
+}
+
 async fn bench_cmd(args: BenchArgs) -> anyhow::Result<()> {
     let scenario = scenarios::load(Some(&args.scenario), &[], None)?;
     let exe = std::env::current_exe().context("locating the stmr binary")?;
@@ -449,6 +497,7 @@ async fn bench_cmd(args: BenchArgs) -> anyhow::Result<()> {
         lockstep: args.lockstep.clone(),
         realtime: args.realtime.clone(),
         seconds: args.seconds,
+        topology: args.router,
     };
     let json = args.json;
     let report =

@@ -1,7 +1,10 @@
-//! `stmr up`: an embedded Zenoh router on a free loopback port, then the world, the monitor and
-//! N agents as child processes. No child outlives the launcher: each child's stdin is a pipe held
-//! here (children started with `--parent-watch` stop when it closes, even after `kill -9` of the
-//! launcher), and whatever is still running at the end is killed.
+//! `stmr up`: the world, the monitor and N agents as child processes around one Zenoh router on
+//! a free loopback port. By default the world hosts that router, so that a frame reaches each
+//! agent and its command comes back in one hop each way; [`Topology::Launcher`] embeds it in the
+//! launcher instead (two hops each way), and `--connect` uses a router already running. No child
+//! outlives the launcher: each child's stdin is a pipe held here (children started with
+//! `--parent-watch` stop when it closes, even after `kill -9` of the launcher), and whatever is
+//! still running at the end is killed.
 
 use std::path::{Path, PathBuf};
 use std::process::{ExitStatus, Stdio};
@@ -23,6 +26,8 @@ pub enum UpError {
     Swarm(#[from] KeyError),
     #[error("could not open the router: {0}")]
     Router(String),
+    #[error("the world could not host the router at {endpoint} ({status}): {reason} (log: {})", .log.display())]
+    WorldRouter { endpoint: String, status: String, log: PathBuf, reason: String },
     #[error("serialising the scenario: {0}")]
     Scenario(String),
     #[error(
@@ -33,6 +38,17 @@ pub enum UpError {
     NoBinary(PathBuf),
     #[error("{what} {}: {source}", .path.display())]
     Io { what: &'static str, path: PathBuf, source: std::io::Error },
+}
+
+/// Where the router of a local run lives.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Topology {
+    /// The world process is the router: frames and commands take one hop each way.
+    #[default]
+    World,
+    /// A router embedded in the launcher, every process its client: two hops each way.
+    Launcher,
 }
 
 /// What `stmr up` runs.
@@ -46,6 +62,8 @@ pub struct UpOptions {
     pub port: Option<u16>,
     /// Use this external router instead of embedding one.
     pub connect: Option<String>,
+    /// Where the router lives when there is no `connect`.
+    pub topology: Topology,
     /// Where `stmr-world`, `stmr-agent` and `stmr-monitor` are.
     pub bin_dir: PathBuf,
     /// Start no monitor.
@@ -167,6 +185,64 @@ pub fn check_capacity(agents: u32) -> Result<(), UpError> {
     }
 }
 
+/// Start the world as the run's router on a free loopback port (or `opts.port`) and connect the
+/// launcher to it; a port taken in the meantime by someone else is retried with another.
+async fn world_router(
+    opts: &UpOptions,
+    exe: &Path,
+    args: &dyn Fn(Vec<String>) -> Vec<String>,
+    logs: &Path,
+) -> Result<(zenoh::Session, String, Proc), UpError> {
+    let mut attempt = 0;
+    loop {
+        attempt += 1;
+        let port = match opts.port {
+            Some(p) => p,
+            None => free_port().map_err(|source| UpError::Io {
+                what: "picking a free port",
+                path: PathBuf::from("127.0.0.1:0"),
+                source,
+            })?,
+        };
+        let endpoint = format!("tcp/127.0.0.1:{port}");
+        // A port someone else listens on would accept the launcher's connection and then never
+        // answer it: it is refused here, before the world starts.
+        if let Err(e) = std::net::TcpListener::bind(("127.0.0.1", port)) {
+            if opts.port.is_some() || attempt >= 3 {
+                return Err(UpError::Router(format!("{endpoint}: {e}")));
+            }
+            continue;
+        }
+        let net = vec!["--mode".to_owned(), "router".to_owned(), "--listen".to_owned(), endpoint.clone()];
+        let mut world = spawn("world", exe, &args(net), logs)?;
+        let client = stmr_net::ZenohArgs::client(&endpoint, &opts.swarm);
+        // A task of its own: opening a session may hold its thread while it retries, and the
+        // world's early exit must still be seen.
+        let mut open = tokio::spawn(async move { client.open(stmr_net::Mode::Client).await });
+        let exited = tokio::select! {
+            s = &mut open => match s {
+                Ok(s) => return Ok((s?, endpoint, world)),
+                Err(e) => return Err(UpError::Router(format!("connecting to the world's router: {e}"))),
+            },
+            s = world.child.wait() => s,
+        };
+        open.abort();
+        let status = exited.map_or_else(|e| e.to_string(), |s| s.to_string());
+        // The world's own last words (its error line), else the end of its log.
+        let text = std::fs::read_to_string(&world.log).unwrap_or_default();
+        let reason = text
+            .lines()
+            .rev()
+            .find_map(|l| l.split_once("stmr-world: error: ").map(|(_, e)| e.to_owned()))
+            .unwrap_or_else(|| tail(&world.log, 3));
+        let port_taken = reason.contains("in use");
+        if opts.port.is_some() || attempt >= 3 || !port_taken {
+            return Err(UpError::WorldRouter { endpoint, status, reason, log: world.log });
+        }
+        warn!(%endpoint, %status, "the world could not host the router; trying another port");
+    }
+}
+
 /// Run the swarm; `progress(tick, ticks)` is called for every clock tick the router sees.
 pub async fn up(
     opts: &UpOptions,
@@ -186,12 +262,41 @@ pub async fn up(
         source,
     })?;
 
-    let (router, endpoint) = match &opts.connect {
-        Some(e) => (stmr_net::ZenohArgs::client(e, &opts.swarm).open(stmr_net::Mode::Client).await?, e.clone()),
-        None => {
-            let (session, port) = open_router(opts.port).await?;
-            (session, format!("tcp/127.0.0.1:{port}"))
+    let world_exe = binary(&opts.bin_dir, "stmr-world")?;
+    let world_args = |net: Vec<String>| {
+        let mut a = net;
+        a.extend([
+            "--swarm".to_owned(),
+            opts.swarm.clone(),
+            "--scenario".to_owned(),
+            scenario_path.display().to_string(),
+            "--out".to_owned(),
+            opts.out.display().to_string(),
+        ]);
+        if opts.realtime {
+            a.push("--realtime".to_owned());
         }
+        if let Some(ms) = opts.deadline_ms {
+            a.extend(["--deadline-ms".to_owned(), ms.to_string()]);
+        }
+        if !opts.no_monitor {
+            a.push("--wait-monitor".to_owned());
+        }
+        a
+    };
+    let connect = |e: &str| vec!["--connect".to_owned(), e.to_owned()];
+    let (router, endpoint, mut world) = match (&opts.connect, opts.topology) {
+        (Some(e), _) => {
+            let session = stmr_net::ZenohArgs::client(e, &opts.swarm).open(stmr_net::Mode::Client).await?;
+            (session, e.clone(), spawn("world", &world_exe, &world_args(connect(e)), &logs)?)
+        }
+        (None, Topology::Launcher) => {
+            let (session, port) = open_router(opts.port).await?;
+            let e = format!("tcp/127.0.0.1:{port}");
+            let world = spawn("world", &world_exe, &world_args(connect(&e)), &logs)?;
+            (session, e, world)
+        }
+        (None, Topology::World) => world_router(opts, &world_exe, &world_args, &logs).await?,
     };
     debug!(%endpoint, "router up");
     if opts.announce {
@@ -206,24 +311,6 @@ pub async fn up(
         .with(zenoh::handlers::RingChannel::new(64))
         .await
         .context("subscribing to the clock")?;
-
-    let mut world_args = common.clone();
-    world_args.extend([
-        "--scenario".to_owned(),
-        scenario_path.display().to_string(),
-        "--out".to_owned(),
-        opts.out.display().to_string(),
-    ]);
-    if opts.realtime {
-        world_args.push("--realtime".to_owned());
-    }
-    if let Some(ms) = opts.deadline_ms {
-        world_args.extend(["--deadline-ms".to_owned(), ms.to_string()]);
-    }
-    if !opts.no_monitor {
-        world_args.push("--wait-monitor".to_owned());
-    }
-    let mut world = spawn("world", &binary(&opts.bin_dir, "stmr-world")?, &world_args, &logs)?;
     let mut monitor = if opts.no_monitor {
         None
     } else {

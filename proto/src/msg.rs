@@ -88,6 +88,21 @@ pub struct AttentionReport {
     pub stmd: Option<StmdReport>,
 }
 
+impl AttentionReport {
+    /// Whether the report can be one of a swarm of `agents`: each neighbour one of the swarm's
+    /// ids, and at most one edge per other agent. The reason it cannot, as a drop label. (Keeps
+    /// what a receiver holds per report bounded by the run's own N.)
+    pub fn check(&self, agents: AgentId) -> Result<(), &'static str> {
+        if self.edges.len() >= agents.max(1) as usize {
+            return Err("too-many-edges");
+        }
+        if self.edges.iter().any(|e| e.neighbour >= agents) {
+            return Err("unknown-neighbour");
+        }
+        Ok(())
+    }
+}
+
 /// How the world advances time.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
@@ -135,5 +150,27 @@ impl DropCounts {
 impl From<&crate::drops::Drops> for DropCounts {
     fn from(d: &crate::drops::Drops) -> Self {
         Self { counts: d.by_reason().into_iter().collect() }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn report(agent: AgentId, neighbours: &[AgentId]) -> AttentionReport {
+        let edges = neighbours.iter().map(|&neighbour| AttentionEdge { neighbour, weight: 1.0 }).collect();
+        AttentionReport { agent, tick: 0, edges, stmd: None }
+    }
+
+    #[test]
+    fn an_attention_report_is_checked_against_the_swarm_it_claims_to_be_of() {
+        // Every other agent of 5 is the most a report can name (Vicsek, Cucker–Smale).
+        assert_eq!(report(0, &[1, 2, 3, 4]).check(5), Ok(()));
+        assert_eq!(report(0, &[]).check(5), Ok(()));
+        assert_eq!(report(3, &[1]).check(5), Ok(()));
+        assert_eq!(report(0, &[5]).check(5), Err("unknown-neighbour"));
+        // More edges than there are other agents: forged, whatever their ids.
+        assert_eq!(report(0, &[1, 1, 2, 2, 3]).check(5), Err("too-many-edges"));
+        assert_eq!(report(0, &[0]).check(1), Err("too-many-edges"));
     }
 }

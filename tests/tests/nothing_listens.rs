@@ -75,3 +75,33 @@ fn with_a_router_but_no_world_agents_and_monitors_say_what_they_wait_for() {
         assert!(!text.contains('\u{1b}'), "{name}: colour codes in redirected output: {text:?}");
     }
 }
+
+#[test]
+fn stmr_up_on_a_port_already_taken_says_so_at_once_for_both_router_placements() {
+    let taken = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    let port = taken.local_addr().unwrap().port().to_string();
+    let tmp = tempfile::tempdir().unwrap();
+    for router in ["world", "launcher"] {
+        let out = tmp.path().join(router);
+        let args = [
+            "up",
+            "turtlebot-5",
+            "--seconds",
+            "2",
+            "--port",
+            &port,
+            "--router",
+            router,
+            "--out",
+            out.to_str().unwrap(),
+        ];
+        let (o, took) = run("stmr", &args, Duration::from_secs(60));
+        let err = stderr(&o);
+        assert!(!o.status.success(), "{router}: {err}");
+        assert!(took < Duration::from_secs(20), "{router}: took {took:?}: {err}");
+        assert!(err.contains(&format!("127.0.0.1:{port}")) && err.contains("in use"), "{router}: {err}");
+        // One line of its own, without Zenoh's source locations.
+        assert!(!err.contains(".cargo/registry"), "{router}: {err}");
+    }
+    drop(taken);
+}

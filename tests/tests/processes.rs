@@ -176,3 +176,66 @@ fn two_swarms_on_one_router_do_not_see_each_other() {
         assert_eq!(summary(&tmp.path().join(swarm))["runtime"]["dropped_total"], 0);
     }
 }
+
+#[test]
+fn a_router_in_the_launcher_gives_the_same_run_as_a_router_in_the_world() {
+    let _serial = serial();
+    let tmp = tempfile::tempdir().unwrap();
+    let (dist, local, log) = (tmp.path().join("up"), tmp.path().join("sim"), tmp.path().join("up.log"));
+    let p = up(
+        &["turtlebot-5", "--seconds", "6", "--seed", "4", "--router", "launcher", "--deadline-ms", "20000"],
+        &dist,
+        &log,
+    );
+    finish(p, &log, Duration::from_secs(120));
+    sim(&["turtlebot-5", "--set", "duration=6", "--seed", "4"], &local);
+    assert_same_run(&dist, &local);
+}
+
+/// The names of process `pid`'s threads, and its environment.
+fn threads_and_env(pid: u32) -> (Vec<String>, Vec<String>) {
+    let tasks =
+        std::fs::read_dir(format!("/proc/{pid}/task")).map(|d| d.flatten().collect::<Vec<_>>()).unwrap_or_default();
+    let names =
+        tasks.iter().filter_map(|t| std::fs::read_to_string(t.path().join("comm")).ok()).map(|s| s.trim().to_owned());
+    let env = std::fs::read(format!("/proc/{pid}/environ")).unwrap_or_default();
+    let env = env.split(|&b| b == 0).map(|v| String::from_utf8_lossy(v).into_owned()).collect();
+    (names.collect(), env)
+}
+
+#[test]
+fn an_agent_runs_zenoh_on_one_thread_unless_its_user_says_otherwise() {
+    let _serial = serial();
+    let tmp = tempfile::tempdir().unwrap();
+    let own = "(rx: (worker_threads: 2))";
+    for user in [None, Some(own)] {
+        let tag = if user.is_some() { "user" } else { "default" };
+        let (out, log) = (tmp.path().join(tag), tmp.path().join(format!("{tag}.log")));
+        let args = ["up", "turtlebot-5", "--realtime", "--seconds", "5", "--out", out.to_str().unwrap()];
+        let env: Vec<(&str, &str)> = user.map(|v| ("ZENOH_RUNTIME", v)).into_iter().collect();
+        let p = Reaped::spawn_with_env("stmr", &args, &env, Some(&log));
+        // Once agent 0 is connected and deciding, its threads are all there.
+        assert!(
+            wait_until(Duration::from_secs(30), || agent_pid(p.pid(), 0)
+                .is_some_and(|a| threads_and_env(a).0.iter().any(|t| t == "app-0"))),
+            "agent 0 never ran"
+        );
+        std::thread::sleep(Duration::from_secs(2));
+        let (threads, env) = threads_and_env(agent_pid(p.pid(), 0).unwrap());
+        let zenoh_rx = threads.iter().any(|t| t.starts_with("rx-"));
+        match user {
+            None => {
+                assert!(env.iter().any(|v| v.starts_with("ZENOH_RUNTIME=(rx: (handover: app)")), "{env:?}");
+                // Receive, transmit, accept and timers all on the one application thread.
+                for other in ["rx-", "tx-", "acc-", "net-"] {
+                    assert!(!threads.iter().any(|t| t.starts_with(other)), "{threads:?}");
+                }
+            }
+            Some(v) => {
+                assert!(env.contains(&format!("ZENOH_RUNTIME={v}")), "{env:?}");
+                assert!(zenoh_rx, "the user's own runtimes: {threads:?}");
+            }
+        }
+        finish(p, &log, Duration::from_secs(60));
+    }
+}

@@ -238,7 +238,7 @@ pub async fn run(
         .await
         .context("declaring the monitor's subscriptions")?;
     info!(swarm = %swarm, agents = scenario.agents, "monitor ready");
-    // Every other process's drop counters, asked for once per second.
+    // Every other process's drop counters, asked for once per second (counters only grow).
     let others = Arc::new(Mutex::new(view::DropTable::new()));
     let poll = {
         let (session, swarm, others, bad) = (session.clone(), swarm.clone(), others.clone(), drops.clone());
@@ -246,7 +246,9 @@ pub async fn run(
         tokio::spawn(async move {
             loop {
                 let table = collect_drops(&session, &swarm, agents, Duration::from_millis(500), &bad).await;
-                *others.lock().unwrap_or_else(PoisonError::into_inner) = table;
+                // Each process's latest answer: one that has gone (the world, which may host the
+                // router, ends first) keeps its last counts.
+                others.lock().unwrap_or_else(PoisonError::into_inner).extend(table);
                 tokio::time::sleep(Duration::from_secs(1)).await;
             }
         })
@@ -330,6 +332,8 @@ pub async fn run(
                         let near = frames.last().is_none_or(|l| a.tick.saturating_add(window) >= l && a.tick <= l + window);
                         if a.agent >= scenario.agents {
                             dropped(&drops, "attention", "unknown-agent", &format!("agent {}", a.agent));
+                        } else if let Err(why) = a.check(scenario.agents) {
+                            dropped(&drops, "attention", why, &format!("agent {}", a.agent));
                         } else if !near {
                             let ahead = frames.last().is_some_and(|l| a.tick > l);
                             dropped(&drops, "attention", if ahead { "implausible-tick" } else { "stale" }, &format!("tick {}", a.tick));

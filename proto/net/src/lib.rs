@@ -74,6 +74,8 @@ pub enum NetError {
         "no router answered at {endpoints} within {timeout_s} s ({reason}): is `stmr up`, `stmr router` or zenohd running there?"
     )]
     Connect { endpoints: String, timeout_s: f64, reason: String },
+    #[error("could not open a {mode} session listening on {endpoints}: {reason}")]
+    Listen { mode: &'static str, endpoints: String, reason: String },
     #[error("endpoint {endpoint:?} is not of the form PROTOCOL/ADDRESS, e.g. tcp/127.0.0.1:7447 ({reason})")]
     Endpoint { endpoint: String, reason: String },
     #[error("no world answered on {key} within {timeout:?} ({last}): is a world running, with this --swarm?")]
@@ -101,9 +103,14 @@ fn set(config: &mut zenoh::Config, key: &str, json5: &str) -> Result<(), NetErro
 /// Zenoh's error text without the source locations it appends (` at /…/file.rs:123.`).
 #[must_use]
 pub fn reason(e: &zenoh::Error) -> String {
-    let text = e.to_string();
+    strip_locations(&e.to_string()).trim().to_owned()
+}
+
+/// `text` without the source locations Zenoh appends to its errors (` at /…/file.rs:123.`).
+#[must_use]
+pub fn strip_locations(text: &str) -> String {
     let mut out = String::new();
-    let mut rest = text.as_str();
+    let mut rest = text;
     while let Some(i) = rest.find(" at /") {
         let after = &rest[i + 4..];
         // A location is a path up to ".rs:<digits>", optionally followed by a period.
@@ -124,7 +131,7 @@ pub fn reason(e: &zenoh::Error) -> String {
         }
     }
     out.push_str(rest);
-    out.trim().to_owned()
+    out
 }
 
 /// Every endpoint must parse as Zenoh's `EndPoint` (`tcp/host:port`, `tls/…`, …).
@@ -176,10 +183,14 @@ impl ZenohArgs {
         if mode == Mode::Client {
             tracing::info!(router = %self.endpoints(), swarm = %self.swarm, "connecting");
         }
-        zenoh::open(config).await.map_err(|e| NetError::Connect {
-            endpoints: self.endpoints(),
-            timeout_s: self.connect_timeout,
-            reason: reason(&e),
+        zenoh::open(config).await.map_err(|e| {
+            if mode == Mode::Client {
+                NetError::Connect { endpoints: self.endpoints(), timeout_s: self.connect_timeout, reason: reason(&e) }
+            } else {
+                let endpoints =
+                    if self.listen.is_empty() { "its configured endpoints".to_owned() } else { self.listen.join(", ") };
+                NetError::Listen { mode: mode.as_str(), endpoints, reason: reason(&e) }
+            }
         })
     }
 
@@ -225,6 +236,31 @@ impl ZenohArgs {
         }
         Ok(config)
     }
+}
+
+/// Zenoh's runtimes in a process that handles one message at a time (an agent): the network
+/// receive and transmit, acceptor and timer runtimes handed over to the one application thread.
+/// One thread that wakes once per frame, instead of a receive thread waking a transmit thread:
+/// about half of an agent's CPU time and a quarter of its context switches per tick
+/// (`stmr bench`, lockstep N = 20).
+pub const SINGLE_THREAD_RUNTIME: &str =
+    "(rx: (handover: app), acc: (handover: app), tx: (handover: app), net: (handover: app))";
+
+/// Give this process Zenoh's runtime configuration `spec` (the `ZENOH_RUNTIME` environment
+/// variable, which Zenoh reads once, at its first use) unless the user has set one: the program
+/// executes itself again, same pid, arguments, standard input and output, with the variable set.
+/// Call it first thing in `main`, before any thread starts. If the re-execution fails, the
+/// process goes on with Zenoh's defaults.
+pub fn with_zenoh_runtime(spec: &str) {
+    const VAR: &str = "ZENOH_RUNTIME";
+    if std::env::var_os(VAR).is_some() {
+        return;
+    }
+    let Ok(exe) = std::env::current_exe() else { return };
+    use std::os::unix::process::CommandExt as _;
+    // `exec` only returns on failure.
+    let err = std::process::Command::new(exe).args(std::env::args_os().skip(1)).env(VAR, spec).exec();
+    eprintln!("could not set {VAR} ({err}); going on with Zenoh's default runtimes");
 }
 
 /// Configuration of an embedded router listening on `listen` (loopback by default).
@@ -300,17 +336,64 @@ fn log_filter() -> tracing_subscriber::EnvFilter {
     })
 }
 
-/// Log to stderr, filtered by `RUST_LOG` (default: `info` for STMR, `warn` for everything else).
+/// Zenoh's warnings that only repeat an error which the caller returns, and says better, itself:
+/// a listener it could not open, a router it could not reach in time (zenoh 1.10.2, pinned).
+fn repeats_our_error(meta: &tracing::Metadata<'_>) -> bool {
+    *meta.level() == tracing::Level::WARN
+        && meta.target() == "zenoh::net::runtime::orchestrator"
+        && matches!(meta.line(), Some(389 | 448 | 608))
+}
+
+/// A log writer that drops the source locations Zenoh appends to the errors it logs.
+struct WithoutLocations<M>(M);
+
+impl<'a, M: tracing_subscriber::fmt::MakeWriter<'a>> tracing_subscriber::fmt::MakeWriter<'a> for WithoutLocations<M> {
+    type Writer = Stripped<M::Writer>;
+    fn make_writer(&'a self) -> Self::Writer {
+        Stripped(self.0.make_writer())
+    }
+}
+
+/// See [`WithoutLocations`]: each write is one formatted log line.
+struct Stripped<W>(W);
+
+impl<W: std::io::Write> std::io::Write for Stripped<W> {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        let text = String::from_utf8_lossy(buf);
+        if text.contains(".rs:") {
+            self.0.write_all(strip_locations(&text).as_bytes())?;
+        } else {
+            self.0.write_all(buf)?;
+        }
+        Ok(buf.len())
+    }
+    fn flush(&mut self) -> std::io::Result<()> {
+        self.0.flush()
+    }
+}
+
+fn init<W>(writer: W, ansi: bool)
+where
+    W: for<'a> tracing_subscriber::fmt::MakeWriter<'a> + Send + Sync + 'static,
+{
+    use tracing_subscriber::Layer as _;
+    use tracing_subscriber::layer::SubscriberExt as _;
+    use tracing_subscriber::util::SubscriberInitExt as _;
+    let fmt = tracing_subscriber::fmt::layer()
+        .with_writer(WithoutLocations(writer))
+        .with_ansi(ansi)
+        .with_target(false)
+        .with_filter(tracing_subscriber::filter::filter_fn(|meta| !repeats_our_error(meta)));
+    let _ = tracing_subscriber::registry().with(log_filter()).with(fmt).try_init();
+}
+
+/// Log to stderr, filtered by `RUST_LOG` (default: `info` for STMR, `warn` for everything else),
+/// without Zenoh's source locations and without its warnings that repeat an error we report.
 pub fn init_logging() {
     use std::io::IsTerminal;
     // Colour only on a terminal, and never with NO_COLOR set (https://no-color.org).
     let ansi = std::io::stderr().is_terminal() && std::env::var_os("NO_COLOR").is_none_or(|v| v.is_empty());
-    let _ = tracing_subscriber::fmt()
-        .with_env_filter(log_filter())
-        .with_writer(std::io::stderr)
-        .with_ansi(ansi)
-        .with_target(false)
-        .try_init();
+    init(std::io::stderr, ansi);
 }
 
 /// Log without colour codes to `writer` (anything `tracing_subscriber` writes to, e.g. a closure
@@ -319,12 +402,7 @@ pub fn init_logging_to<W>(writer: W)
 where
     W: for<'a> tracing_subscriber::fmt::MakeWriter<'a> + Send + Sync + 'static,
 {
-    let _ = tracing_subscriber::fmt()
-        .with_env_filter(log_filter())
-        .with_writer(writer)
-        .with_ansi(false)
-        .with_target(false)
-        .try_init();
+    init(writer, false);
 }
 
 /// Count an inbound sample that could not be used, by key and reason, and log it at most once

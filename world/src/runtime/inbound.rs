@@ -11,7 +11,7 @@ use stmr_proto::drops::SharedDrops;
 use stmr_proto::keys::{self, Key, Role, Swarm};
 use stmr_proto::{AgentId, AttentionReport, Message, VelocityCommand, decode, encode};
 use stmr_ros2::{Odometry, decode_cdr};
-use tokio::sync::mpsc::UnboundedSender;
+use tokio::sync::mpsc::Sender;
 use tracing::warn;
 use zenoh::sample::{Sample, SampleKind};
 use zenoh::{Session, Wait};
@@ -40,6 +40,23 @@ pub enum Inbound {
 }
 
 pub use stmr_net::dropped;
+
+/// How many inbound messages may wait for the run loop: sixteen ticks' worth of every agent's
+/// command and report, and room for presence changes. Legitimate traffic is taken every tick and
+/// never comes near it; a flood fills it, and what does not fit is counted and dropped, so the
+/// world's memory is bounded by the run's own N, never by its input.
+#[must_use]
+pub fn capacity(agents: u32) -> usize {
+    32 * agents as usize + 1024
+}
+
+/// Hand `msg` to the run loop without ever blocking Zenoh's thread: a full queue drops it
+/// (counted as `overflow` under `key`); a closed one means the run is over.
+fn hand_over(tx: &Sender<Inbound>, drops: &SharedDrops, key: &'static str, msg: Inbound) {
+    if let Err(tokio::sync::mpsc::error::TrySendError::Full(_)) = tx.try_send(msg) {
+        dropped(drops, key, "overflow", &"the world's inbound queue is full");
+    }
+}
 
 /// Decode an agent-keyed sample (`cmd/<id>`, `attention/<id>`): the key must parse, the id must
 /// be one of the scenario's, and the message must name the same agent as its key.
@@ -82,7 +99,7 @@ pub async fn declare(
     swarm: &Swarm,
     scenario: &Scenario,
     fleet: Option<&Fleet>,
-    tx: &UnboundedSender<Inbound>,
+    tx: &Sender<Inbound>,
     drops: &SharedDrops,
 ) -> Result<Inputs, NetError> {
     let n = scenario.agents;
@@ -93,9 +110,7 @@ pub async fn declare(
         .callback(move |s| {
             let at = Instant::now();
             match keyed::<VelocityCommand>(&s, n, |k| if let Key::Cmd(i) = k { Some(i) } else { None }, |m| m.agent) {
-                Ok(cmd) => {
-                    let _ = t.send(Inbound::Cmd { cmd, at });
-                }
+                Ok(cmd) => hand_over(&t, &d, "cmd", Inbound::Cmd { cmd, at }),
                 Err((why, detail)) => dropped(&d, "cmd", why, &detail),
             }
         })
@@ -112,12 +127,10 @@ pub async fn declare(
                 |k| if let Key::Attention(i) = k { Some(i) } else { None },
                 |m| m.agent,
             ) {
-                Ok(a) if a.edges.iter().any(|e| e.neighbour >= n) => {
-                    dropped(&d, "attention", "unknown-neighbour", &format!("agent {}", a.agent));
-                }
-                Ok(a) => {
-                    let _ = t.send(Inbound::Attention(a));
-                }
+                Ok(a) => match a.check(n) {
+                    Ok(()) => hand_over(&t, &d, "attention", Inbound::Attention(a)),
+                    Err(why) => dropped(&d, "attention", why, &format!("agent {}", a.agent)),
+                },
                 Err((why, detail)) => dropped(&d, "attention", why, &detail),
             }
         })
@@ -133,7 +146,7 @@ pub async fn declare(
             let key = s.key_expr().as_str();
             match keys::parse(key) {
                 Ok((_, Key::AliveAgent(agent))) if agent < n => {
-                    let _ = t.send(Inbound::Agent { agent, up: s.kind() == SampleKind::Put });
+                    hand_over(&t, &d, "alive", Inbound::Agent { agent, up: s.kind() == SampleKind::Put });
                 }
                 _ => dropped(&d, "alive", "unknown-agent", &key),
             }
@@ -141,14 +154,12 @@ pub async fn declare(
         .await
         .context("declaring the world's inputs")?;
 
-    let t = tx.clone();
+    let (t, d) = (tx.clone(), drops.clone());
     let monitor = session
         .liveliness()
         .declare_subscriber(swarm.reader_key(Role::World, Key::AliveMonitor)?)
         .history(true)
-        .callback(move |s| {
-            let _ = t.send(Inbound::Monitor { up: s.kind() == SampleKind::Put });
-        })
+        .callback(move |s| hand_over(&t, &d, "alive", Inbound::Monitor { up: s.kind() == SampleKind::Put }))
         .await
         .context("declaring the world's inputs")?;
 
@@ -188,7 +199,7 @@ pub async fn declare(
 async fn subscribe_odometry(
     session: &Session,
     fleet: &Fleet,
-    tx: &UnboundedSender<Inbound>,
+    tx: &Sender<Inbound>,
     drops: &SharedDrops,
 ) -> Result<Vec<zenoh::pubsub::Subscriber<()>>, NetError> {
     let routes = crate::relay::OdomRoutes::new(fleet);
@@ -205,9 +216,7 @@ async fn subscribe_odometry(
                     return;
                 };
                 match decode_cdr::<Odometry>(&payload(&s)) {
-                    Ok(odom) => {
-                        let _ = t.send(Inbound::Odometry { robot, odom: Box::new(odom), at });
-                    }
+                    Ok(odom) => hand_over(&t, &d, "odom", Inbound::Odometry { robot, odom: Box::new(odom), at }),
                     Err(e) => dropped(&d, "odom", e.label(), &format!("{key}: {e}")),
                 }
             })

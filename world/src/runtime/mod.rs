@@ -31,7 +31,7 @@ use stmr_proto::drops::SharedDrops;
 use stmr_proto::keys::{Key, KeyError, Role, Swarm};
 use stmr_proto::{AgentId, ClockMode, ClockTick, CodecError, PoseFrame, encode};
 use stmr_rundir::{Event, Latency, Recorder, RunDirError, RuntimeSummary, Summary};
-use tokio::sync::mpsc::UnboundedReceiver;
+use tokio::sync::mpsc::Receiver;
 use tracing::{info, warn};
 use zenoh::Session;
 use zenoh::qos::CongestionControl;
@@ -228,7 +228,7 @@ impl Outputs {
 struct Ctx<'a> {
     scenario: &'a Scenario,
     outputs: &'a Outputs,
-    rx: &'a mut UnboundedReceiver<Inbound>,
+    rx: &'a mut Receiver<Inbound>,
     recorder: &'a mut Recorder,
     events: &'a mut Events,
     drops: &'a SharedDrops,
@@ -273,7 +273,7 @@ pub async fn run(session: &Session, options: Options, shutdown: impl Future<Outp
         Clock::Relay { fleet, .. } => Some(fleet.as_ref()),
         _ => None,
     };
-    let (tx, mut rx) = tokio::sync::mpsc::unbounded_channel();
+    let (tx, mut rx) = tokio::sync::mpsc::channel(inbound::capacity(scenario.agents));
     let drops = SharedDrops::default();
     let _inputs = declare(session, &swarm, &scenario, fleet, &tx, &drops).await?;
     let block = CongestionControl::Block;

@@ -13,7 +13,7 @@ use stmr_proto::drops::SharedDrops;
 use stmr_proto::{AgentId, AttentionReport, PoseFrame, VelocityCommand};
 use stmr_ros2::Odometry;
 use stmr_rundir::Latency;
-use tokio::sync::mpsc::UnboundedReceiver;
+use tokio::sync::mpsc::Receiver;
 
 use super::inbound::{Inbound, dropped};
 use super::{Ctx, Ending, Events, RunError, unwanted};
@@ -27,7 +27,7 @@ pub(super) trait Backend {
     async fn assemble<S: Future<Output = ()>>(
         &mut self,
         scenario: &Scenario,
-        rx: &mut UnboundedReceiver<Inbound>,
+        rx: &mut Receiver<Inbound>,
         events: &mut Events,
         ready_by: tokio::time::Instant,
         wait_monitor: bool,

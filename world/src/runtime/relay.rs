@@ -15,7 +15,7 @@ use stmr_net::{NetError, ZenohContext};
 use stmr_proto::drops::SharedDrops;
 use stmr_proto::{AgentId, Pose, PoseFrame, VelocityCommand};
 use stmr_ros2::{GID_SIZE, Odometry, RmwAttachment, publisher_gid};
-use tokio::sync::mpsc::UnboundedReceiver;
+use tokio::sync::mpsc::Receiver;
 use tracing::warn;
 use zenoh::Session;
 use zenoh::qos::CongestionControl;
@@ -199,7 +199,7 @@ impl Backend for Relay {
     async fn assemble<S: Future<Output = ()>>(
         &mut self,
         scenario: &Scenario,
-        rx: &mut UnboundedReceiver<Inbound>,
+        rx: &mut Receiver<Inbound>,
         _events: &mut Events,
         ready_by: tokio::time::Instant,
         wait_monitor: bool,

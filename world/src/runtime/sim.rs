@@ -11,7 +11,7 @@ use stmr_config::Scenario;
 use stmr_proto::drops::SharedDrops;
 use stmr_proto::{AgentId, PoseFrame, VelocityCommand};
 use stmr_ros2::Odometry;
-use tokio::sync::mpsc::UnboundedReceiver;
+use tokio::sync::mpsc::Receiver;
 use tracing::{info, warn};
 
 use super::inbound::Inbound;
@@ -32,9 +32,12 @@ pub(super) fn short_list(ids: &[AgentId]) -> String {
 
 /// Wait for every agent (and the monitor, with `wait_monitor`) until `ready_by`; the absent are
 /// lost from tick 0. `Ok(false)` when `shutdown` came first.
+/// How long tick 0 waits after the swarm has assembled.
+const SETTLE: Duration = Duration::from_millis(100);
+
 pub(super) async fn assemble<S: Future<Output = ()>>(
     scenario: &Scenario,
-    rx: &mut UnboundedReceiver<Inbound>,
+    rx: &mut Receiver<Inbound>,
     events: &mut Events,
     presence: &mut Presence,
     ready_by: tokio::time::Instant,
@@ -72,6 +75,10 @@ pub(super) async fn assemble<S: Future<Output = ()>>(
         }
     }
     presence.absent_at_start(events, scenario.agents);
+    // A process's liveliness token can reach the world a moment before the subscriptions it
+    // declared first are routed to the world's publishers; tick 0's frame waits that moment out,
+    // so that everyone present hears it (a monitor counts from tick 0, no agent misses it).
+    tokio::time::sleep(SETTLE).await;
     Ok(true)
 }
 
@@ -104,7 +111,7 @@ impl Backend for Sim {
     async fn assemble<S: Future<Output = ()>>(
         &mut self,
         scenario: &Scenario,
-        rx: &mut UnboundedReceiver<Inbound>,
+        rx: &mut Receiver<Inbound>,
         events: &mut Events,
         ready_by: tokio::time::Instant,
         wait_monitor: bool,

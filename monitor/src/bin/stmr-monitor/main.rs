@@ -86,6 +86,8 @@ fn main() -> ExitCode {
         Some(Command::Compare(args)) => return compare::main(&args),
         None => {}
     }
+    // The live monitor takes one frame and N reports per tick: Zenoh's runtimes on one thread.
+    stmr_net::with_zenoh_runtime(stmr_net::SINGLE_THREAD_RUNTIME);
     let runtime = match tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build() {
         Ok(r) => r,
         Err(e) => {
