@@ -88,18 +88,23 @@ pub fn free_port() -> std::io::Result<u16> {
     Ok(std::net::TcpListener::bind("127.0.0.1:0")?.local_addr()?.port())
 }
 
+/// `port`, or else a free one.
+fn port_or_free(port: Option<u16>) -> Result<u16, UpError> {
+    match port {
+        Some(p) => Ok(p),
+        None => free_port().map_err(|source| UpError::Io {
+            what: "picking a free port",
+            path: PathBuf::from("127.0.0.1:0"),
+            source,
+        }),
+    }
+}
+
 /// Open an embedded router on `port` (or on a free port, retrying on conflicts).
 pub async fn open_router(port: Option<u16>) -> Result<(zenoh::Session, u16), UpError> {
     let mut last = String::new();
     for _ in 0..5 {
-        let p = match port {
-            Some(p) => p,
-            None => free_port().map_err(|source| UpError::Io {
-                what: "picking a free port",
-                path: PathBuf::from("127.0.0.1:0"),
-                source,
-            })?,
-        };
+        let p = port_or_free(port)?;
         let config = router_config(&[format!("tcp/127.0.0.1:{p}")])?;
         match zenoh::open(config).await {
             Ok(s) => return Ok((s, p)),
@@ -164,7 +169,7 @@ fn tail(path: &Path, lines: usize) -> String {
     all[all.len().saturating_sub(lines)..].join("\n")
 }
 
-/// Resident memory of one agent process, measured by `stmr bench` (12.8–13.3 MiB), rounded up.
+/// Resident memory of one agent process, measured by `stmr bench` (12.8–14.1 MiB), rounded up.
 pub const AGENT_RSS_MIB: u64 = 16;
 
 /// `MemAvailable` of `/proc/meminfo` (MiB), when the system says.
@@ -196,14 +201,7 @@ async fn world_router(
     let mut attempt = 0;
     loop {
         attempt += 1;
-        let port = match opts.port {
-            Some(p) => p,
-            None => free_port().map_err(|source| UpError::Io {
-                what: "picking a free port",
-                path: PathBuf::from("127.0.0.1:0"),
-                source,
-            })?,
-        };
+        let port = port_or_free(opts.port)?;
         let endpoint = format!("tcp/127.0.0.1:{port}");
         // A port someone else listens on would accept the launcher's connection and then never
         // answer it: it is refused here, before the world starts.
