@@ -105,7 +105,10 @@ pub fn run_processes() -> BTreeMap<String, Vec<u32>> {
         let cmdline = std::fs::read(entry.path().join("cmdline")).unwrap_or_default();
         let argv0 = cmdline.split(|&b| b == 0).next().unwrap_or_default();
         let name = String::from_utf8_lossy(argv0).rsplit('/').next().unwrap_or_default().to_owned();
-        groups.entry(name).or_default().push(pid);
+        // A child between fork and exec (or a zombie) has no command line yet: not one of ours.
+        if !name.is_empty() {
+            groups.entry(name).or_default().push(pid);
+        }
     }
     groups
 }
@@ -157,7 +160,9 @@ mod tests {
 
     #[test]
     fn a_busy_thread_shows_its_cpu_time_and_a_sleeping_one_its_switches() {
-        let before = usage(std::process::id()).expect("own /proc entry");
+        // This thread's own figures: other tests' threads come and go in this process.
+        let me = std::path::Path::new("/proc/thread-self");
+        let before = task_usage(me).expect("own /proc entry");
         // Spin ~60 ms of CPU, then sleep 20 times.
         let start = std::time::Instant::now();
         let mut x = 0u64;
@@ -167,7 +172,9 @@ mod tests {
         for _ in 0..20 {
             std::thread::sleep(std::time::Duration::from_millis(1));
         }
-        let after = usage(std::process::id()).expect("own /proc entry");
+        let after = task_usage(me).expect("own /proc entry");
+        // And the whole process has at least as much.
+        assert!(usage(std::process::id()).expect("own /proc entry").cpu_s >= after.cpu_s);
         let d = after.since(&before);
         assert!(d.cpu_s >= 0.05, "spent {} s", d.cpu_s);
         assert!(d.cpu_s < 5.0, "spent {} s", d.cpu_s);
@@ -177,7 +184,13 @@ mod tests {
     #[test]
     fn a_spawned_child_is_grouped_by_its_executable() {
         let mut child = std::process::Command::new("sleep").arg("5").spawn().expect("sleep");
-        let groups = run_processes();
+        // Until it has executed `sleep`, the child has no command line of its own.
+        let start = std::time::Instant::now();
+        let mut groups = run_processes();
+        while !groups.contains_key("sleep") && start.elapsed() < std::time::Duration::from_secs(5) {
+            std::thread::sleep(std::time::Duration::from_millis(5));
+            groups = run_processes();
+        }
         let _ = child.kill();
         let _ = child.wait();
         assert_eq!(groups.get("launcher").map(Vec::len), Some(1));
