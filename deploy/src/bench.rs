@@ -163,9 +163,15 @@ pub struct RealtimeRow {
     pub max_ms: f64,
     pub missed_agent_ticks: u64,
     pub late_world_ticks: u64,
-    /// Resident memory of the agent processes, sampled during the run (MiB).
+    /// Resident memory of the agent processes, sampled at both ends of the steady state (MiB).
+    /// Most of it is the pages of the `stmr-agent` executable, which all agents share.
     pub agent_rss_mean_mib: f64,
     pub agent_rss_max_mib: f64,
+    /// The agents' proportional set size: shared pages divided among the processes that map
+    /// them (MiB), what each agent adds to the machine.
+    pub agent_pss_mean_mib: f64,
+    /// The agents' anonymous memory (heap and stacks, MiB).
+    pub agent_anon_mean_mib: f64,
     pub steady: Option<Steady>,
 }
 
@@ -191,24 +197,36 @@ fn cpu_model() -> String {
         .unwrap_or_else(|| "unknown".to_owned())
 }
 
-/// Resident set sizes (KiB) of this process's children whose command line contains `needle`.
-fn children_rss(needle: &str) -> Vec<u64> {
+/// Memory of one process (KiB), from `/proc/<pid>/smaps_rollup`.
+#[derive(Debug, Clone, Copy, Default)]
+struct Memory {
+    rss: u64,
+    pss: u64,
+    anon: u64,
+}
+
+/// The memory of this process's children whose command line contains `needle`.
+fn children_memory(needle: &str) -> Vec<Memory> {
     let me = std::process::id().to_string();
     let mut out = Vec::new();
     let Ok(dir) = std::fs::read_dir("/proc") else { return out };
     for entry in dir.flatten() {
         let path = entry.path();
         let Ok(status) = std::fs::read_to_string(path.join("status")) else { continue };
-        let field = |name: &str| status.lines().find(|l| l.starts_with(name)).and_then(|l| l.split_whitespace().nth(1));
-        if field("PPid:") != Some(me.as_str()) {
+        let parent = status.lines().find(|l| l.starts_with("PPid:")).and_then(|l| l.split_whitespace().nth(1));
+        if parent != Some(me.as_str()) {
             continue;
         }
         let cmdline = std::fs::read(path.join("cmdline")).unwrap_or_default();
         if !String::from_utf8_lossy(&cmdline).contains(needle) {
             continue;
         }
-        if let Some(kb) = field("VmRSS:").and_then(|v| v.parse().ok()) {
-            out.push(kb);
+        let Ok(rollup) = std::fs::read_to_string(path.join("smaps_rollup")) else { continue };
+        let kb = |name: &str| {
+            rollup.lines().find(|l| l.starts_with(name)).and_then(|l| l.split_whitespace().nth(1)?.parse().ok())
+        };
+        if let (Some(rss), Some(pss), Some(anon)) = (kb("Rss:"), kb("Pss:"), kb("Anonymous:")) {
+            out.push(Memory { rss, pss, anon });
         }
     }
     out
@@ -219,7 +237,7 @@ async fn one_run(
     agents: u32,
     realtime: bool,
     dir: &Path,
-) -> Result<(Summary, f64, Vec<u64>, Option<Steady>), BenchError> {
+) -> Result<(Summary, f64, Vec<Memory>, Option<Steady>), BenchError> {
     let mut scenario = opts.scenario.clone();
     scenario.agents = agents;
     scenario.duration = opts.seconds;
@@ -240,7 +258,7 @@ async fn one_run(
     // Snapshots of every process's usage at 20 % and 90 % of the ticks, and the agents' resident
     // memory at both (sampled there only, so that measuring costs nothing in between).
     let mut marks: Vec<(u64, Snapshot)> = Vec::new();
-    let mut rss = Vec::new();
+    let mut mem = Vec::new();
     let outcome = up(&up_opts, std::future::pending(), |tick, ticks| {
         let due = match marks.len() {
             0 => ticks / 5,
@@ -253,9 +271,9 @@ async fn one_run(
             if !first {
                 marks.push((tick, procstat::snapshot()));
             }
-            let now = children_rss("stmr-agent");
+            let now = children_memory("stmr-agent");
             if now.len() == agents as usize {
-                rss.extend(now);
+                mem.extend(now);
             }
             if first {
                 marks.push((tick, procstat::snapshot()));
@@ -277,7 +295,7 @@ async fn one_run(
     if !outcome.failed.is_empty() && !degraded_only {
         return Err(BenchError::Failed { agents, failed: outcome.failed });
     }
-    Ok((summary?, total, rss, steady))
+    Ok((summary?, total, mem, steady))
 }
 
 /// Run every configured measurement.
@@ -324,10 +342,13 @@ pub async fn bench(opts: &BenchOptions, mut report_row: impl FnMut(&str)) -> Res
     let mut realtime = Vec::new();
     for &n in &opts.realtime {
         let dir = opts.out.join(format!("realtime-{n}"));
-        let (s, _, rss, steady) = one_run(opts, n, true, &dir).await?;
+        let (s, _, mem, steady) = one_run(opts, n, true, &dir).await?;
         let l = s.runtime.as_ref().and_then(|rt| rt.latency.as_ref());
         let ms = |f: fn(&stmr_rundir::Latency) -> f64| l.map_or(f64::NAN, f);
         let mib = |kb: u64| kb as f64 / 1024.0;
+        let mean = |f: &dyn Fn(&Memory) -> u64| {
+            if mem.is_empty() { f64::NAN } else { mib(mem.iter().map(f).sum::<u64>()) / mem.len() as f64 }
+        };
         let row = RealtimeRow {
             agents: n,
             rate_hz: 1.0 / s.dt,
@@ -337,12 +358,14 @@ pub async fn bench(opts: &BenchOptions, mut report_row: impl FnMut(&str)) -> Res
             max_ms: ms(|l| l.max_ms),
             missed_agent_ticks: l.map_or(0, |l| l.missed_ticks),
             late_world_ticks: l.map_or(0, |l| l.late_world_ticks),
-            agent_rss_mean_mib: if rss.is_empty() { f64::NAN } else { mib(rss.iter().sum::<u64>()) / rss.len() as f64 },
-            agent_rss_max_mib: rss.iter().copied().max().map_or(f64::NAN, mib),
+            agent_rss_mean_mib: mean(&|m| m.rss),
+            agent_rss_max_mib: mem.iter().map(|m| m.rss).max().map_or(f64::NAN, mib),
+            agent_pss_mean_mib: mean(&|m| m.pss),
+            agent_anon_mean_mib: mean(&|m| m.anon),
             steady,
         };
         report_row(&format!(
-            "realtime  N = {n:>4} at {:.0} Hz: p50 {:.2} ms, p99 {:.2} ms, max {:.1} ms, missed {} of {} agent-ticks, agent RSS {:.1} MiB (max {:.1}){}",
+            "realtime  N = {n:>4} at {:.0} Hz: p50 {:.2} ms, p99 {:.2} ms, max {:.1} ms, missed {} of {} agent-ticks, agent RSS {:.1} MiB (max {:.1}; PSS {:.1}, anonymous {:.1}){}",
             row.rate_hz,
             row.p50_ms,
             row.p99_ms,
@@ -351,6 +374,8 @@ pub async fn bench(opts: &BenchOptions, mut report_row: impl FnMut(&str)) -> Res
             row.samples + row.missed_agent_ticks,
             row.agent_rss_mean_mib,
             row.agent_rss_max_mib,
+            row.agent_pss_mean_mib,
+            row.agent_anon_mean_mib,
             steady_line(row.steady.as_ref()),
         ));
         realtime.push(row);

@@ -53,6 +53,14 @@ fn bench_reports_steady_state_usage_of_every_process_and_the_floors() {
         }
     }
     let rt = &report["realtime"][0];
-    assert!(rt["agent_rss_mean_mib"].as_f64().unwrap() > 1.0, "{rt}");
+    // Resident memory counts the shared pages of the executable in full, the proportional set
+    // size its share only, and the anonymous memory none of them.
+    let (rss, pss, anon) = (
+        rt["agent_rss_mean_mib"].as_f64().unwrap(),
+        rt["agent_pss_mean_mib"].as_f64().unwrap(),
+        rt["agent_anon_mean_mib"].as_f64().unwrap(),
+    );
+    assert!(rss > 1.0 && pss > 0.0 && anon > 0.0, "{rt}");
+    assert!(anon <= pss && pss <= rss, "{rt}");
     assert!(out.join("bench.json").is_file());
 }
