@@ -103,11 +103,10 @@ fn steady(agents: u32, a: &(u64, Snapshot), b: &(u64, Snapshot)) -> Option<Stead
     let get = |k: &str| used.get(k).copied().unwrap_or_default();
     let (agent, world, launcher, monitor) =
         (get("stmr-agent"), get("stmr-world"), get("launcher"), get("stmr-monitor"));
-    let all = used.values().fold(Usage::default(), |acc, u| Usage {
-        cpu_s: acc.cpu_s + u.cpu_s,
-        voluntary: acc.voluntary + u.voluntary,
-        involuntary: acc.involuntary + u.involuntary,
-    });
+    let mut all = Usage::default();
+    for u in used.values() {
+        all.add(*u);
+    }
     let agent_ticks = ticks * u64::from(agents);
     let per_tick = |u: Usage| u.cpu_s * 1e3 / ticks as f64;
     Some(Steady {
@@ -205,31 +204,18 @@ struct Memory {
     anon: u64,
 }
 
-/// The memory of this process's children whose command line contains `needle`.
-fn children_memory(needle: &str) -> Vec<Memory> {
-    let me = std::process::id().to_string();
-    let mut out = Vec::new();
-    let Ok(dir) = std::fs::read_dir("/proc") else { return out };
-    for entry in dir.flatten() {
-        let path = entry.path();
-        let Ok(status) = std::fs::read_to_string(path.join("status")) else { continue };
-        let parent = status.lines().find(|l| l.starts_with("PPid:")).and_then(|l| l.split_whitespace().nth(1));
-        if parent != Some(me.as_str()) {
-            continue;
-        }
-        let cmdline = std::fs::read(path.join("cmdline")).unwrap_or_default();
-        if !String::from_utf8_lossy(&cmdline).contains(needle) {
-            continue;
-        }
-        let Ok(rollup) = std::fs::read_to_string(path.join("smaps_rollup")) else { continue };
-        let kb = |name: &str| {
-            rollup.lines().find(|l| l.starts_with(name)).and_then(|l| l.split_whitespace().nth(1)?.parse().ok())
-        };
-        if let (Some(rss), Some(pss), Some(anon)) = (kb("Rss:"), kb("Pss:"), kb("Anonymous:")) {
-            out.push(Memory { rss, pss, anon });
-        }
-    }
-    out
+/// The memory of this run's processes of executable `name` (see [`procstat::run_processes`]).
+fn children_memory(name: &str) -> Vec<Memory> {
+    let pids = procstat::run_processes().remove(name).unwrap_or_default();
+    pids.into_iter()
+        .filter_map(|pid| {
+            let rollup = std::fs::read_to_string(format!("/proc/{pid}/smaps_rollup")).ok()?;
+            let kb = |field: &str| -> Option<u64> {
+                rollup.lines().find(|l| l.starts_with(field))?.split_whitespace().nth(1)?.parse().ok()
+            };
+            Some(Memory { rss: kb("Rss:")?, pss: kb("Pss:")?, anon: kb("Anonymous:")? })
+        })
+        .collect()
 }
 
 async fn one_run(
@@ -461,7 +447,8 @@ pub async fn measure_floors(bin_dir: &Path, count: u64) -> Result<Floors, BenchE
                 _ => None,
             };
             let n = if swarm.ends_with("via") { count + count / 10 } else { count }.max(1) as f64;
-            let (p50_ms, p99_ms) = crate::floor::quantiles(rtts);
+            let l = stmr_rundir::Latency::from_samples(rtts, 0, 0);
+            let (p50_ms, p99_ms) = (l.p50_ms, l.p99_ms);
             Ok(Floor {
                 round_trips: count,
                 gap_ms: gap_ms as f64,

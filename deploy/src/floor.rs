@@ -8,12 +8,12 @@
 
 use std::time::{Duration, Instant};
 
-use serde::{Deserialize, Serialize};
+use serde::Serialize;
 use stmr_net::{NetError, ZenohContext, payload};
 use zenoh::Wait as _;
 
 /// Round-trip times of one ping-pong series.
-#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Copy, Serialize, PartialEq)]
 pub struct Floor {
     pub round_trips: u64,
     /// Time between the starts of two round trips (0: back to back).
@@ -122,12 +122,4 @@ pub async fn ping(
     }
     measured();
     Ok(rtts)
-}
-
-/// The median and 99th percentile of round-trip times (ms).
-#[must_use]
-pub fn quantiles(mut rtts: Vec<f64>) -> (f64, f64) {
-    rtts.sort_by(f64::total_cmp);
-    let q = |p: f64| rtts.get(((rtts.len() as f64 - 1.0) * p).round() as usize).copied().unwrap_or(f64::NAN);
-    (q(0.5), q(0.99))
 }

@@ -25,7 +25,8 @@ impl Usage {
         self.voluntary + self.involuntary
     }
 
-    fn add(&mut self, o: Self) {
+    /// Add `o`'s figures to these.
+    pub fn add(&mut self, o: Self) {
         self.cpu_s += o.cpu_s;
         self.voluntary += o.voluntary;
         self.involuntary += o.involuntary;
