@@ -1,6 +1,6 @@
 //! The agent process's loop (feature `runtime`): one [`Agent`] on a Zenoh session. It subscribes
 //! to raw pose frames only, decides on each with [`Agent::decide`] (the code `stmr sim` runs),
-//! and publishes its attention report and its command. When `shutdown` resolves (or, with
+//! and publishes its command with its attention report, one message per frame. When `shutdown` resolves (or, with
 //! [`Options::exit_when_done`], when the world announces the end of its run) it publishes a stop
 //! command and leaves.
 //!
@@ -16,7 +16,7 @@ use stmr_net::{NetError, ZenohContext, fetch_scenario, payload, serve_drops};
 use stmr_proto::drops::SharedDrops;
 use stmr_proto::keys::{Key, KeyError, Role, Swarm};
 use stmr_proto::ticks::{TickGate, Verdict};
-use stmr_proto::{AgentId, ClockTick, CodecError, PoseFrame, VelocityCommand, decode, encode};
+use stmr_proto::{AgentId, ClockTick, CmdMsg, CodecError, FrameMsg, RunId, decode, encode};
 use tracing::{info, warn};
 use zenoh::Wait;
 use zenoh::qos::CongestionControl;
@@ -80,26 +80,38 @@ const FRAME_CONFIRM: u32 = 3;
 struct Core {
     agent: Agent,
     scenario: Scenario,
-    /// Frames are taken only as their ticks move forward plausibly.
+    /// Frames are taken only from the run followed, as their ticks move forward plausibly.
     ticks: TickGate,
     last_tick: Option<u64>,
+    /// The run of the last frame taken (0 before the first).
+    run: RunId,
     cmd_pub: zenoh::pubsub::Publisher<'static>,
-    att_pub: zenoh::pubsub::Publisher<'static>,
 }
 
 impl Core {
-    /// Decide on one frame and publish (attention first: the world has both when it sees the
-    /// command). Errors are (drop reason, message).
-    fn decide(&mut self, frame: &PoseFrame) -> Result<(), (&'static str, String)> {
-        let verdict = self.ticks.check(frame.tick);
+    /// Decide on one frame and publish the command with its attention report, in one message.
+    /// Errors are (drop reason, message).
+    fn decide(&mut self, msg: &FrameMsg) -> Result<(), (&'static str, String)> {
+        let frame = &msg.frame;
+        let verdict = self.ticks.check_run(msg.run, frame.tick);
         match verdict {
             Verdict::Next => {}
-            Verdict::Resynced { backwards } => {
-                info!(agent = self.agent.id(), tick = frame.tick, backwards, "following the world to a new tick");
-                if backwards {
-                    // A new run of a restarted world: start afresh.
+            Verdict::Resynced { backwards, new_run } => {
+                info!(
+                    agent = self.agent.id(),
+                    tick = frame.tick,
+                    run = msg.run,
+                    backwards,
+                    new_run,
+                    "following the world to a new tick"
+                );
+                if backwards || new_run {
+                    // A new run (a restarted world): start afresh.
                     self.agent = Agent::new(self.agent.id(), &self.scenario);
                 }
+            }
+            Verdict::OtherRun => {
+                return Err((verdict.reason(), format!("frame of run {:x}, following run {:x}", msg.run, self.run)));
             }
             Verdict::Stale | Verdict::Implausible => {
                 return Err((
@@ -116,10 +128,10 @@ impl Core {
             (why, e.to_string())
         })?;
         self.last_tick = Some(frame.tick);
-        let att = encode(&decision.attention).map_err(|e| ("encode", e.to_string()))?;
-        let cmd = encode(&decision.command).map_err(|e| ("encode", e.to_string()))?;
-        self.att_pub.put(att).wait().map_err(|e| ("publish", e.to_string()))?;
-        self.cmd_pub.put(cmd).wait().map_err(|e| ("publish", e.to_string()))
+        self.run = msg.run;
+        let out = CmdMsg { run: msg.run, command: decision.command, attention: Some(decision.attention) };
+        let bytes = encode(&out).map_err(|e| ("encode", e.to_string()))?;
+        self.cmd_pub.put(bytes).wait().map_err(|e| ("publish", e.to_string()))
     }
 }
 
@@ -163,11 +175,6 @@ pub async fn run(
         .congestion_control(block)
         .await
         .context("declaring the command publisher")?;
-    let att_pub = session
-        .declare_publisher(swarm.writer_key(Role::Agent, Key::Attention(id))?)
-        .congestion_control(block)
-        .await
-        .context("declaring the attention publisher")?;
     // Each frame is decided on in Zenoh's own callback: decode, decide, publish, with no hop to
     // another thread. Garbage is counted and dropped there and can never delay a real frame. The
     // lock is only ever contended by the final stop command.
@@ -177,14 +184,14 @@ pub async fn run(
         scenario: scenario.clone(),
         ticks: TickGate::new(window, FRAME_CONFIRM),
         last_tick: None,
+        run: 0,
         cmd_pub,
-        att_pub,
     }));
     let (d, c) = (drops.clone(), core.clone());
     let frames = session
         .declare_subscriber(swarm.reader_key(Role::Agent, Key::Frame)?)
         .callback(move |s| {
-            let frame = match decode::<PoseFrame>(&payload(&s)) {
+            let frame = match decode::<FrameMsg>(&payload(&s)) {
                 Ok(f) => f,
                 Err(e) => {
                     if d.count("frame", e.label()) {
@@ -224,13 +231,21 @@ pub async fn run(
                 if !clock.finished {
                     return;
                 }
-                // Only the end of the tick this agent is at ends it, not a forged one of
-                // another tick.
-                let last = c.lock().unwrap_or_else(PoisonError::into_inner).last_tick;
-                if last.is_some_and(|l| clock.tick == l || Some(clock.tick) == l.checked_add(1)) {
+                // Only the end of the run and tick this agent is at ends it, not a forged one
+                // of another tick or a stray world's.
+                let (last, run) = {
+                    let core = c.lock().unwrap_or_else(PoisonError::into_inner);
+                    (core.last_tick, core.run)
+                };
+                if clock.run == run && last.is_some_and(|l| clock.tick == l || Some(clock.tick) == l.checked_add(1)) {
                     n.notify_one();
-                } else if d.count("clock", "implausible-tick") {
-                    warn!(agent = id, tick = clock.tick, "ignored an end of run for another tick");
+                } else if d.count("clock", if clock.run == run { "implausible-tick" } else { "other-run" }) {
+                    warn!(
+                        agent = id,
+                        tick = clock.tick,
+                        run = clock.run,
+                        "ignored an end of run for another tick or run"
+                    );
                 }
             })
             .await
@@ -250,10 +265,13 @@ pub async fn run(
     drop(frames);
     drop(drops_q);
     {
+        // A parting stop, in the run it decided in (none if it never decided: nothing to stop).
         let core = core.lock().unwrap_or_else(PoisonError::into_inner);
-        let stop = VelocityCommand::stop(id, core.last_tick.map_or(0, |t| t.saturating_add(1)));
-        if let Err(e) = core.cmd_pub.put(encode(&stop)?).wait() {
-            warn!(agent = id, error = %e, "could not publish the stop command");
+        if let Some(last) = core.last_tick {
+            let stop = CmdMsg::stop(core.run, id, last.saturating_add(1));
+            if let Err(e) = core.cmd_pub.put(encode(&stop)?).wait() {
+                warn!(agent = id, error = %e, "could not publish the stop command");
+            }
         }
     }
     info!(agent = id, drops = drops.snapshot().total(), "agent leaving");

@@ -293,8 +293,13 @@ pub async fn bench(opts: &BenchOptions, mut report_row: impl FnMut(&str)) -> Res
         ("two clients through the router             ", floors.via_router),
     ] {
         report_row(&format!(
-            "zenoh floor, {what}: round trip p50 {:.3} ms, p99 {:.3} ms; the echo's CPU {:.0} µs and {:.1} switches per round trip ({} round trips)",
-            f.p50_ms, f.p99_ms, f.echo_cpu_per_round_trip_us, f.echo_switches_per_round_trip, f.round_trips
+            "zenoh floor, {what}: round trip p50 {:.3} ms, p99 {:.3} ms; CPU per round trip: the echo {:.0} µs ({:.1} switches), the router's process {:.0} µs ({} round trips)",
+            f.p50_ms,
+            f.p99_ms,
+            f.echo_cpu_per_round_trip_us,
+            f.echo_switches_per_round_trip,
+            f.router_cpu_per_round_trip_us,
+            f.round_trips
         ));
     }
     let floor = *floors.of(opts.topology);
@@ -422,12 +427,16 @@ pub async fn measure_floors(bin_dir: &Path, count: u64) -> Result<Floors, BenchE
         async move {
             let mut echo = client("echo", swarm, 0)?;
             let pid = echo.id().unwrap_or(0);
+            // The echo's usage and this process's (the router's, and the pinger's when it is
+            // the router's own session), at the start and the end of the series.
+            let me = std::process::id();
             let mut marks = Vec::new();
+            let mut mark = || marks.extend(procstat::usage(pid).zip(procstat::usage(me)));
             let rtts = if swarm.ends_with("via") {
                 // The pinger's whole life: its warm-up (a tenth more round trips) is counted in.
-                marks.extend(procstat::usage(pid));
+                mark();
                 let out = client("ping", swarm, count)?.wait_with_output().await.map_err(|e| err(&e))?;
-                marks.extend(procstat::usage(pid));
+                mark();
                 if !out.status.success() {
                     return Err(err(&format!("stmr floor --role ping: {}", out.status)));
                 }
@@ -435,16 +444,14 @@ pub async fn measure_floors(bin_dir: &Path, count: u64) -> Result<Floors, BenchE
                     .map_err(|e| err(&format!("reading the pinger's figures: {e}")))?
             } else {
                 let gap = Duration::from_millis(gap_ms);
-                crate::floor::ping(&router, swarm, count, gap, || marks.extend(procstat::usage(pid)))
-                    .await
-                    .map_err(|e| err(&e))?
+                crate::floor::ping(&router, swarm, count, gap, mark).await.map_err(|e| err(&e))?
             };
             drop(echo.stdin.take());
             let _ = tokio::time::timeout(Duration::from_secs(3), echo.wait()).await;
             let _ = echo.kill().await;
-            let used = match marks.as_slice() {
-                [a, b] => Some(b.since(a)),
-                _ => None,
+            let (used, router_used) = match marks.as_slice() {
+                [(a, ra), (b, rb)] => (Some(b.since(a)), Some(rb.since(ra))),
+                _ => (None, None),
             };
             let n = if swarm.ends_with("via") { count + count / 10 } else { count }.max(1) as f64;
             let l = stmr_rundir::Latency::from_samples(rtts, 0, 0);
@@ -456,6 +463,7 @@ pub async fn measure_floors(bin_dir: &Path, count: u64) -> Result<Floors, BenchE
                 p99_ms,
                 echo_cpu_per_round_trip_us: used.map_or(f64::NAN, |u| u.cpu_s * 1e6 / n),
                 echo_switches_per_round_trip: used.map_or(f64::NAN, |u| u.switches() as f64 / n),
+                router_cpu_per_round_trip_us: router_used.map_or(f64::NAN, |u| u.cpu_s * 1e6 / n),
             })
         }
     };

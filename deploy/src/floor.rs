@@ -25,6 +25,10 @@ pub struct Floor {
     pub echo_cpu_per_round_trip_us: f64,
     /// The echo process's context switches per round trip.
     pub echo_switches_per_round_trip: f64,
+    /// The CPU time per round trip (µs) of the process hosting the router: the router's part,
+    /// and the pinger's when it is the router's own session (as the world is). NaN when it
+    /// was not measured.
+    pub router_cpu_per_round_trip_us: f64,
 }
 
 /// Why the ping-pong failed.

@@ -229,7 +229,12 @@ fn main() -> std::process::ExitCode {
         Command::Router(args) => tokio_main(async {
             Ok(router(&args.listen, args.config.as_deref(), stmr_net::shutdown_signal(false)).await?)
         }),
-        Command::Bench(args) => tokio_main(bench_cmd(args)),
+        Command::Bench(args) => {
+            // The floor's router is this process's: give it the world's Zenoh runtimes, so the
+            // floor is measured against the router configuration of the runs.
+            stmr_net::with_zenoh_runtime(stmr_net::SINGLE_THREAD_RUNTIME);
+            tokio_main(bench_cmd(args))
+        }
         Command::Floor(args) => {
             // A client like an agent, with an agent's Zenoh runtimes.
             stmr_net::with_zenoh_runtime(stmr_net::SINGLE_THREAD_RUNTIME);

@@ -164,11 +164,22 @@ mod tests {
         // This thread's own figures: other tests' threads come and go in this process.
         let me = std::path::Path::new("/proc/thread-self");
         let before = task_usage(me).expect("own /proc entry");
-        // Spin ~60 ms of CPU, then sleep 20 times.
-        let start = std::time::Instant::now();
+        // Spin until the kernel's other account of this thread's CPU time (utime + stime in
+        // clock ticks, `/proc/thread-self/stat`) has grown by 80 ms, however loaded the machine
+        // is, then sleep 20 times.
+        let ticks = || -> f64 {
+            let stat = std::fs::read_to_string("/proc/thread-self/stat").expect("own stat");
+            // Fields after the command's closing parenthesis: utime and stime are the 12th and 13th.
+            let rest = stat.rsplit_once(')').expect("stat format").1;
+            let f: Vec<&str> = rest.split_whitespace().collect();
+            (f[11].parse::<f64>().expect("utime") + f[12].parse::<f64>().expect("stime")) / 100.0
+        };
+        let (t0, start) = (ticks(), std::time::Instant::now());
         let mut x = 0u64;
-        while start.elapsed() < std::time::Duration::from_millis(60) {
-            x = std::hint::black_box(x.wrapping_mul(6364136223846793005).wrapping_add(1));
+        while ticks() - t0 < 0.08 && start.elapsed() < std::time::Duration::from_secs(30) {
+            for _ in 0..10_000 {
+                x = std::hint::black_box(x.wrapping_mul(6364136223846793005).wrapping_add(1));
+            }
         }
         for _ in 0..20 {
             std::thread::sleep(std::time::Duration::from_millis(1));
@@ -177,7 +188,8 @@ mod tests {
         // And the whole process has at least as much.
         assert!(usage(std::process::id()).expect("own /proc entry").cpu_s >= after.cpu_s);
         let d = after.since(&before);
-        assert!(d.cpu_s >= 0.05, "spent {} s", d.cpu_s);
+        // Clock ticks are 10 ms (USER_HZ, 100 on Linux): at least 70 of the 80 ms.
+        assert!(d.cpu_s >= 0.07, "spent {} s", d.cpu_s);
         assert!(d.cpu_s < 5.0, "spent {} s", d.cpu_s);
         assert!(d.voluntary >= 20, "{d:?}");
     }

@@ -408,7 +408,7 @@ mod tests {
     fn the_acl_lets_each_identity_send_only_its_own_keys() {
         let acl = access_control(&fleet()).unwrap();
         assert_eq!((acl["enabled"].as_bool(), acl["default_permission"].as_str()), (Some(true), Some("deny")));
-        assert_eq!(sends(&acl, "robot-3", "put"), ["stmr/turtlebot/attention/3", "stmr/turtlebot/cmd/3"]);
+        assert_eq!(sends(&acl, "robot-3", "put"), ["stmr/turtlebot/cmd/3"]);
         assert_eq!(sends(&acl, "robot-3", "liveliness_token"), ["stmr/turtlebot/alive/agent/3"]);
         assert_eq!(sends(&acl, "bridge-3", "put"), ["tb3/odom"]);
         let relay = sends(&acl, "relay", "put");
@@ -469,8 +469,9 @@ mod tests {
         let can = |cn: &str, flow: &str, message: &str, key: &str| allows(&acl, cn, flow, message, key);
         let (i, e) = ("ingress", "egress");
 
-        // Agent 2 publishes its own command and attention report, nobody else's, and nothing of the world's.
-        for (key, allowed) in [("cmd/2", true), ("attention/2", true), ("cmd/3", false), ("attention/3", false)] {
+        // Agent 2 publishes its own command (with its attention report), nobody else's, nothing
+        // of the world's, and no key outside the protocol (`attention/<id>` is gone).
+        for (key, allowed) in [("cmd/2", true), ("attention/2", false), ("cmd/3", false), ("attention/3", false)] {
             assert_eq!(can("robot-2", i, "put", &s(key)), allowed, "robot-2 put {key}");
         }
         for key in ["frame", "clock", "pose/2", "drops/agent/2", "world/scenario"] {
@@ -506,9 +507,7 @@ mod tests {
         for key in ["cmd/0", "attention/0", "pose/0"] {
             assert!(!can("relay", i, "put", &s(key)), "relay put {key}");
         }
-        for key in ["cmd/4", "attention/4"] {
-            assert!(can("relay", i, "declare_subscriber", &s(key)) && can("relay", e, "put", &s(key)), "{key}");
-        }
+        assert!(can("relay", i, "declare_subscriber", &s("cmd/4")) && can("relay", e, "put", &s("cmd/4")));
         assert!(can("relay", i, "liveliness_token", &s("alive/world")));
         assert!(!can("relay", i, "liveliness_token", &s("alive/agent/0")));
         assert!(can("relay", i, "declare_liveliness_subscriber", &s("alive/agent/1")));
@@ -530,10 +529,10 @@ mod tests {
         assert!(!can("monitor", i, "declare_queryable", &s("world/scenario")));
         assert!(can("monitor", i, "liveliness_token", &s("alive/monitor")));
         assert!(!can("monitor", i, "liveliness_token", &s("alive/world")));
-        for key in ["frame", "clock", "attention/3"] {
-            assert!(can("monitor", i, "declare_subscriber", &s(key)), "monitor subscribes to {key}");
+        for key in ["frame", "clock", "cmd/3"] {
+            assert!(can("monitor", i, "declare_subscriber", &s(key)) && can("monitor", e, "put", &s(key)), "{key}");
         }
-        assert!(!can("monitor", i, "declare_subscriber", &s("cmd/3")));
+        assert!(!can("monitor", i, "declare_subscriber", &s("attention/3")));
         assert!(can("monitor", i, "query", &s("drops/**")) && can("monitor", i, "query", &s("world/scenario")));
 
         // No identity of the deployment queries the monitor's report (a tool needs its own subject).

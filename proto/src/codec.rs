@@ -5,11 +5,13 @@
 use serde::Serialize;
 use serde::de::DeserializeOwned;
 
-use crate::msg::{AttentionReport, ClockTick, DropCounts, Pose, PoseFrame, VelocityCommand};
+use crate::msg::{AttentionReport, ClockTick, CmdMsg, DropCounts, FrameMsg, Pose, PoseFrame, VelocityCommand};
 
 /// Version byte that starts every payload.
 /// 2: scenarios carry `sensing` (noise and latency of perception).
-pub const PROTOCOL_VERSION: u8 = 2;
+/// 3: frames, clocks and commands carry their run; a command carries its attention report (one
+/// publication per agent-tick; `attention/<id>` is gone).
+pub const PROTOCOL_VERSION: u8 = 3;
 
 /// Largest payload accepted, version byte included (1 MiB: a pose frame of ~16 000 agents).
 pub const MAX_PAYLOAD: usize = 1 << 20;
@@ -178,6 +180,27 @@ impl Message for AttentionReport {
     }
 }
 
+impl Message for FrameMsg {
+    const KIND: &'static str = "frame";
+    fn validate(&self) -> Result<(), Invalid> {
+        self.frame.validate()
+    }
+}
+
+impl Message for CmdMsg {
+    const KIND: &'static str = "cmd";
+    fn validate(&self) -> Result<(), Invalid> {
+        self.command.validate()?;
+        if let Some(a) = &self.attention {
+            a.validate()?;
+            if a.agent != self.command.agent || a.tick != self.command.tick {
+                return Err(Invalid::new("attention", "names another agent or tick than its command"));
+            }
+        }
+        Ok(())
+    }
+}
+
 impl Message for ClockTick {
     const KIND: &'static str = "clock";
     fn validate(&self) -> Result<(), Invalid> {
@@ -299,10 +322,23 @@ mod tests {
         }
 
         #[test]
-        fn clock_round_trips(tick in any::<u64>(), stamp in finite_f64(), dt in 1e-6..10.0f64, m in 0..3u8, ticks in prop::option::of(any::<u64>()), finished in any::<bool>()) {
+        fn clock_round_trips(run in any::<u64>(), tick in any::<u64>(), stamp in finite_f64(), dt in 1e-6..10.0f64, m in 0..3u8, ticks in prop::option::of(any::<u64>()), finished in any::<bool>()) {
             let mode = [ClockMode::Lockstep, ClockMode::Realtime, ClockMode::Relay][usize::from(m)];
-            let c = ClockTick { tick, stamp, dt, mode, ticks, finished };
+            let c = ClockTick { run, tick, stamp, dt, mode, ticks, finished };
             prop_assert_eq!(decode::<ClockTick>(&encode(&c).unwrap()).unwrap(), c);
+        }
+
+        #[test]
+        fn frame_messages_round_trip(run in any::<u64>(), frame in frame()) {
+            let m = FrameMsg { run, frame };
+            prop_assert_eq!(decode::<FrameMsg>(&encode(&m).unwrap()).unwrap(), m);
+        }
+
+        #[test]
+        fn cmd_messages_round_trip(run in any::<u64>(), a in attention(), v in finite_f64(), omega in finite_f64(), with in any::<bool>()) {
+            let command = VelocityCommand { agent: a.agent, tick: a.tick, v, omega };
+            let m = CmdMsg { run, command, attention: with.then_some(a) };
+            prop_assert_eq!(decode::<CmdMsg>(&encode(&m).unwrap()).unwrap(), m);
         }
 
         #[test]
@@ -332,6 +368,12 @@ mod tests {
             let _ = decode::<Pose>(&bytes);
             let _ = decode::<VelocityCommand>(&bytes);
             let _ = decode::<ClockTick>(&bytes);
+            if let Ok(m) = decode::<FrameMsg>(&bytes) {
+                assert!(m.validate().is_ok());
+            }
+            if let Ok(m) = decode::<CmdMsg>(&bytes) {
+                assert!(m.validate().is_ok());
+            }
             if let Ok(d) = decode::<DropCounts>(&bytes) {
                 assert!(d.validate().is_ok());
             }
@@ -375,6 +417,22 @@ mod tests {
         let mut raw = vec![PROTOCOL_VERSION];
         raw.extend(bincode::serde::encode_to_vec(&f, config()).unwrap());
         assert!(matches!(decode::<PoseFrame>(&raw), Err(CodecError::Invalid { field: "poses", .. })));
+    }
+
+    #[test]
+    fn a_command_whose_report_is_of_another_agent_or_tick_is_invalid() {
+        let report = AttentionReport { agent: 3, tick: 9, edges: vec![], stmd: None };
+        let command = VelocityCommand { agent: 3, tick: 9, v: 0.1, omega: 0.0 };
+        assert!(encode(&CmdMsg { run: 1, command, attention: Some(report.clone()) }).is_ok());
+        for bad in [AttentionReport { agent: 4, ..report.clone() }, AttentionReport { tick: 8, ..report }] {
+            let m = CmdMsg { run: 1, command, attention: Some(bad) };
+            let mut raw = vec![PROTOCOL_VERSION];
+            raw.extend(bincode::serde::encode_to_vec(&m, config()).unwrap());
+            assert!(matches!(decode::<CmdMsg>(&raw), Err(CodecError::Invalid { field: "attention", .. })));
+        }
+        let stop = CmdMsg::stop(5, 3, 10);
+        assert_eq!(decode::<CmdMsg>(&encode(&stop).unwrap()).unwrap(), stop);
+        assert!(stop.attention.is_none() && stop.command.v == 0.0 && stop.command.omega == 0.0);
     }
 
     #[test]

@@ -25,10 +25,8 @@ pub enum Key {
     Pose(AgentId),
     /// `frame`: every raw pose of one tick, from the world.
     Frame,
-    /// `cmd/<id>`: an agent's velocity command.
+    /// `cmd/<id>`: an agent's velocity command and what it attended to.
     Cmd(AgentId),
-    /// `attention/<id>`: what an agent attended to.
-    Attention(AgentId),
     /// `clock`: the world's tick.
     Clock,
     /// `alive/world`: liveliness token of the world.
@@ -160,10 +158,9 @@ impl KeySpec {
 }
 
 /// Every key family of the protocol, one row each, in the order the documentation lists them.
-pub const TABLE: [KeySpec; 13] = [
+pub const TABLE: [KeySpec; 12] = [
     Key::Frame.spec(),
     Key::Cmd(0).spec(),
-    Key::Attention(0).spec(),
     Key::Clock.spec(),
     Key::AliveWorld.spec(),
     Key::AliveAgent(0).spec(),
@@ -198,30 +195,20 @@ impl Key {
                 "frame",
                 "frame",
                 Kind::Publication,
-                "PoseFrame",
+                "FrameMsg",
                 &[World],
                 &[Agent, Monitor],
-                "all raw poses of tick k, sorted by id: **one message per agent per tick**",
+                "the run, and all raw poses of tick k sorted by id: **one message per agent per tick**",
             ),
             Self::Cmd(_) => (
                 Self::Cmd(0),
                 "cmd/<id>",
                 "cmd/*",
                 Kind::Publication,
-                "VelocityCommand",
-                &[Agent],
-                &[World],
-                "velocity command of tick k",
-            ),
-            Self::Attention(_) => (
-                Self::Attention(0),
-                "attention/<id>",
-                "attention/*",
-                Kind::Publication,
-                "AttentionReport",
+                "CmdMsg",
                 &[Agent],
                 &[World, Monitor],
-                "tracked target, STMD peak, bearing, switch flag, dwell tokens",
+                "the run, the velocity command of tick k and its attention report (tracked target, STMD peak, bearing, switch flag, dwell tokens): **one message per agent per tick**",
             ),
             Self::Clock => (
                 Self::Clock,
@@ -231,7 +218,7 @@ impl Key {
                 "ClockTick",
                 &[World],
                 &[Agent, Monitor, Launcher],
-                "tick, stamp, dt, mode, run length; `finished` on the last one",
+                "the run, tick, stamp, dt, mode, run length, every 5 % of the run and at most every 100 ms otherwise; `finished` on the last one",
             ),
             Self::AliveWorld => {
                 (Self::AliveWorld, "alive/world", "alive/world", Kind::Token, "", &[World], &[], "the world's presence")
@@ -324,9 +311,7 @@ impl Key {
     #[must_use]
     pub const fn id(self) -> Option<AgentId> {
         match self {
-            Self::Pose(id) | Self::Cmd(id) | Self::Attention(id) | Self::AliveAgent(id) | Self::AgentDrops(id) => {
-                Some(id)
-            }
+            Self::Pose(id) | Self::Cmd(id) | Self::AliveAgent(id) | Self::AgentDrops(id) => Some(id),
             Self::Frame
             | Self::Clock
             | Self::AliveWorld
@@ -344,7 +329,6 @@ impl Key {
         match self {
             Self::Pose(_) => Self::Pose(id),
             Self::Cmd(_) => Self::Cmd(id),
-            Self::Attention(_) => Self::Attention(id),
             Self::AliveAgent(_) => Self::AliveAgent(id),
             Self::AgentDrops(_) => Self::AgentDrops(id),
             other => other,
@@ -579,7 +563,6 @@ mod tests {
             any::<u32>().prop_map(Key::Pose),
             Just(Key::Frame),
             any::<u32>().prop_map(Key::Cmd),
-            any::<u32>().prop_map(Key::Attention),
             Just(Key::Clock),
             Just(Key::AliveWorld),
             any::<u32>().prop_map(Key::AliveAgent),
@@ -618,7 +601,7 @@ mod tests {
         let s = Swarm::default();
         assert_eq!(s.key(Key::Cmd(7)), "stmr/default/cmd/7");
         assert_eq!(s.key(Key::AliveAgent(0)), "stmr/default/alive/agent/0");
-        assert_eq!(s.wildcard(Key::Attention(0)), "stmr/default/attention/*");
+        assert_eq!(s.wildcard(Key::Cmd(0)), "stmr/default/cmd/*");
         assert_eq!(s.wildcard(Key::Frame), "stmr/default/frame");
         assert_eq!(s.key(Key::AgentDrops(3)), "stmr/default/drops/agent/3");
         assert_eq!(s.wildcard(Key::AgentDrops(0)), "stmr/default/drops/agent/*");
@@ -642,6 +625,7 @@ mod tests {
             "stmr/default",
             "stmr/default/drops/agent/01",
             "stmr/default/drops/nobody",
+            "stmr/default/attention/1",
         ] {
             assert!(parse(bad).is_err(), "{bad:?}");
         }
@@ -653,7 +637,7 @@ mod tests {
         let pairs = |v: Vec<(KeySpec, String)>| v.into_iter().map(|(_, e)| e).collect::<Vec<_>>();
         assert_eq!(
             pairs(s.writes(Role::Agent, Some(2))),
-            ["stmr/s/cmd/2", "stmr/s/attention/2", "stmr/s/alive/agent/2", "stmr/s/drops/agent/2"]
+            ["stmr/s/cmd/2", "stmr/s/alive/agent/2", "stmr/s/drops/agent/2"]
         );
         assert_eq!(
             pairs(s.writes(Role::World, None)),
@@ -668,7 +652,6 @@ mod tests {
             pairs(s.reads(Role::World)),
             [
                 "stmr/s/cmd/*",
-                "stmr/s/attention/*",
                 "stmr/s/alive/agent/*",
                 "stmr/s/alive/monitor",
                 "stmr/s/drops/**",
@@ -699,9 +682,8 @@ mod tests {
     fn payload_names_are_the_types_of_this_crate() {
         use std::any::type_name;
         let ours = [
-            (Key::Frame, type_name::<crate::PoseFrame>()),
-            (Key::Cmd(0), type_name::<crate::VelocityCommand>()),
-            (Key::Attention(0), type_name::<crate::AttentionReport>()),
+            (Key::Frame, type_name::<crate::FrameMsg>()),
+            (Key::Cmd(0), type_name::<crate::CmdMsg>()),
             (Key::Clock, type_name::<crate::ClockTick>()),
             (Key::WorldDrops, type_name::<crate::DropCounts>()),
             (Key::AgentDrops(0), type_name::<crate::DropCounts>()),

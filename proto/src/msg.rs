@@ -5,6 +5,12 @@ use serde::{Deserialize, Serialize};
 /// Agent identifier, 0..N−1 in simulation, configured per robot in a fleet.
 pub type AgentId = u32;
 
+/// Identity of one run of a world: drawn at random when the world starts, carried by its frames
+/// and clock, and by every command decided on them. A receiver keeps to the run it follows, so a
+/// stray world, a replay or a restarted world's old agents cannot mix into it. 0 is no run (the
+/// in-process simulator, a stop before any frame).
+pub type RunId = u64;
+
 /// Raw pose of one agent in the common arena frame, as the world (or a relay) publishes it.
 ///
 /// `v` and `omega` are the velocity the agent moves with at this tick: the last command the
@@ -35,6 +41,31 @@ impl PoseFrame {
     #[must_use]
     pub fn get(&self, agent: AgentId) -> Option<&Pose> {
         self.poses.binary_search_by_key(&agent, |p| p.agent).ok().map(|i| &self.poses[i])
+    }
+}
+
+/// What the world publishes on `frame` each tick: the frame, in its run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FrameMsg {
+    pub run: RunId,
+    pub frame: PoseFrame,
+}
+
+/// What an agent publishes on `cmd/<id>` each tick, one message for everything it decided: the
+/// command for the world and what it attended to for the world's recorder and the monitor
+/// (`None` on a parting stop). `run` is the run of the frame it decided on.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CmdMsg {
+    pub run: RunId,
+    pub command: VelocityCommand,
+    pub attention: Option<AttentionReport>,
+}
+
+impl CmdMsg {
+    /// A parting stop for `agent` at `tick`, in `run`.
+    #[must_use]
+    pub fn stop(run: RunId, agent: AgentId, tick: u64) -> Self {
+        Self { run, command: VelocityCommand::stop(agent, tick), attention: None }
     }
 }
 
@@ -112,10 +143,13 @@ pub enum ClockMode {
     Relay,
 }
 
-/// The world's clock: published before every tick's frame, and once more with
-/// `finished = true` (same tick) when the run is over.
+/// The world's clock: published before the first frame, every twentieth of the run and the
+/// last, and otherwise before a frame at most every 100 ms of wall time, and once more with `finished = true` (same
+/// tick) when the run is over. Progress and the run's mode come from it; no tick waits for it.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct ClockTick {
+    /// The run this clock belongs to.
+    pub run: RunId,
     pub tick: u64,
     pub stamp: f64,
     pub dt: f64,

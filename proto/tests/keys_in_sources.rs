@@ -206,7 +206,7 @@ fn the_scanner_finds_keys_and_nothing_else() {
         "drops/**",
         "world/scenario",
         "stmr/{SWARM}/cmd/*",
-        "subscribe to attention/3 now",
+        "subscribe to drops/agent/3 now",
         "{ROOT}/{swarm}/monitor/report",
     ];
     for k in keys {

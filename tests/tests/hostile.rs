@@ -12,12 +12,13 @@ use rand_chacha::ChaCha8Rng;
 use stmr_net::ZenohArgs;
 use stmr_proto::codec::{MAX_PAYLOAD, PROTOCOL_VERSION};
 use stmr_proto::keys::{Key, Swarm};
-use stmr_proto::{AttentionEdge, AttentionReport, DropCounts, VelocityCommand, encode};
+use stmr_proto::{AttentionEdge, AttentionReport, CmdMsg, DropCounts, VelocityCommand, encode};
 use stmr_tests::{Reaped, assert_same_run, free_port, sim, summary};
 
 /// Payloads that must all be rejected, whatever key they land on.
 fn hostile(rng: &mut ChaCha8Rng) -> Vec<Vec<u8>> {
-    let cmd = encode(&VelocityCommand { agent: 1, tick: 3, v: 0.1, omega: 0.2 }).unwrap();
+    let command = VelocityCommand { agent: 1, tick: 3, v: 0.1, omega: 0.2 };
+    let cmd = encode(&CmdMsg { run: 1, command, attention: None }).unwrap();
     let mut out = vec![
         Vec::new(),
         vec![PROTOCOL_VERSION],
@@ -26,10 +27,11 @@ fn hostile(rng: &mut ChaCha8Rng) -> Vec<Vec<u8>> {
         [&[PROTOCOL_VERSION + 7][..], &cmd[1..]].concat(),
         vec![PROTOCOL_VERSION, 0xFF, 0xFF, 0xFF, 0xFF, 0xFF, 0xFF, 0xFF, 0xFF, 0xFF],
     ];
-    // A command with NaN, written past the encoder's own validation.
+    // A command with NaN, written past the encoder's own validation: ω is the last 8 bytes
+    // before the (empty) report's tag.
     let mut nan = cmd.clone();
     let n = nan.len();
-    nan[n - 8..].copy_from_slice(&f64::NAN.to_le_bytes());
+    nan[n - 9..n - 1].copy_from_slice(&f64::NAN.to_le_bytes());
     out.push(nan);
     // Random bytes that do not start with the protocol version (so they can never decode).
     for _ in 0..20 {
@@ -72,7 +74,7 @@ async fn garbage_on_every_key_is_counted_and_changes_nothing() {
     let swarm = Swarm::default();
     let mut keys: Vec<String> = [Key::Frame, Key::Clock, Key::Scenario, Key::Report, Key::Pose(0), Key::Pose(77)]
         .into_iter()
-        .chain((0..6).flat_map(|i| [Key::Cmd(i), Key::Attention(i)]))
+        .chain((0..6).map(Key::Cmd))
         .map(|k| swarm.key(k))
         .collect();
     keys.extend([
@@ -80,13 +82,26 @@ async fn garbage_on_every_key_is_counted_and_changes_nothing() {
         "stmr/default/nonsense".to_owned(),
         "stmr/default/cmd/x".to_owned(),
     ]);
-    // Well-formed messages that lie: another agent's id under cmd/1, an edge to a nobody.
-    let liar = encode(&VelocityCommand { agent: 3, tick: 0, v: 0.2, omega: 2.0 }).unwrap();
-    let ghost = encode(&AttentionReport {
-        agent: 1,
-        tick: 0,
-        edges: vec![AttentionEdge { neighbour: 999, weight: 1.0 }],
-        stmd: None,
+    // Well-formed messages that lie: another agent's id under cmd/1, an edge to a nobody, a
+    // command of another run.
+    let liar =
+        encode(&CmdMsg { run: 1, command: VelocityCommand { agent: 3, tick: 0, v: 0.2, omega: 2.0 }, attention: None })
+            .unwrap();
+    let ghost = encode(&CmdMsg {
+        run: 1,
+        command: VelocityCommand { agent: 1, tick: 0, v: 0.2, omega: 2.0 },
+        attention: Some(AttentionReport {
+            agent: 1,
+            tick: 0,
+            edges: vec![AttentionEdge { neighbour: 999, weight: 1.0 }],
+            stmd: None,
+        }),
+    })
+    .unwrap();
+    let stray = encode(&CmdMsg {
+        run: 12345,
+        command: VelocityCommand { agent: 2, tick: 1, v: 0.2, omega: 2.0 },
+        attention: None,
     })
     .unwrap();
     let huge = vec![PROTOCOL_VERSION; MAX_PAYLOAD + 1];
@@ -122,11 +137,12 @@ async fn garbage_on_every_key_is_counted_and_changes_nothing() {
             }
         }
         session.put(swarm.key(Key::Cmd(1)), liar.clone()).await.unwrap();
-        session.put(swarm.key(Key::Attention(1)), ghost.clone()).await.unwrap();
+        session.put(swarm.key(Key::Cmd(1)), ghost.clone()).await.unwrap();
+        session.put(swarm.key(Key::Cmd(2)), stray.clone()).await.unwrap();
         if rounds.is_multiple_of(50) {
             session.put(swarm.key(Key::Cmd(0)), huge.clone()).await.unwrap();
         }
-        sent += 2;
+        sent += 3;
         rounds += 1;
         tokio::time::sleep(Duration::from_millis(5)).await;
     }
@@ -163,8 +179,8 @@ async fn garbage_on_every_key_is_counted_and_changes_nothing() {
         "cmd/invalid",
         "cmd/id-mismatch",
         "cmd/unknown-agent",
-        "attention/decode",
-        "attention/unknown-neighbour",
+        "cmd/unknown-neighbour",
+        "cmd/other-run",
         "alive/unknown-agent",
         "drops/version",
         "drops/unknown-agent",
@@ -172,7 +188,7 @@ async fn garbage_on_every_key_is_counted_and_changes_nothing() {
         assert!(drops["world"][reason].as_u64().is_some_and(|n| n > 0), "no {reason} drop counted: {drops}");
     }
     // Only agents and the monitor hear the frame key; only the monitor (of those two) hears
-    // attention. Every round sent 21 payloads with a wrong version byte to the frame key.
+    // commands. Every round sent 21 payloads with a wrong version byte to the frame key.
     let on_frame = u64::from(rounds) * 21;
     for process in (0..5).map(|k| format!("agent/{k}")).chain(["monitor".to_owned()]) {
         for reason in ["frame/version", "frame/decode"] {
@@ -182,7 +198,9 @@ async fn garbage_on_every_key_is_counted_and_changes_nothing() {
         let n = drops[&process]["frame/version"].as_u64().unwrap();
         assert!(n <= on_frame, "{process}: {n} frame/version drops of {on_frame} sent");
     }
-    assert!(drops["monitor"]["attention/decode"].as_u64().is_some_and(|n| n > 0), "{drops}");
+    for reason in ["cmd/decode", "cmd/other-run"] {
+        assert!(drops["monitor"][reason].as_u64().is_some_and(|n| n > 0), "monitor counted no {reason}: {drops}");
+    }
     assert!(drops["world"].get("frame/version").is_none(), "the world does not hear frames: {drops}");
     assert!(drops.get("agent/77").is_none(), "{drops}");
     assert!(total < 1_000_000, "the ghost's counts were taken: {drops}");

@@ -248,13 +248,12 @@ async fn garbage_is_counted_by_whoever_hears_it_and_changes_nothing() {
     let out = tmp.path().join("run");
     let swarm = LocalSwarm::start(&net, &s, &out, Clock::Lockstep { deadline: Duration::from_secs(20) }).await;
     let hostile = net.session().await;
-    let (frame, cmd, attention) =
-        (net.swarm.key(Key::Frame), net.swarm.key(Key::Cmd(1)), net.swarm.key(Key::Attention(3)));
+    let (frame, cmd, other) = (net.swarm.key(Key::Frame), net.swarm.key(Key::Cmd(1)), net.swarm.key(Key::Cmd(3)));
     let mut sent = 0u32;
     while !swarm.world.task.is_finished() && sent < 500 {
         hostile.put(&frame, vec![PROTOCOL_VERSION + 1, 1, 2, 3]).await.unwrap();
         hostile.put(&cmd, vec![PROTOCOL_VERSION, 0xFF]).await.unwrap();
-        hostile.put(&attention, vec![PROTOCOL_VERSION, 0xFF]).await.unwrap();
+        hostile.put(&other, vec![PROTOCOL_VERSION - 1, 0xFF]).await.unwrap();
         sent += 1;
         tokio::time::sleep(Duration::from_millis(2)).await;
     }
@@ -266,7 +265,7 @@ async fn garbage_is_counted_by_whoever_hears_it_and_changes_nothing() {
     let drops = summary.runtime.unwrap().drops;
     let world = &drops["world"];
     assert!(world.get("cmd/decode").copied().unwrap_or(0) > 0, "{drops:?}");
-    assert!(world.get("attention/decode").copied().unwrap_or(0) > 0, "{drops:?}");
+    assert!(world.get("cmd/version").copied().unwrap_or(0) > 0, "{drops:?}");
     assert!(!world.keys().any(|k| k.starts_with("frame/")), "the world does not hear frames: {drops:?}");
     for id in 0..s.agents {
         let mine = &drops[&format!("agent/{id}")];
@@ -275,20 +274,31 @@ async fn garbage_is_counted_by_whoever_hears_it_and_changes_nothing() {
     }
     let monitor_drops = &seen.view.drops["monitor"];
     assert!(monitor_drops.get("frame/version").copied().unwrap_or(0) > 0, "{:?}", seen.view.drops);
-    assert!(monitor_drops.get("attention/decode").copied().unwrap_or(0) > 0, "{:?}", seen.view.drops);
+    assert!(monitor_drops.get("cmd/decode").copied().unwrap_or(0) > 0, "{:?}", seen.view.drops);
+    assert!(monitor_drops.get("cmd/version").copied().unwrap_or(0) > 0, "{:?}", seen.view.drops);
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn forged_ticks_do_no_more_than_their_own_ticks_worth_of_harm() {
-    use stmr_proto::{PoseFrame, VelocityCommand, encode};
+    use stmr_proto::{AttentionReport, CmdMsg, FrameMsg, PoseFrame, VelocityCommand, decode, encode};
     let tmp = tempfile::tempdir().unwrap();
     let net = Net::new().await;
     let s = scenario("turtlebot-5", &["duration=6"]);
     let out = tmp.path().join("run");
     let swarm = LocalSwarm::start(&net, &s, &out, Clock::Realtime { watchdog: Duration::from_millis(500) }).await;
     let hostile = net.session().await;
-    // Join after a second and a half, as an outsider with a Zenoh client would.
+    // Join after a second and a half, as an outsider with a Zenoh client would, and learn the
+    // run's identity from one of its frames: it is no secret.
+    let frames = hostile.declare_subscriber(net.swarm.key(Key::Frame)).await.unwrap();
     tokio::time::sleep(Duration::from_millis(1500)).await;
+    let heard: FrameMsg = decode(&frames.recv_async().await.unwrap().payload().to_bytes()).unwrap();
+    drop(frames);
+    let run = heard.run;
+    assert_ne!(run, 0, "a world's run has an identity");
+    let put = |key: Key, bytes: Vec<u8>| {
+        let (h, k) = (&hostile, net.swarm.key(key));
+        async move { h.put(k, bytes).await.unwrap() }
+    };
     let real = stmr_world::World::new(&s, s.seed).frame().clone();
     let forged_frame = PoseFrame {
         tick: 1_000_000_000_000,
@@ -296,30 +306,45 @@ async fn forged_ticks_do_no_more_than_their_own_ticks_worth_of_harm() {
         poses: real.poses.iter().map(|p| stmr_proto::Pose { tick: 1_000_000_000_000, ..*p }).collect(),
     };
     for _ in 0..5 {
-        hostile.put(net.swarm.key(Key::Frame), encode(&forged_frame).unwrap()).await.unwrap();
+        put(Key::Frame, encode(&FrameMsg { run, frame: forged_frame.clone() }).unwrap()).await;
+    }
+    let forged_cmd = |run, agent, tick, v, omega, with_report: bool| CmdMsg {
+        run,
+        command: VelocityCommand { agent, tick, v, omega },
+        attention: with_report.then(|| AttentionReport { agent, tick, edges: vec![], stmd: None }),
+    };
+    for id in 0..3 {
+        put(Key::Cmd(id), encode(&forged_cmd(run, id, 1_000_000_000, 1e9, -1e9, false)).unwrap()).await;
+    }
+    // Another run (a stray world, a replay): frames at a plausible tick, commands of the tick
+    // the world is at, with reports, and an end of that run. None of it is taken.
+    let now = heard.frame.tick + 1;
+    let stray = run ^ 0x5a5a;
+    for _ in 0..5 {
+        let frame = PoseFrame { tick: now, ..real.clone() };
+        put(Key::Frame, encode(&FrameMsg { run: stray, frame }).unwrap()).await;
     }
     for id in 0..3 {
-        let cmd = VelocityCommand { agent: id, tick: 1_000_000_000, v: 1e9, omega: -1e9 };
-        hostile.put(net.swarm.key(Key::Cmd(id)), encode(&cmd).unwrap()).await.unwrap();
+        put(Key::Cmd(id), encode(&forged_cmd(stray, id, now, 1e9, -1e9, true)).unwrap()).await;
     }
+    let clock = |run, tick, finished| stmr_proto::ClockTick {
+        run,
+        tick,
+        stamp: 0.0,
+        dt: s.dt,
+        mode: stmr_proto::ClockMode::Realtime,
+        ticks: Some(tick),
+        finished,
+    };
+    put(Key::Clock, encode(&clock(stray, now, true)).unwrap()).await;
     // The largest tick there is, on every key, including an end of run: no receiver may
     // overflow on it (a debug build would panic), and none may end early.
     let last = u64::MAX;
     let far = PoseFrame { tick: last, stamp: 0.0, poses: vec![] };
-    hostile.put(net.swarm.key(Key::Frame), encode(&far).unwrap()).await.unwrap();
-    let report = stmr_proto::AttentionReport { agent: 1, tick: last, edges: vec![], stmd: None };
-    hostile.put(net.swarm.key(Key::Attention(1)), encode(&report).unwrap()).await.unwrap();
-    let cmd = VelocityCommand { agent: 4, tick: last, v: 0.0, omega: 0.0 };
-    hostile.put(net.swarm.key(Key::Cmd(4)), encode(&cmd).unwrap()).await.unwrap();
-    let end = stmr_proto::ClockTick {
-        tick: last,
-        stamp: 0.0,
-        dt: s.dt,
-        mode: stmr_proto::ClockMode::Realtime,
-        ticks: Some(last),
-        finished: true,
-    };
-    hostile.put(net.swarm.key(Key::Clock), encode(&end).unwrap()).await.unwrap();
+    put(Key::Frame, encode(&FrameMsg { run, frame: far }).unwrap()).await;
+    put(Key::Cmd(1), encode(&forged_cmd(run, 1, last, 0.0, 0.0, true)).unwrap()).await;
+    put(Key::Cmd(4), encode(&forged_cmd(run, 4, last, 0.0, 0.0, false)).unwrap()).await;
+    put(Key::Clock, encode(&clock(run, last, true)).unwrap()).await;
     let (summary, seen) = swarm.finish().await;
     let summary = summary.unwrap_or_else(|e| panic!("the run was degraded: {e}"));
     hostile.close().await.unwrap();
@@ -329,14 +354,21 @@ async fn forged_ticks_do_no_more_than_their_own_ticks_worth_of_harm() {
     let agent_ticks = u64::from(s.agents) * (summary.ticks + 1);
     assert!(latency.missed_ticks * 100 <= agent_ticks, "{} of {agent_ticks} missed", latency.missed_ticks);
     for id in 0..s.agents {
-        let n = runtime.drops[&format!("agent/{id}")].get("frame/implausible-tick").copied();
-        assert_eq!(n, Some(6), "agent {id}: {:?}", runtime.drops);
+        let mine = &runtime.drops[&format!("agent/{id}")];
+        assert_eq!(mine.get("frame/implausible-tick").copied(), Some(6), "agent {id}: {:?}", runtime.drops);
+        assert_eq!(mine.get("frame/other-run").copied(), Some(5), "agent {id}: {:?}", runtime.drops);
     }
-    assert_eq!(runtime.drops["world"].get("cmd/implausible-tick").copied(), Some(4), "{:?}", runtime.drops);
+    let world = &runtime.drops["world"];
+    assert_eq!(world.get("cmd/implausible-tick").copied(), Some(5), "{world:?}");
+    assert_eq!(world.get("cmd/other-run").copied(), Some(3), "{world:?}");
     let monitor = &seen.view.drops["monitor"];
     assert_eq!(monitor.get("frame/implausible-tick").copied(), Some(6), "{monitor:?}");
-    assert_eq!(monitor.get("attention/implausible-tick").copied(), Some(1), "{monitor:?}");
+    assert_eq!(monitor.get("frame/other-run").copied(), Some(5), "{monitor:?}");
+    // Only the forged commands that carry a report concern the monitor.
+    assert_eq!(monitor.get("cmd/implausible-tick").copied(), Some(1), "{monitor:?}");
+    assert_eq!(monitor.get("cmd/other-run").copied(), Some(3), "{monitor:?}");
     assert_eq!(monitor.get("clock/implausible-tick").copied(), Some(1), "{monitor:?}");
+    assert_eq!(monitor.get("clock/other-run").copied(), Some(1), "{monitor:?}");
     // The forged end of run ended nothing: the monitor saw every tick to the real end.
     assert_eq!(seen.rows.last().map(|r| r.tick), Some(summary.ticks), "the monitor stopped early");
     // No robot ever moved on a forged command (it would have been saturated to v_max): every

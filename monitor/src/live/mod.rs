@@ -20,8 +20,8 @@ use stmr_metrics::{MetricsRow, Tracker};
 use stmr_net::{NetError, ZenohContext, collect_drops, dropped, fetch_scenario, payload, serve_drops};
 use stmr_proto::drops::SharedDrops;
 use stmr_proto::keys::{self, Key, KeyError, Role, Swarm};
-use stmr_proto::ticks::TickGate;
-use stmr_proto::{AgentId, AttentionReport, ClockTick, PoseFrame, decode};
+use stmr_proto::ticks::{TickGate, Verdict};
+use stmr_proto::{AgentId, AttentionReport, ClockTick, CmdMsg, FrameMsg, PoseFrame, RunId, decode};
 use tracing::{info, warn};
 use zenoh::Wait;
 use zenoh::handlers::RingChannel;
@@ -78,8 +78,9 @@ pub struct Outcome {
 /// A decoded sample.
 #[derive(Debug)]
 enum Item {
-    Frame(PoseFrame),
-    Attention(AttentionReport),
+    Frame(RunId, PoseFrame),
+    /// The attention report of an agent's command (parting stops carry none).
+    Attention(RunId, AttentionReport),
     Clock(ClockTick),
 }
 
@@ -93,21 +94,21 @@ fn decode_item(s: &zenoh::sample::Sample, drops: &SharedDrops) -> Option<Item> {
         }
     };
     match keys::parse(s.key_expr().as_str()) {
-        Ok((_, Key::Frame)) => match decode::<PoseFrame>(&bytes) {
-            Ok(f) => Some(Item::Frame(f)),
+        Ok((_, Key::Frame)) => match decode::<FrameMsg>(&bytes) {
+            Ok(m) => Some(Item::Frame(m.run, m.frame)),
             Err(e) => {
                 what("frame", &e, e.label());
                 None
             }
         },
-        Ok((_, Key::Attention(id))) => match decode::<AttentionReport>(&bytes) {
-            Ok(a) if a.agent == id => Some(Item::Attention(a)),
-            Ok(a) => {
-                what("attention", &a.agent, "id-mismatch");
+        Ok((_, Key::Cmd(id))) => match decode::<CmdMsg>(&bytes) {
+            Ok(m) if m.command.agent == id => m.attention.map(|a| Item::Attention(m.run, a)),
+            Ok(m) => {
+                what("cmd", &m.command.agent, "id-mismatch");
                 None
             }
             Err(e) => {
-                what("attention", &e, e.label());
+                what("cmd", &e, e.label());
                 None
             }
         },
@@ -185,9 +186,9 @@ pub async fn run(
     let drops = SharedDrops::default();
     let (tx, mut rx) = tokio::sync::mpsc::channel::<Item>(65_536);
     let d = drops.clone();
-    // Frames, attention reports and the clock only: commands are the world's business.
+    // Frames, the attention reports of the agents' commands, and the clock.
     let mut subscriptions = Vec::new();
-    for key in [Key::Frame, Key::Attention(0), Key::Clock] {
+    for key in [Key::Frame, Key::Cmd(0), Key::Clock] {
         let key = swarm.reader_key(Role::Monitor, key)?;
         let (d, tx) = (d.clone(), tx.clone());
         subscriptions.push(
@@ -306,11 +307,15 @@ pub async fn run(
                 let Some(item) = item else { break };
                 let mut complete_before = None;
                 match item {
-                    Item::Frame(f) => {
-                        let verdict = frames.check(f.tick);
+                    Item::Frame(run, f) => {
+                        let verdict = frames.check_run(run, f.tick);
                         if !verdict.taken() {
-                            dropped(&drops, "frame", verdict.reason(), &format!("tick {} after {:?}", f.tick, frames.last()));
+                            dropped(&drops, "frame", verdict.reason(), &format!("run {run:x} tick {} after {:?}", f.tick, frames.last()));
                             continue;
+                        }
+                        if let Verdict::Resynced { new_run: true, .. } = verdict {
+                            // Reports waiting were of the run left behind.
+                            pending.clear();
                         }
                         let tick = f.tick;
                         // Reports of ticks before the first frame heard are from before this
@@ -325,27 +330,38 @@ pub async fn run(
                             }
                             pending.retain(|&t, _| t >= tick);
                         }
-                        complete_before = Some(tick);
+                        // Tick k is complete at frame k + 2 (or the end of the run). Frame k + 1
+                        // is too early: the world hosts the router, hears an agent's command of
+                        // tick k and may publish frame k + 1 before the router has passed the
+                        // same command (its attention report) on to this monitor. Frame k + 2
+                        // needs every agent to have answered k + 1 first.
+                        complete_before = Some(tick.saturating_sub(1));
                         pending.entry(tick).or_default().frame = Some(f);
                     }
-                    Item::Attention(a) => {
+                    Item::Attention(run, a) => {
                         let near = frames.last().is_none_or(|l| a.tick.saturating_add(window) >= l && a.tick <= l + window);
                         if a.agent >= scenario.agents {
-                            dropped(&drops, "attention", "unknown-agent", &format!("agent {}", a.agent));
+                            dropped(&drops, "cmd", "unknown-agent", &format!("agent {}", a.agent));
+                        } else if frames.run().is_some_and(|r| r != run) {
+                            dropped(&drops, "cmd", "other-run", &format!("agent {} run {run:x}", a.agent));
                         } else if let Err(why) = a.check(scenario.agents) {
-                            dropped(&drops, "attention", why, &format!("agent {}", a.agent));
+                            dropped(&drops, "cmd", why, &format!("agent {}", a.agent));
                         } else if !near {
                             let ahead = frames.last().is_some_and(|l| a.tick > l);
-                            dropped(&drops, "attention", if ahead { "implausible-tick" } else { "stale" }, &format!("tick {}", a.tick));
+                            dropped(&drops, "cmd", if ahead { "implausible-tick" } else { "stale" }, &format!("tick {}", a.tick));
                         } else {
                             pending.entry(a.tick).or_default().reports.entry(a.agent).or_insert(a);
                             while pending.len() > max_pending {
                                 pending.pop_first();
-                                dropped(&drops, "attention", "overflow", &"too many ticks waiting");
+                                dropped(&drops, "cmd", "overflow", &"too many ticks waiting");
                             }
                         }
                     }
-                    // Only the end of the tick of the latest frame ends the run, not a forged one.
+                    // Only the end of the run followed, at the tick of its latest frame, ends
+                    // the view, not a forged one or a stray world's.
+                    Item::Clock(c) if c.finished && frames.run().is_some_and(|r| r != c.run) => {
+                        dropped(&drops, "clock", "other-run", &format!("end of run {:x}", c.run));
+                    }
                     Item::Clock(c) if c.finished && frames.last().is_some_and(|l| c.tick < l || c.tick > l + 1) => {
                         dropped(&drops, "clock", "implausible-tick", &format!("end of run at tick {}", c.tick));
                     }

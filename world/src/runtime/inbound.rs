@@ -1,4 +1,5 @@
-//! The world's Zenoh side: everything that arrives (commands, attention reports, presence, and
+//! The world's Zenoh side: everything that arrives (commands with their attention reports,
+//! presence, and
 //! the robots' odometry for the relay) is decoded in short non-blocking callbacks and handed to
 //! the run loop through one channel; anything malformed is counted and dropped there.
 
@@ -9,7 +10,7 @@ use stmr_config::fleet::Fleet;
 use stmr_net::{NetError, ZenohArgs, ZenohContext, payload, serve_drops};
 use stmr_proto::drops::SharedDrops;
 use stmr_proto::keys::{self, Key, Role, Swarm};
-use stmr_proto::{AgentId, AttentionReport, Message, VelocityCommand, decode, encode};
+use stmr_proto::{AgentId, AttentionReport, CmdMsg, Message, RunId, VelocityCommand, decode, encode};
 use stmr_ros2::{Odometry, decode_cdr};
 use tokio::sync::mpsc::Sender;
 use tracing::warn;
@@ -19,11 +20,12 @@ use zenoh::{Session, Wait};
 /// Something the run loop must handle.
 #[derive(Debug)]
 pub enum Inbound {
+    /// An agent's command of this run, with its attention report (none on a parting stop).
     Cmd {
         cmd: VelocityCommand,
+        attention: Option<AttentionReport>,
         at: Instant,
     },
-    Attention(AttentionReport),
     Agent {
         agent: AgentId,
         up: bool,
@@ -58,7 +60,7 @@ fn hand_over(tx: &Sender<Inbound>, drops: &SharedDrops, key: &'static str, msg: 
     }
 }
 
-/// Decode an agent-keyed sample (`cmd/<id>`, `attention/<id>`): the key must parse, the id must
+/// Decode an agent-keyed sample (`cmd/<id>`): the key must parse, the id must
 /// be one of the scenario's, and the message must name the same agent as its key.
 fn keyed<M: Message>(
     sample: &Sample,
@@ -84,7 +86,6 @@ fn keyed<M: Message>(
 #[derive(Debug)]
 pub struct Inputs {
     _cmd: zenoh::pubsub::Subscriber<()>,
-    _attention: zenoh::pubsub::Subscriber<()>,
     _agents: zenoh::pubsub::Subscriber<()>,
     _monitor: zenoh::pubsub::Subscriber<()>,
     _scenario: zenoh::query::Queryable<()>,
@@ -92,10 +93,11 @@ pub struct Inputs {
     _odometry: Vec<zenoh::pubsub::Subscriber<()>>,
 }
 
-/// Declare everything the world hears (and, with a `fleet`, every robot's odometry), feeding
-/// `tx`; malformed samples are counted in `drops`.
+/// Declare everything the world hears in its run `run` (and, with a `fleet`, every robot's
+/// odometry), feeding `tx`; malformed samples, and commands of other runs, are counted in `drops`.
 pub async fn declare(
     session: &Session,
+    run: RunId,
     swarm: &Swarm,
     scenario: &Scenario,
     fleet: Option<&Fleet>,
@@ -109,30 +111,19 @@ pub async fn declare(
         .declare_subscriber(swarm.reader_key(Role::World, Key::Cmd(0))?)
         .callback(move |s| {
             let at = Instant::now();
-            match keyed::<VelocityCommand>(&s, n, |k| if let Key::Cmd(i) = k { Some(i) } else { None }, |m| m.agent) {
-                Ok(cmd) => hand_over(&t, &d, "cmd", Inbound::Cmd { cmd, at }),
-                Err((why, detail)) => dropped(&d, "cmd", why, &detail),
+            let family = |k| if let Key::Cmd(i) = k { Some(i) } else { None };
+            let m = match keyed::<CmdMsg>(&s, n, family, |m| m.command.agent) {
+                Ok(m) => m,
+                Err((why, detail)) => return dropped(&d, "cmd", why, &detail),
+            };
+            let agent = m.command.agent;
+            if let Some(Err(why)) = m.attention.as_ref().map(|a| a.check(n)) {
+                return dropped(&d, "cmd", why, &format!("agent {agent}"));
             }
-        })
-        .await
-        .context("declaring the world's inputs")?;
-
-    let (t, d) = (tx.clone(), drops.clone());
-    let attention = session
-        .declare_subscriber(swarm.reader_key(Role::World, Key::Attention(0))?)
-        .callback(move |s| {
-            match keyed::<AttentionReport>(
-                &s,
-                n,
-                |k| if let Key::Attention(i) = k { Some(i) } else { None },
-                |m| m.agent,
-            ) {
-                Ok(a) => match a.check(n) {
-                    Ok(()) => hand_over(&t, &d, "attention", Inbound::Attention(a)),
-                    Err(why) => dropped(&d, "attention", why, &format!("agent {}", a.agent)),
-                },
-                Err((why, detail)) => dropped(&d, "attention", why, &detail),
+            if m.run != run {
+                return dropped(&d, "cmd", "other-run", &format!("agent {agent}: run {:x}, this is {run:x}", m.run));
             }
+            hand_over(&t, &d, "cmd", Inbound::Cmd { cmd: m.command, attention: m.attention, at });
         })
         .await
         .context("declaring the world's inputs")?;
@@ -186,7 +177,6 @@ pub async fn declare(
 
     Ok(Inputs {
         _cmd: cmd,
-        _attention: attention,
         _agents: agents,
         _monitor: monitor,
         _scenario: scenario_q,

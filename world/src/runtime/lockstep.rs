@@ -14,15 +14,10 @@ use super::presence::Presence;
 use super::{Ctx, Ending, RunError, sim, unwanted};
 use crate::World;
 
-/// Whether agent `a` needs nothing more for this tick: it has sent both its command and its
-/// report, or it (re)joined after the frame went out.
-fn answered(
-    late: &BTreeSet<AgentId>,
-    cmds: &BTreeMap<AgentId, VelocityCommand>,
-    reports: &BTreeMap<AgentId, AttentionReport>,
-    a: AgentId,
-) -> bool {
-    late.contains(&a) || (cmds.contains_key(&a) && reports.contains_key(&a))
+/// Whether agent `a` needs nothing more for this tick: it has sent its command (with its
+/// report), or it (re)joined after the frame went out.
+fn answered(late: &BTreeSet<AgentId>, cmds: &BTreeMap<AgentId, VelocityCommand>, a: AgentId) -> bool {
+    late.contains(&a) || cmds.contains_key(&a)
 }
 
 pub(super) async fn run<S: Future<Output = ()>>(
@@ -53,7 +48,7 @@ pub(super) async fn run<S: Future<Output = ()>>(
         // Agents that (re)appear during tick k missed its frame: they are waited for from k + 1.
         let mut late = BTreeSet::new();
         loop {
-            if presence.expected().iter().all(|a| answered(&late, &cmds, &reports, *a)) {
+            if presence.expected().iter().all(|a| answered(&late, &cmds, *a)) {
                 break;
             }
             let msg = tokio::select! {
@@ -63,14 +58,14 @@ pub(super) async fn run<S: Future<Output = ()>>(
             match msg {
                 Err(_) => break,
                 Ok(None) => return Ok(ended(RunError::ChannelClosed)),
-                Ok(Some(Inbound::Cmd { cmd, .. })) if cmd.tick == k => {
+                Ok(Some(Inbound::Cmd { cmd, attention, .. })) if cmd.tick == k => {
                     if presence.lost.remove(&cmd.agent) && presence.alive.contains(&cmd.agent) {
                         events.push(k, cmd.agent, "rejoined", "answered again");
                     }
                     cmds.insert(cmd.agent, cmd);
-                }
-                Ok(Some(Inbound::Attention(a))) if a.tick == k => {
-                    reports.insert(a.agent, a);
+                    if let Some(a) = attention {
+                        reports.insert(a.agent, a);
+                    }
                 }
                 // Before this tick's frame went out (late, or forged), or after the next one
                 // (forged: an agent's parting stop says k + 1): counted, and nothing else.
@@ -82,16 +77,8 @@ pub(super) async fn run<S: Future<Output = ()>>(
                         &format!("agent {} tick {} at tick {k}", cmd.agent, cmd.tick),
                     );
                 }
-                Ok(Some(Inbound::Attention(a))) if a.tick > k + 1 || a.tick < k => {
-                    dropped(
-                        drops,
-                        "attention",
-                        unwanted(a.tick, k),
-                        &format!("agent {} tick {} at tick {k}", a.agent, a.tick),
-                    );
-                }
                 // A parting stop, or odometry (no robots here).
-                Ok(Some(Inbound::Cmd { .. } | Inbound::Attention(_) | Inbound::Odometry { .. })) => {}
+                Ok(Some(Inbound::Cmd { .. } | Inbound::Odometry { .. })) => {}
                 Ok(Some(Inbound::Agent { agent, up })) => {
                     let was = presence.alive.contains(&agent);
                     presence.alive_changed(events, k, agent, up);
@@ -103,7 +90,7 @@ pub(super) async fn run<S: Future<Output = ()>>(
             }
         }
         for a in presence.expected() {
-            if !answered(&late, &cmds, &reports, a) {
+            if !answered(&late, &cmds, a) {
                 presence.lost.insert(a);
                 events.push(k, a, "lost", format!("no command for tick {k} within {deadline_ms} ms; stopped"));
             }

@@ -29,7 +29,7 @@ use stmr_config::fleet::Fleet;
 use stmr_net::{NetError, ZenohContext, collect_drops};
 use stmr_proto::drops::SharedDrops;
 use stmr_proto::keys::{Key, KeyError, Role, Swarm};
-use stmr_proto::{AgentId, ClockMode, ClockTick, CodecError, PoseFrame, encode};
+use stmr_proto::{AgentId, ClockMode, ClockTick, CodecError, FrameMsg, PoseFrame, RunId, encode};
 use stmr_rundir::{Event, Latency, Recorder, RunDirError, RuntimeSummary, Summary};
 use tokio::sync::mpsc::Receiver;
 use tracing::{info, warn};
@@ -193,32 +193,67 @@ impl Events {
 
 /// The world's publications.
 struct Outputs {
+    run: RunId,
     frame: zenoh::pubsub::Publisher<'static>,
     clock: zenoh::pubsub::Publisher<'static>,
     mode: ClockMode,
     ticks: u64,
     dt: f64,
+    /// When the clock was last published: it goes out with the first frame, every twentieth
+    /// of the run and the last frame, and otherwise at most every [`CLOCK_EVERY`] (nothing but
+    /// progress and the run's mode depends on it; the end of a run is always announced).
+    clock_sent: std::sync::Mutex<Option<Instant>>,
 }
 
+/// How often the clock goes out with a frame: a progress bar's pace, not every tick's (which
+/// cost every reader a message per tick).
+const CLOCK_EVERY: Duration = Duration::from_millis(100);
+
 impl Outputs {
-    /// The clock, then the frame, of `f.tick`.
+    /// The clock (when due), then the frame, of `f.tick`.
     async fn publish(&self, f: &PoseFrame) -> Result<(), RunError> {
-        let clock = ClockTick {
-            tick: f.tick,
-            stamp: f.stamp,
-            dt: self.dt,
-            mode: self.mode,
-            ticks: Some(self.ticks),
-            finished: false,
+        let due = {
+            let mut sent = self.clock_sent.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+            let now = Instant::now();
+            // Every twentieth of the run too, so that progress (and `stmr bench`'s marks at
+            // 20 % and 90 %) has its ticks however fast the run goes.
+            let step = (self.ticks / 20).max(1);
+            let due = f.tick >= self.ticks
+                || f.tick.is_multiple_of(step)
+                || sent.is_none_or(|t| now.saturating_duration_since(t) >= CLOCK_EVERY);
+            if due {
+                *sent = Some(now);
+            }
+            due
         };
-        self.clock.put(encode(&clock)?).await.context("publishing the clock")?;
-        self.frame.put(encode(f)?).await.context("publishing the frame")?;
+        if due {
+            let clock = ClockTick {
+                run: self.run,
+                tick: f.tick,
+                stamp: f.stamp,
+                dt: self.dt,
+                mode: self.mode,
+                ticks: Some(self.ticks),
+                finished: false,
+            };
+            self.clock.put(encode(&clock)?).await.context("publishing the clock")?;
+        }
+        let msg = FrameMsg { run: self.run, frame: f.clone() };
+        self.frame.put(encode(&msg)?).await.context("publishing the frame")?;
         Ok(())
     }
 
     /// The last clock message: the run is over (agents with `exit_when_done` leave).
     async fn finished(&self, tick: u64, stamp: f64) -> Result<(), RunError> {
-        let clock = ClockTick { tick, stamp, dt: self.dt, mode: self.mode, ticks: Some(self.ticks), finished: true };
+        let clock = ClockTick {
+            run: self.run,
+            tick,
+            stamp,
+            dt: self.dt,
+            mode: self.mode,
+            ticks: Some(self.ticks),
+            finished: true,
+        };
         self.clock.put(encode(&clock)?).await.context("publishing the clock")?;
         Ok(())
     }
@@ -254,6 +289,22 @@ fn unwanted(tick: u64, k: u64) -> &'static str {
     if tick > k { "implausible-tick" } else { "stale" }
 }
 
+/// A fresh run identity: this process's id, the time and a count of the runs this process has
+/// started, mixed (SplitMix64's finaliser), never 0. Not a secret (anyone who hears a frame has it): it keeps runs apart, it does not
+/// authenticate them; TLS and access control do that.
+fn new_run_id() -> RunId {
+    let nanos = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_nanos());
+    // Truncating the nanoseconds keeps their fast-moving low bits, which is what matters here.
+    #[allow(clippy::cast_possible_truncation)]
+    static STARTED: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+    let nth = STARTED.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    let mut z = (nanos as u64) ^ (u64::from(std::process::id()) << 32) ^ nth.rotate_right(8);
+    z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    (z ^ (z >> 31)).max(1)
+}
+
 /// Ticks of `dt` within `span` (at least 1).
 fn ticks_within(span: Duration, dt: f64) -> u64 {
     // Both are finite and positive (a validated scenario, a Duration); the ratio fits.
@@ -275,9 +326,11 @@ pub async fn run(session: &Session, options: Options, shutdown: impl Future<Outp
     };
     let (tx, mut rx) = tokio::sync::mpsc::channel(inbound::capacity(scenario.agents));
     let drops = SharedDrops::default();
-    let _inputs = declare(session, &swarm, &scenario, fleet, &tx, &drops).await?;
+    let run = new_run_id();
+    let _inputs = declare(session, run, &swarm, &scenario, fleet, &tx, &drops).await?;
     let block = CongestionControl::Block;
     let outputs = Outputs {
+        run,
         frame: session
             .declare_publisher(swarm.writer_key(Role::World, Key::Frame)?)
             .congestion_control(block)
@@ -291,6 +344,7 @@ pub async fn run(session: &Session, options: Options, shutdown: impl Future<Outp
         mode,
         ticks: scenario.ticks(),
         dt: scenario.dt,
+        clock_sent: std::sync::Mutex::new(None),
     };
     let _token = session
         .liveliness()

@@ -128,17 +128,14 @@ pub(super) async fn run<B: Backend, S: Future<Output = ()>>(
                         Some(Inbound::Cmd { cmd, .. }) if cmd.tick > k + 1 || cmd.tick.saturating_add(window) < k => {
                                                         dropped(drops, "cmd", unwanted(cmd.tick, k), &format!("agent {} tick {} at tick {k}", cmd.agent, cmd.tick));
                         }
-                        Some(Inbound::Attention(a)) if a.tick > k + 1 || a.tick.saturating_add(window) < k => {
-                                                        dropped(drops, "attention", unwanted(a.tick, k), &format!("agent {} tick {} at tick {k}", a.agent, a.tick));
-                        }
-                        Some(Inbound::Cmd { cmd, at }) => {
+                        Some(Inbound::Cmd { cmd, attention, at }) => {
                             let taken = backend.command(k, cmd, at, events, drops).await;
                             if taken && cmd.tick == k {
                                 latencies.push(at.saturating_duration_since(published).as_secs_f64() * 1e3);
                             }
-                        }
-                        Some(Inbound::Attention(a)) => {
-                            if reports.get(&a.agent).is_none_or(|r| a.tick >= r.tick) {
+                            if let Some(a) = attention
+                                && reports.get(&a.agent).is_none_or(|r| a.tick >= r.tick)
+                            {
                                 reports.insert(a.agent, a);
                             }
                         }
