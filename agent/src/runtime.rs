@@ -188,9 +188,17 @@ pub async fn run(
         cmd_pub,
     }));
     let (d, c) = (drops.clone(), core.clone());
+    let max_frame = stmr_proto::max_frame_len(scenario.agents);
     let frames = session
         .declare_subscriber(swarm.reader_key(Role::Agent, Key::Frame)?)
         .callback(move |s| {
+            // Longer than any frame of this run can be: not even decoded.
+            if s.payload().len() > max_frame {
+                if d.count("frame", "too-large") {
+                    warn!(agent = id, bytes = s.payload().len(), max_frame, "dropped a frame too large for this run (further drops counted, logged at most every 5 s)");
+                }
+                return;
+            }
             let frame = match decode::<FrameMsg>(&payload(&s)) {
                 Ok(f) => f,
                 Err(e) => {

@@ -304,6 +304,7 @@ pub async fn up(
         );
     }
     let common = vec!["--connect".to_owned(), endpoint.clone(), "--swarm".to_owned(), opts.swarm.clone()];
+    let ticks = opts.scenario.ticks();
     let clock = router
         .declare_subscriber(swarm.reader_key(Role::Launcher, Key::Clock)?)
         .with(zenoh::handlers::RingChannel::new(64))
@@ -335,10 +336,14 @@ pub async fn up(
             s = world.child.wait() => break s.ok(),
             () = &mut shutdown => { interrupted = true; break stop(&mut world, Duration::from_secs(3)).await; }
             c = clock.recv_async() => {
+                // Progress only from clocks that can be this run's (a forged one of another
+                // length or beyond its end is ignored).
                 if let Ok(s) = c
                     && let Ok(t) = decode::<ClockTick>(&payload(&s))
+                    && t.ticks == Some(ticks)
+                    && t.tick <= ticks
                 {
-                    progress(t.tick, t.ticks.unwrap_or(0));
+                    progress(t.tick, ticks);
                 }
             }
         }

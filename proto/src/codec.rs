@@ -91,6 +91,25 @@ pub trait Message: Serialize + DeserializeOwned {
     fn validate(&self) -> Result<(), Invalid>;
 }
 
+/// The longest payload a frame of a run of `agents` can take (every varint at its longest):
+/// receivers judge a frame's size against their own run before decoding it, so a forged frame of
+/// thousands of poses costs them nothing but the check.
+#[must_use]
+pub const fn max_frame_len(agents: u32) -> usize {
+    // version, run, tick, stamp, pose count; a pose: agent, tick, six f64.
+    1 + 9 + 9 + 8 + 9 + (agents as usize) * (5 + 9 + 6 * 8)
+}
+
+/// The longest payload a command of a run of `agents` can take: its velocity command and an
+/// attention report with an edge to every other agent and an STMD report.
+#[must_use]
+pub const fn max_cmd_len(agents: u32) -> usize {
+    let edges = if agents == 0 { 0 } else { agents as usize - 1 };
+    // version, run; agent, tick, v, ω; the report's tag, agent, tick, edge count, edges
+    // (neighbour, weight); the STMD report's tag, peak, bearing, candidate, target, switched, tokens.
+    1 + 9 + (5 + 9 + 8 + 8) + 1 + 5 + 9 + 9 + edges * (5 + 8) + 1 + 8 + 8 + (1 + 5) + (1 + 5) + 1 + 8
+}
+
 /// Encode a message: version byte + bincode.
 pub fn encode<M: Message>(msg: &M) -> Result<Vec<u8>, CodecError> {
     msg.validate().map_err(|e| CodecError::Invalid { kind: M::KIND, field: e.field, reason: e.reason })?;
@@ -417,6 +436,46 @@ mod tests {
         let mut raw = vec![PROTOCOL_VERSION];
         raw.extend(bincode::serde::encode_to_vec(&f, config()).unwrap());
         assert!(matches!(decode::<PoseFrame>(&raw), Err(CodecError::Invalid { field: "poses", .. })));
+    }
+
+    #[test]
+    fn the_longest_frame_and_command_of_a_run_fit_its_bounds_exactly() {
+        for n in [1u32, 2, 5, 20, 200] {
+            // Every varint at its longest: the largest ids and ticks there are.
+            let p = |a: u32| Pose {
+                agent: u32::MAX - a,
+                tick: u64::MAX,
+                stamp: 1.5,
+                x: 0.0,
+                y: 0.0,
+                theta: 0.0,
+                v: 0.0,
+                omega: 0.0,
+            };
+            let mut poses: Vec<Pose> = (0..n).map(p).collect();
+            poses.reverse();
+            let frame = PoseFrame { tick: u64::MAX, stamp: 0.0, poses };
+            // The pose count is a short varint here; the bound allows for the longest.
+            let len = encode(&FrameMsg { run: u64::MAX, frame }).unwrap().len();
+            assert_eq!(len + 8, max_frame_len(n), "{n} poses");
+            let agent = u32::MAX;
+            let edges = (1..n).map(|k| AttentionEdge { neighbour: u32::MAX - k, weight: 1.0 }).collect();
+            let stmd = StmdReport {
+                peak_flow: 1.0,
+                bearing: 0.5,
+                candidate: Some(u32::MAX - 1),
+                target: Some(u32::MAX - 1),
+                switched: true,
+                tokens: 2.0,
+            };
+            let m = CmdMsg {
+                run: u64::MAX,
+                command: VelocityCommand { agent, tick: u64::MAX, v: 0.1, omega: 0.2 },
+                attention: Some(AttentionReport { agent, tick: u64::MAX, edges, stmd: Some(stmd) }),
+            };
+            let len = encode(&m).unwrap().len();
+            assert_eq!(len + 8, max_cmd_len(n), "{n} agents");
+        }
     }
 
     #[test]

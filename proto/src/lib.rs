@@ -10,7 +10,7 @@ pub mod keys;
 pub mod msg;
 pub mod ticks;
 
-pub use codec::{CodecError, Invalid, Message, decode, encode};
+pub use codec::{CodecError, Invalid, Message, decode, encode, max_cmd_len, max_frame_len};
 pub use msg::*;
 
 /// Wrap an angle to (−π, π].

@@ -86,14 +86,28 @@ enum Item {
 
 /// Decode a sample of the swarm by its key; garbage is counted here, on Zenoh's thread, so it
 /// never occupies the queue in front of real data.
-fn decode_item(s: &zenoh::sample::Sample, drops: &SharedDrops) -> Option<Item> {
-    let bytes = payload(s);
+fn decode_item(s: &zenoh::sample::Sample, agents: u32, drops: &SharedDrops) -> Option<Item> {
     let what = |what: &str, e: &dyn std::fmt::Display, why: &str| {
         if drops.count(what, why) {
             warn!(what, why, error = %e, "dropped a sample (further drops counted, logged at most every 5 s)");
         }
     };
-    match keys::parse(s.key_expr().as_str()) {
+    let key = keys::parse(s.key_expr().as_str());
+    // Longer than any frame or command of this run can be: not even decoded.
+    let len = s.payload().len();
+    match key {
+        Ok((_, Key::Frame)) if len > stmr_proto::max_frame_len(agents) => {
+            what("frame", &len, "too-large");
+            return None;
+        }
+        Ok((_, Key::Cmd(_))) if len > stmr_proto::max_cmd_len(agents) => {
+            what("cmd", &len, "too-large");
+            return None;
+        }
+        _ => {}
+    }
+    let bytes = payload(s);
+    match key {
         Ok((_, Key::Frame)) => match decode::<FrameMsg>(&bytes) {
             Ok(m) => Some(Item::Frame(m.run, m.frame)),
             Err(e) => {
@@ -188,6 +202,7 @@ pub async fn run(
     let d = drops.clone();
     // Frames, the attention reports of the agents' commands, and the clock.
     let mut subscriptions = Vec::new();
+    let agents = scenario.agents;
     for key in [Key::Frame, Key::Cmd(0), Key::Clock] {
         let key = swarm.reader_key(Role::Monitor, key)?;
         let (d, tx) = (d.clone(), tx.clone());
@@ -195,7 +210,7 @@ pub async fn run(
             session
                 .declare_subscriber(key)
                 .callback(move |s| {
-                    if let Some(item) = decode_item(&s, &d)
+                    if let Some(item) = decode_item(&s, agents, &d)
                         && tx.try_send(item).is_err()
                         && d.count("queue", "full")
                     {
@@ -359,8 +374,8 @@ pub async fn run(
                     }
                     // Only the end of the run followed, at the tick of its latest frame, ends
                     // the view, not a forged one or a stray world's.
-                    Item::Clock(c) if c.finished && frames.run().is_some_and(|r| r != c.run) => {
-                        dropped(&drops, "clock", "other-run", &format!("end of run {:x}", c.run));
+                    Item::Clock(c) if frames.run().is_some_and(|r| r != c.run) => {
+                        dropped(&drops, "clock", "other-run", &format!("clock of run {:x}", c.run));
                     }
                     Item::Clock(c) if c.finished && frames.last().is_some_and(|l| c.tick < l || c.tick > l + 1) => {
                         dropped(&drops, "clock", "implausible-tick", &format!("end of run at tick {}", c.tick));

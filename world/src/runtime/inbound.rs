@@ -105,12 +105,17 @@ pub async fn declare(
     drops: &SharedDrops,
 ) -> Result<Inputs, NetError> {
     let n = scenario.agents;
+    let max_cmd = stmr_proto::max_cmd_len(n);
 
     let (t, d) = (tx.clone(), drops.clone());
     let cmd = session
         .declare_subscriber(swarm.reader_key(Role::World, Key::Cmd(0))?)
         .callback(move |s| {
             let at = Instant::now();
+            // Longer than any command of this run can be: not even decoded.
+            if s.payload().len() > max_cmd {
+                return dropped(&d, "cmd", "too-large", &format!("{} bytes on {}", s.payload().len(), s.key_expr()));
+            }
             let family = |k| if let Key::Cmd(i) = k { Some(i) } else { None };
             let m = match keyed::<CmdMsg>(&s, n, family, |m| m.command.agent) {
                 Ok(m) => m,
