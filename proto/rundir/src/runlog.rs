@@ -226,6 +226,61 @@ mod tests {
         }
     }
 
+    /// A record whose checksum was recomputed over hostile bytes (anyone can): the reader keeps
+    /// what came before, never panics, and never allocates what a length inside claims.
+    #[test]
+    fn records_with_a_forged_checksum_over_hostile_bytes_never_panic() {
+        use rand::{RngExt, SeedableRng};
+        let (bytes, records) = sample_log();
+        let payloads: Vec<Vec<u8>> = {
+            let mut out = Vec::new();
+            let mut at = MAGIC.len();
+            while at < bytes.len() {
+                let len = u32::from_le_bytes(bytes[at..at + 4].try_into().unwrap()) as usize;
+                out.push(bytes[at + 8..at + 8 + len].to_vec());
+                at += 8 + len;
+            }
+            out
+        };
+        let cases = std::env::var("STMR_FUZZ_CASES").ok().and_then(|v| v.parse().ok()).unwrap_or(5000);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(21);
+        let mut decoded = 0;
+        for _ in 0..cases {
+            // A real record's payload with bytes changed, cut or extended; or random bytes; or a
+            // varint claiming an enormous length.
+            let mut p = payloads[rng.random_range(0..payloads.len())].clone();
+            match rng.random_range(0..4) {
+                0 => {
+                    for _ in 0..rng.random_range(1..6) {
+                        let i = rng.random_range(0..p.len());
+                        p[i] = rng.random();
+                    }
+                }
+                1 => p.truncate(rng.random_range(0..p.len())),
+                2 => p = (0..rng.random_range(0..200)).map(|_| rng.random()).collect(),
+                _ => {
+                    let i = rng.random_range(0..p.len());
+                    p.splice(i..i, [0xFF, 0xFF, 0xFF, 0xFF, 0xFF, 0xFF, 0xFF, 0xFF, 0xFF]);
+                }
+            }
+            let mut log = bytes.clone();
+            log.extend((p.len() as u32).to_le_bytes());
+            log.extend(crc32(&p).to_le_bytes());
+            log.extend(&p);
+            let read = parse_log(&log);
+            assert_eq!(read.records[..records.len()], records[..], "the intact records are kept");
+            match read.error {
+                None => {
+                    assert_eq!(read.records.len(), records.len() + 1);
+                    decoded += 1;
+                }
+                Some(e) => assert_eq!(e.record, records.len() as u64, "{e:?}"),
+            }
+        }
+        // Some changed records still decode (a changed number): both paths were taken.
+        assert!(decoded > 0, "no forged record decoded");
+    }
+
     #[test]
     fn a_flipped_byte_is_caught_by_the_checksum_of_its_record() {
         let (bytes, records) = sample_log();
