@@ -64,16 +64,22 @@ struct RenderArgs {
     /// Output directory (created; existing files are overwritten).
     #[arg(long)]
     out: PathBuf,
-    /// Secured deployment: TLS with a certificate per process, signed by a site CA
-    /// (made in OUT/ca/, or reused from there), and access control on the router.
-    #[arg(long)]
+    /// A secured deployment, the default: TLS with a certificate per process, signed by a site
+    /// CA (made in OUT/ca/, or reused from there), and deny-by-default access control on the
+    /// router. Kept for scripts that name it.
+    #[arg(long, hide = true, conflicts_with = "insecure")]
     tls: bool,
+    /// An open deployment: plain TCP and no access control. Anyone who can reach the router can
+    /// then drive every robot (publish its commands or its `cmd_vel`), forge the world's frames
+    /// and read everything. For an isolated bench network only.
+    #[arg(long)]
+    insecure: bool,
     /// Another name or address of the router in its certificate (besides the fleet's router host),
     /// e.g. `--tls-san localhost --tls-san 127.0.0.1`.
-    #[arg(long, value_name = "NAME", requires = "tls")]
+    #[arg(long, value_name = "NAME", conflicts_with = "insecure")]
     tls_san: Vec<String>,
     /// Validity of the process certificates, in days (a new CA gets ten times this).
-    #[arg(long, value_name = "DAYS", default_value_t = 365, requires = "tls", value_parser = clap::value_parser!(u32).range(1..=36500))]
+    #[arg(long, value_name = "DAYS", default_value_t = 365, conflicts_with = "insecure", value_parser = clap::value_parser!(u32).range(1..=36500))]
     tls_days: u32,
 }
 
@@ -215,7 +221,7 @@ struct RouterArgs {
     #[arg(long)]
     listen: Vec<String>,
     /// A Zenoh JSON5 configuration file, applied first (TLS, access control; e.g. the
-    /// `base/zenoh-router.json5` of `stmr deploy render --tls`).
+    /// `base/zenoh-router.json5` of `stmr deploy render`).
     #[arg(long, value_name = "FILE")]
     config: Option<PathBuf>,
 }
@@ -263,7 +269,16 @@ fn main() -> std::process::ExitCode {
 fn render(args: &RenderArgs) -> anyhow::Result<()> {
     let text = std::fs::read_to_string(&args.fleet).with_context(|| format!("reading {}", args.fleet.display()))?;
     let fleet = stmr_config::fleet::Fleet::from_toml_str(&text, &args.fleet.display().to_string())?;
-    let tls = if args.tls { Some(site_credentials(args, &fleet)?) } else { None };
+    let tls = if args.insecure {
+        eprintln!(
+            "warning: an open deployment (--insecure): plain TCP, no access control. Anyone who can reach {} can drive \
+             every robot, forge the world's frames and read everything.",
+            fleet.router
+        );
+        None
+    } else {
+        Some(site_credentials(args, &fleet)?)
+    };
     let files = stmr_deploy::render::render(&fleet, &text, tls.as_ref())?;
     for f in &files {
         write_rendered(&args.out, f)?;

@@ -10,7 +10,7 @@
 //! OUT/INSTALL.md    where each file goes
 //! ```
 //!
-//! With TLS ([`Tls`], `--tls`) every link is `tls/…` with mutual authentication, the router
+//! With TLS ([`Tls`], the default; `--insecure` renders without) every link is `tls/…` with mutual authentication, the router
 //! enforces [`crate::tls::access_control`], and the credentials are added:
 //!
 //! ```text
@@ -42,7 +42,7 @@ fn json5_file(comments: &[String], value: &Value) -> String {
     out
 }
 
-/// The credentials of a secured deployment (`stmr deploy render --tls`).
+/// The credentials of a secured deployment (`stmr deploy render`).
 #[derive(Debug)]
 pub struct Tls {
     pub ca: SiteCa,
@@ -134,7 +134,9 @@ fn client_config(fleet: &Fleet, tls: Option<&Tls>, cn: &str) -> String {
     let who = if tls.is_some() {
         format!("Its identity is certificate CN `{cn}`: the router's access control allows it only what `{cn}` needs.")
     } else {
-        "Secured deployments: render with `--tls` (see deploy/README.md).".to_owned()
+        "An open deployment (rendered with `--insecure`): anyone who can reach the router can drive every robot. \
+         Render without `--insecure` for TLS and access control (see deploy/README.md)."
+            .to_owned()
     };
     let config = json!({
         "mode": "client",
@@ -195,7 +197,9 @@ fn router_unit(router: &RouterEndpoint, tls: Option<&Tls>) -> String {
 }
 
 fn relay_unit(fleet: &Fleet, tls: Option<&Tls>) -> String {
-    let connect = tls.map(|t| format!(" --connect {}", t.endpoint)).unwrap_or_default();
+    // An open deployment says so on the relay's command line: the relay refuses plain TCP
+    // otherwise.
+    let connect = tls.map_or_else(|| " --insecure".to_owned(), |t| format!(" --connect {}", t.endpoint));
     format!(
         "[Unit]\nDescription=STMR relay: {n} robots of swarm {swarm} (one trial per start)\n\
          After=network-online.target stmr-router.service\nWants=network-online.target\n\n[Service]\n\
@@ -325,7 +329,7 @@ fn install(fleet: &Fleet, tls: Option<&Tls>) -> String {
         let _ = writeln!(
             s,
             "Secured (TLS, mutual authentication, access control). `ca/` holds the site CA: keep `ca/ca-key.pem` \
-             off every robot and the base station (it signs new certificates: `stmr deploy render --tls` into this \
+             off every robot and the base station (it signs new certificates: `stmr deploy render` into this \
              directory again reuses it). On every machine `{ETC}/tls/` must be `chmod 700` and each `*-key.pem` \
              `chmod 600`, owned by the user the services run as (root by default).\n"
         );
@@ -443,6 +447,7 @@ mod tests {
             );
         }
         assert!(get("base/stmr-relay.service").unwrap().contains("stmr-world relay --fleet /etc/stmr/fleet.toml"));
+        assert!(get("base/stmr-relay.service").unwrap().contains(" --insecure"), "an open render says so");
     }
 
     #[test]
@@ -492,6 +497,7 @@ mod tests {
         assert_eq!(get("robot-2/tls/ca.pem").contents, get("ca/ca.pem").contents);
         assert!(get("robot-2/agent.env").contents.contains("STMR_CONNECT=tls/192.168.1.10:7447\n"));
         assert!(get("base/stmr-relay.service").contents.contains("--connect tls/192.168.1.10:7447"));
+        assert!(!get("base/stmr-relay.service").contents.contains("--insecure"));
         assert!(get("base/stmr-router.service").contents.contains("stmr router --config /etc/stmr/zenoh-router.json5"));
         let dir = tempfile::tempdir().unwrap();
         for (path, cn) in [

@@ -1,5 +1,5 @@
 //! Secured deployments (SPEC §9): a site CA, one certificate per Zenoh identity, and the site
-//! router's access control, for `stmr deploy render --tls`.
+//! router's access control, for `stmr deploy render`.
 //!
 //! Identities are certificate common names (CN), which the router's ACL matches. Each has a
 //! role of the key table ([`stmr_proto::keys::TABLE`]), which alone decides what it may write

@@ -72,7 +72,7 @@ fn site(tmp: &Path, seconds: f64, fake_args: &[&str]) -> Site {
     let run = dir.join("run");
     let relay = Reaped::spawn(
         "stmr-world",
-        &["relay", "--fleet", f, "--out", run.to_str().unwrap(), "--start-timeout", "60"],
+        &["relay", "--fleet", f, "--out", run.to_str().unwrap(), "--start-timeout", "60", "--insecure"],
         Some(&dir.join("relay.log")),
     );
     let agents = (0..5)
@@ -296,6 +296,45 @@ fn a_fleet_with_a_duplicate_id_or_namespace_is_refused_with_file_line_and_field(
     for f in ["base/stmr-relay.service", "robot-0/zenoh-bridge-ros2dds.json5", "robot-3/rmw-zenoh.env", "INSTALL.md"] {
         assert!(out.join(f).is_file(), "{f} missing");
     }
+    // Secured by default: a site CA, a certificate per process, TLS links, the relay without
+    // --insecure.
+    for f in ["ca/ca.pem", "base/tls/relay.pem", "robot-0/tls/robot-0.pem"] {
+        assert!(out.join(f).is_file(), "{f} missing from a default render");
+    }
+    let relay_unit = std::fs::read_to_string(out.join("base/stmr-relay.service")).unwrap();
+    assert!(relay_unit.contains("--connect tls/") && !relay_unit.contains("--insecure"), "{relay_unit}");
+    // An open render says what it allows, and its relay says --insecure.
+    let open = tmp.path().join("open");
+    let o = Command::new(bin("stmr"))
+        .args(["deploy", "render", "--insecure"])
+        .arg(&good)
+        .arg("--out")
+        .arg(&open)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("can drive every robot"), "{err}");
+    assert!(!open.join("ca/ca.pem").exists());
+    let relay_unit = std::fs::read_to_string(open.join("base/stmr-relay.service")).unwrap();
+    assert!(relay_unit.contains(" --insecure"), "{relay_unit}");
+}
+
+#[test]
+fn the_relay_refuses_a_plain_link_unless_told() {
+    let tmp = tempfile::tempdir().unwrap();
+    let fleet = fleet_file(tmp.path(), free_port(), 5.0);
+    let o = Command::new(bin("stmr-world"))
+        .args(["relay", "--fleet"])
+        .arg(&fleet)
+        .args(["--out"])
+        .arg(tmp.path().join("run"))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success(), "the relay started on a plain link: {err}");
+    assert!(err.contains("is a plain link") && err.contains("--insecure"), "{err}");
+    assert!(!tmp.path().join("run").exists(), "nothing ran");
 }
 
 #[test]

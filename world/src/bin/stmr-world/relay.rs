@@ -41,9 +41,27 @@ pub struct RelayArgs {
     /// Also wait for a monitor before tick 0, so that it sees the whole run.
     #[arg(long)]
     wait_monitor: bool,
+    /// Allow a plain (unencrypted, unauthenticated) link to the router: `tcp/` or `udp/`. Refused
+    /// otherwise, because on an open network anyone could then drive the robots. For a bench
+    /// network, or robots simulated on this machine.
+    #[arg(long)]
+    insecure: bool,
     /// Stop when standard input closes.
     #[arg(long, hide = true)]
     parent_watch: bool,
+}
+
+/// The relay drives real robots: a plain link is refused unless asked for.
+fn check_secure(endpoint: &str, insecure: bool) -> anyhow::Result<()> {
+    let plain = ["tcp/", "udp/"].iter().any(|p| endpoint.starts_with(p));
+    if plain && !insecure {
+        anyhow::bail!(
+            "{endpoint} is a plain link: anyone who can reach that router could drive the robots. Use a TLS \
+             deployment (`stmr deploy render`, then `--connect tls/…` with its `--config`), or pass --insecure \
+             on an isolated network"
+        );
+    }
+    Ok(())
 }
 
 /// Resolve the fleet's scenario: `--scenario`, else a file named relative to the fleet file,
@@ -87,6 +105,7 @@ pub async fn main(args: RelayArgs) -> anyhow::Result<()> {
     let fleet = Fleet::from_toml_str(&text, &args.fleet.display().to_string())?;
     let scenario = load_scenario(&args, &fleet)?;
     let out = args.out.clone().unwrap_or_else(|| PathBuf::from("runs").join(format!("{}-relay", scenario.name)));
+    check_secure(args.connect.as_deref().unwrap_or(&fleet.router), args.insecure)?;
     let zargs = fleet_client(&fleet, args.connect.as_deref(), args.config.as_deref());
     let swarm = zargs.swarm()?;
     let session = zargs.open(Mode::Client).await?;
