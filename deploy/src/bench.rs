@@ -473,3 +473,113 @@ pub async fn measure_floors(bin_dir: &Path, count: u64) -> Result<Floors, BenchE
     let _ = router.close().await;
     Ok(Floors { to_router: to_router?, to_router_paced: to_router_paced?, via_router: via_router? })
 }
+
+/// Resident memory of one group of a run's processes at one moment (MiB).
+#[derive(Debug, Clone, Copy, Default, Serialize)]
+pub struct GroupMemory {
+    pub processes: usize,
+    pub rss_max_mib: f64,
+    pub rss_mean_mib: f64,
+}
+
+fn group_memory(name: &str) -> GroupMemory {
+    let m = children_memory(name);
+    let mib = |kib: u64| kib as f64 / 1024.0;
+    GroupMemory {
+        processes: m.len(),
+        rss_max_mib: m.iter().map(|x| mib(x.rss)).fold(0.0, f64::max),
+        rss_mean_mib: if m.is_empty() { 0.0 } else { m.iter().map(|x| mib(x.rss)).sum::<f64>() / m.len() as f64 },
+    }
+}
+
+/// What a long real-time run did: its ticks, what was missed and dropped, and every process
+/// group's resident memory near its start (5 % of the ticks) and its end (95 %).
+#[derive(Debug, Clone, Serialize)]
+pub struct SoakReport {
+    pub agents: u32,
+    pub minutes: f64,
+    pub ticks: u64,
+    pub agent_ticks: u64,
+    pub missed_agent_ticks: u64,
+    pub late_world_ticks: u64,
+    pub p50_ms: f64,
+    pub p99_ms: f64,
+    pub max_ms: f64,
+    pub dropped_total: u64,
+    pub healthy: bool,
+    pub problems: Vec<String>,
+    /// `stmr-world`, `stmr-monitor`, `stmr-agent`: (near the start, near the end).
+    pub memory: std::collections::BTreeMap<String, (GroupMemory, GroupMemory)>,
+    pub machine: String,
+    pub cores: usize,
+}
+
+/// `stmr bench --soak`: one real-time run of `agents` for `minutes`.
+pub async fn soak(opts: &BenchOptions, agents: u32, minutes: f64) -> Result<SoakReport, BenchError> {
+    let mut scenario = opts.scenario.clone();
+    scenario.agents = agents;
+    scenario.duration = minutes * 60.0;
+    let dir = opts.out.join(format!("soak-{agents}"));
+    let up_opts = UpOptions {
+        scenario,
+        out: dir.clone(),
+        realtime: true,
+        swarm: "soak".to_owned(),
+        port: None,
+        connect: None,
+        topology: opts.topology,
+        bin_dir: opts.bin_dir.clone(),
+        no_monitor: false,
+        deadline_ms: None,
+        announce: false,
+    };
+    const GROUPS: [&str; 3] = ["stmr-world", "stmr-monitor", "stmr-agent"];
+    let mut marks: Vec<Vec<GroupMemory>> = Vec::new();
+    let outcome = up(&up_opts, std::future::pending(), |tick, ticks| {
+        let due = match marks.len() {
+            0 => ticks / 20,
+            1 => ticks * 19 / 20,
+            _ => return,
+        };
+        if ticks > 0 && tick >= due {
+            marks.push(GROUPS.iter().map(|g| group_memory(g)).collect());
+        }
+    })
+    .await
+    .map_err(|source| BenchError::Up { agents, source })?;
+    let summary = Summary::read(&outcome.summary)?;
+    let degraded_only = !summary.healthy && outcome.failed.iter().all(|(name, _)| name == "world");
+    if !outcome.failed.is_empty() && !degraded_only {
+        return Err(BenchError::Failed { agents, failed: outcome.failed });
+    }
+    let Some(runtime) = summary.runtime.clone() else {
+        return Err(BenchError::Failed {
+            agents,
+            failed: vec![("world".to_owned(), "no runtime in summary.json".to_owned())],
+        });
+    };
+    let latency = runtime.latency.clone().unwrap_or_else(|| stmr_rundir::Latency::from_samples(Vec::new(), 0, 0));
+    let mut memory = std::collections::BTreeMap::new();
+    if let [start, end] = marks.as_slice() {
+        for (i, g) in GROUPS.iter().enumerate() {
+            memory.insert((*g).to_owned(), (start[i], end[i]));
+        }
+    }
+    Ok(SoakReport {
+        agents,
+        minutes,
+        ticks: summary.ticks,
+        agent_ticks: (summary.ticks + 1) * u64::from(agents),
+        missed_agent_ticks: latency.missed_ticks,
+        late_world_ticks: latency.late_world_ticks,
+        p50_ms: latency.p50_ms,
+        p99_ms: latency.p99_ms,
+        max_ms: latency.max_ms,
+        dropped_total: runtime.dropped_total,
+        healthy: summary.healthy,
+        problems: runtime.problems,
+        memory,
+        machine: cpu_model(),
+        cores: std::thread::available_parallelism().map_or(1, std::num::NonZero::get),
+    })
+}

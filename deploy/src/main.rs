@@ -195,6 +195,21 @@ struct BenchArgs {
     /// Print the report as JSON (the table goes to stderr).
     #[arg(long)]
     json: bool,
+    /// Instead of the table: one real-time run of `--soak-agents` agents for this many minutes,
+    /// reporting missed ticks, drops and every process's resident memory near its start and end
+    /// (`OUT/soak.json`).
+    #[arg(long, value_name = "MINUTES", value_parser = positive_minutes)]
+    soak: Option<f64>,
+    /// Agents of the soak run.
+    #[arg(long, default_value_t = 50, requires = "soak")]
+    soak_agents: u32,
+}
+
+fn positive_minutes(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(m) if m.is_finite() && m > 0.0 && m <= 7.0 * 24.0 * 60.0 => Ok(m),
+        _ => Err(format!("{s:?} is not a number of minutes in (0, 10080]")),
+    }
 }
 
 #[derive(Debug, clap::Args)]
@@ -520,6 +535,41 @@ async fn bench_cmd(args: BenchArgs) -> anyhow::Result<()> {
         topology: args.router,
     };
     let json = args.json;
+    if let Some(minutes) = args.soak {
+        out!("soak: {} agents in real time for {minutes} min…", args.soak_agents);
+        let r = stmr_deploy::bench::soak(&opts, args.soak_agents, minutes).await?;
+        let text = serde_json::to_string_pretty(&r)?;
+        std::fs::write(args.out.join("soak.json"), format!("{text}\n")).context("writing soak.json")?;
+        if json {
+            out!("{text}");
+            return Ok(());
+        }
+        out!(
+            "soak N = {} for {minutes} min: {} ticks, missed {} of {} agent-ticks, world late {} ticks, p50 {:.2} ms, p99 {:.2} ms, max {:.1} ms, {} drops, {}",
+            r.agents,
+            r.ticks,
+            r.missed_agent_ticks,
+            r.agent_ticks,
+            r.late_world_ticks,
+            r.p50_ms,
+            r.p99_ms,
+            r.max_ms,
+            r.dropped_total,
+            if r.healthy { "healthy".to_owned() } else { format!("degraded: {}", r.problems.join("; ")) }
+        );
+        for (group, (a, b)) in &r.memory {
+            out!(
+                "  {group:<13} ×{:<3} resident at 5 %: max {:.1} MiB, mean {:.1}; at 95 %: max {:.1} MiB, mean {:.1}",
+                b.processes,
+                a.rss_max_mib,
+                a.rss_mean_mib,
+                b.rss_max_mib,
+                b.rss_mean_mib
+            );
+        }
+        out!("machine: {} ({} cores); JSON in {}", r.machine, r.cores, args.out.join("soak.json").display());
+        return Ok(());
+    }
     let report =
         stmr_deploy::bench::bench(&opts, |line| if json { eprintln!("{line}") } else { out!("{line}") }).await?;
     let text = serde_json::to_string_pretty(&report)?;
