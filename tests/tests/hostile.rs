@@ -63,6 +63,12 @@ async fn garbage_on_every_key_is_counted_and_changes_nothing() {
             &port.to_string(),
             "--out",
             out.to_str().unwrap(),
+            // The flood (about 100,000 payloads a second) goes through the world, which hosts
+            // the router: on a loaded 2-core machine in a debug build it can hold a tick for
+            // seconds. Identity needs every agent to answer every tick, however slowly, so the
+            // lockstep deadline is no part of what this test measures.
+            "--deadline-ms",
+            "20000",
         ],
         Some(&log),
     );

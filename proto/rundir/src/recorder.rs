@@ -78,6 +78,80 @@ impl Latency {
     }
 }
 
+/// Latency samples of a run of any length in bounded memory: logarithmic bins 0.5 % wide from
+/// 1 µs to about 1,000 s (a value is reported as its bin's geometric middle, within 0.25 %),
+/// the maximum exact. [`Latency::from_samples`] keeps every sample; this is for a run loop that
+/// records one per agent-tick for hours.
+#[derive(Debug, Clone)]
+pub struct LatencyHistogram {
+    bins: Vec<u64>,
+    samples: u64,
+    max_ms: f64,
+}
+
+impl Default for LatencyHistogram {
+    fn default() -> Self {
+        Self { bins: vec![0; Self::BINS], samples: 0, max_ms: 0.0 }
+    }
+}
+
+impl LatencyHistogram {
+    const LOWEST_MS: f64 = 1e-3;
+    const RATIO: f64 = 1.005;
+    /// ln(1e9) / ln(1.005): 1 µs to 1,000 s.
+    const BINS: usize = 4155;
+
+    fn bin(ms: f64) -> usize {
+        if ms.is_nan() || ms <= Self::LOWEST_MS {
+            return 0;
+        }
+        // Finite and positive, below BINS after the clamp: the cast is exact.
+        #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
+        let i = ((ms / Self::LOWEST_MS).ln() / Self::RATIO.ln()).floor().min((Self::BINS - 1) as f64) as usize;
+        i
+    }
+
+    /// Record one sample (ms).
+    pub fn record(&mut self, ms: f64) {
+        self.bins[Self::bin(ms)] += 1;
+        self.samples += 1;
+        if ms > self.max_ms {
+            self.max_ms = ms;
+        }
+    }
+
+    /// The statistics, with the run's tick counts: nearest-rank percentiles as
+    /// [`Latency::from_samples`] takes them, to the bins' resolution.
+    #[must_use]
+    pub fn finish(&self, missed_ticks: u64, late_world_ticks: u64) -> Latency {
+        let pct = |p: f64| {
+            if self.samples == 0 {
+                return 0.0;
+            }
+            // The rank is at most samples − 1: the cast is exact.
+            #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
+            let rank = ((self.samples - 1) as f64 * p).round() as u64;
+            let mut seen = 0;
+            for (i, &n) in self.bins.iter().enumerate() {
+                seen += n;
+                if seen > rank {
+                    let middle = Self::LOWEST_MS * Self::RATIO.powf(i as f64 + 0.5);
+                    return middle.min(self.max_ms);
+                }
+            }
+            self.max_ms
+        };
+        Latency {
+            samples: self.samples,
+            p50_ms: pct(0.5),
+            p99_ms: pct(0.99),
+            max_ms: self.max_ms,
+            missed_ticks,
+            late_world_ticks,
+        }
+    }
+}
+
 /// What a distributed run adds to the summary.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct RuntimeSummary {
@@ -269,6 +343,34 @@ impl Recorder {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_histogram_gives_the_exact_percentiles_to_its_resolution() {
+        use rand::{RngExt, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        for n in [1usize, 2, 3, 100, 20_000] {
+            // Latency-like: mostly a few ms, a long tail, some exact zeros.
+            let samples: Vec<f64> = (0..n)
+                .map(|_| match rng.random_range(0..10) {
+                    0 => 0.0,
+                    1 => rng.random_range(10.0..500.0),
+                    _ => rng.random_range(0.2..8.0),
+                })
+                .collect();
+            let mut h = LatencyHistogram::default();
+            for &x in &samples {
+                h.record(x);
+            }
+            let (got, want) = (h.finish(3, 4), Latency::from_samples(samples, 3, 4));
+            assert_eq!((got.samples, got.missed_ticks, got.late_world_ticks), (want.samples, 3, 4));
+            assert_eq!(got.max_ms, want.max_ms, "the maximum is exact");
+            for (g, w) in [(got.p50_ms, want.p50_ms), (got.p99_ms, want.p99_ms)] {
+                // Within the bin (0.5 %), or both in the lowest bin (≤ 1 µs).
+                assert!((g - w).abs() <= w * 0.0051 || (w <= 1e-3 && g <= 1.01e-3), "{n} samples: {g} for {w}");
+            }
+        }
+        assert_eq!(LatencyHistogram::default().finish(0, 0), Latency::from_samples(Vec::new(), 0, 0));
+    }
 
     fn summary() -> Summary {
         let text = "name = \"s\"\nagents = 2\ndt = 0.05\nduration = 1.0\nspeed = 0.1\n";

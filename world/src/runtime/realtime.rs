@@ -12,7 +12,7 @@ use std::time::Instant;
 use stmr_proto::drops::SharedDrops;
 use stmr_proto::{AgentId, AttentionReport, PoseFrame, VelocityCommand};
 use stmr_ros2::Odometry;
-use stmr_rundir::Latency;
+use stmr_rundir::LatencyHistogram;
 use tokio::sync::mpsc::Receiver;
 
 use super::inbound::{Inbound, dropped};
@@ -86,7 +86,8 @@ pub(super) async fn run<B: Backend, S: Future<Output = ()>>(
     let ticks = scenario.ticks();
     let dt = scenario.dt;
     let mut ending = Ending { tick: 0, stamp: 0.0, interrupted: !assembled, latency: None, error: None };
-    let mut latencies: Vec<f64> = Vec::new();
+    // One sample per agent-tick for as long as the run goes: binned, in bounded memory.
+    let mut latencies = LatencyHistogram::default();
     let (mut missed, mut late_world) = (0u64, 0u64);
     if assembled {
         let period = stmr_net::seconds("dt", dt)?;
@@ -131,7 +132,7 @@ pub(super) async fn run<B: Backend, S: Future<Output = ()>>(
                         Some(Inbound::Cmd { cmd, attention, at }) => {
                             let taken = backend.command(k, cmd, at, events, drops).await;
                             if taken && cmd.tick == k {
-                                latencies.push(at.saturating_duration_since(published).as_secs_f64() * 1e3);
+                                latencies.record(at.saturating_duration_since(published).as_secs_f64() * 1e3);
                             }
                             if let Some(a) = attention
                                 && reports.get(&a.agent).is_none_or(|r| a.tick >= r.tick)
@@ -154,7 +155,7 @@ pub(super) async fn run<B: Backend, S: Future<Output = ()>>(
             Ok(interrupted) => ending.interrupted = interrupted,
             Err(e) => ending.error = Some(e),
         }
-        ending.latency = Some(Latency::from_samples(latencies, missed, late_world));
+        ending.latency = Some(latencies.finish(missed, late_world));
     }
     // Whatever ended the run: every robot gets zero velocity first.
     backend.stop_all().await;
