@@ -218,20 +218,17 @@ fn children_memory(name: &str) -> Vec<Memory> {
         .collect()
 }
 
-async fn one_run(
-    opts: &BenchOptions,
-    agents: u32,
-    realtime: bool,
-    dir: &Path,
-) -> Result<(Summary, f64, Vec<Memory>, Option<Steady>), BenchError> {
+/// The `stmr up` of one measured run: the bench's scenario with `agents` for `seconds`, with a
+/// monitor, on the bench's topology.
+fn run_options(opts: &BenchOptions, agents: u32, seconds: f64, realtime: bool, dir: &Path, swarm: &str) -> UpOptions {
     let mut scenario = opts.scenario.clone();
     scenario.agents = agents;
-    scenario.duration = opts.seconds;
-    let up_opts = UpOptions {
+    scenario.duration = seconds;
+    UpOptions {
         scenario,
         out: dir.to_owned(),
         realtime,
-        swarm: "bench".to_owned(),
+        swarm: swarm.to_owned(),
         port: None,
         connect: None,
         topology: opts.topology,
@@ -239,7 +236,16 @@ async fn one_run(
         no_monitor: false,
         deadline_ms: None,
         announce: false,
-    };
+    }
+}
+
+async fn one_run(
+    opts: &BenchOptions,
+    agents: u32,
+    realtime: bool,
+    dir: &Path,
+) -> Result<(Summary, f64, Vec<Memory>, Option<Steady>), BenchError> {
+    let up_opts = run_options(opts, agents, opts.seconds, realtime, dir, "bench");
     let start = Instant::now();
     // Snapshots of every process's usage at 20 % and 90 % of the ticks, and the agents' resident
     // memory at both (sampled there only, so that measuring costs nothing in between).
@@ -516,23 +522,8 @@ pub struct SoakReport {
 
 /// `stmr bench --soak`: one real-time run of `agents` for `minutes`.
 pub async fn soak(opts: &BenchOptions, agents: u32, minutes: f64) -> Result<SoakReport, BenchError> {
-    let mut scenario = opts.scenario.clone();
-    scenario.agents = agents;
-    scenario.duration = minutes * 60.0;
     let dir = opts.out.join(format!("soak-{agents}"));
-    let up_opts = UpOptions {
-        scenario,
-        out: dir.clone(),
-        realtime: true,
-        swarm: "soak".to_owned(),
-        port: None,
-        connect: None,
-        topology: opts.topology,
-        bin_dir: opts.bin_dir.clone(),
-        no_monitor: false,
-        deadline_ms: None,
-        announce: false,
-    };
+    let up_opts = run_options(opts, agents, minutes * 60.0, true, &dir, "soak");
     const GROUPS: [&str; 3] = ["stmr-world", "stmr-monitor", "stmr-agent"];
     let mut marks: Vec<Vec<GroupMemory>> = Vec::new();
     let outcome = up(&up_opts, std::future::pending(), |tick, ticks| {
