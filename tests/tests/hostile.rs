@@ -114,9 +114,16 @@ async fn garbage_on_every_key_is_counted_and_changes_nothing() {
     // An agent id outside the swarm announcing itself.
     let _intruder = session.liveliness().declare_token(swarm.key(Key::AliveAgent(42))).await.unwrap();
     // Lying drop counters: garbage for a real agent, well-formed counts for an agent that does not
-    // exist. The world and the monitor count both and keep the real agent's own answer.
+    // exist. The world and the monitor count both and keep the real agent's own answer. They are
+    // served from a second, quiet session: replies from the flooding one would wait behind its
+    // own flood and could miss the world's 2 s query at the end.
+    let quiet = zenoh::open(
+        ZenohArgs::client(&format!("tcp/127.0.0.1:{port}"), "default").config(stmr_net::Mode::Client).unwrap(),
+    )
+    .await
+    .unwrap();
     let garbage_key = swarm.key(Key::AgentDrops(1));
-    let _fake_drops = session
+    let _fake_drops = quiet
         .declare_queryable(garbage_key.clone())
         .callback(move |q| {
             let _ = zenoh::Wait::wait(q.reply(garbage_key.as_str(), vec![PROTOCOL_VERSION + 3, 1, 2]));
@@ -125,7 +132,7 @@ async fn garbage_on_every_key_is_counted_and_changes_nothing() {
         .unwrap();
     let ghost_key = swarm.key(Key::AgentDrops(77));
     let ghost_counts = encode(&DropCounts { counts: vec![("frame/decode".into(), 1_000_000)] }).unwrap();
-    let _ghost_drops = session
+    let _ghost_drops = quiet
         .declare_queryable(ghost_key.clone())
         .callback(move |q| {
             let _ = zenoh::Wait::wait(q.reply(ghost_key.as_str(), ghost_counts.clone()));
@@ -162,6 +169,7 @@ async fn garbage_on_every_key_is_counted_and_changes_nothing() {
     let text = std::fs::read_to_string(&log).unwrap_or_default();
     assert!(status.0.is_some_and(|s| s.success()), "stmr up failed under garbage ({sent} payloads sent):\n{text}");
     session.close().await.unwrap();
+    let _ = quiet.close().await;
 
     let local = tmp.path().join("sim");
     sim(&["turtlebot-5", "--set", "duration=6", "--seed", "5"], &local);
