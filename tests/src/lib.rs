@@ -9,6 +9,9 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
 use std::time::{Duration, Instant};
 
+pub mod netns;
+pub mod proxy;
+
 /// Path of a workspace binary, next to the running test executable (`target/<profile>/`).
 ///
 /// # Panics
@@ -99,7 +102,18 @@ impl Reaped {
 
     /// [`Reaped::spawn`] with extra environment variables (e.g. `RUST_LOG`).
     pub fn spawn_with_env(name: &str, args: &[&str], env: &[(&str, &str)], log: Option<&Path>) -> Self {
-        let mut cmd = Command::new(bin(name));
+        Self::spawn_program(bin(name), args, env, log)
+    }
+
+    /// Start any `program` (a path, or a name looked up in `PATH`) with `args`.
+    pub fn spawn_program(
+        program: impl AsRef<std::ffi::OsStr>,
+        args: &[&str],
+        env: &[(&str, &str)],
+        log: Option<&Path>,
+    ) -> Self {
+        let program = program.as_ref();
+        let mut cmd = Command::new(program);
         cmd.args(args).envs(env.iter().copied()).stdin(Stdio::null());
         match log {
             Some(p) => {
@@ -110,7 +124,7 @@ impl Reaped {
                 cmd.stdout(Stdio::null()).stderr(Stdio::null());
             }
         }
-        Self(cmd.spawn().unwrap_or_else(|e| panic!("starting {name}: {e}")))
+        Self(cmd.spawn().unwrap_or_else(|e| panic!("starting {}: {e}", program.display())))
     }
 
     #[must_use]

@@ -40,7 +40,10 @@ pub struct Event {
     pub detail: String,
 }
 
-/// Pose-to-command latency statistics (real time), in milliseconds.
+/// Pose-to-command latency statistics (real time), in milliseconds: from the world's
+/// publication of a frame to the arrival of each agent's first command decided on it, late
+/// ones included (a command that misses its tick but arrives within the watchdog's reach is
+/// still driven on, and is counted in `missed_ticks` as well).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Latency {
     pub samples: u64,

@@ -373,7 +373,7 @@ pub async fn run(session: &Session, options: Options, shutdown: impl Future<Outp
             realtime::run(ctx, backend, window, ready_by, wait_monitor, &mut shutdown).await?
         }
         Clock::Relay { fleet, watchdog } => {
-            let backend = relay::Relay::new(session, fleet, *watchdog, start_timeout, started).await?;
+            let backend = relay::Relay::new(session, fleet, *watchdog, start_timeout, started, drops.clone()).await?;
             let window = ticks_within(*watchdog, scenario.dt);
             realtime::run(ctx, backend, window, ready_by, wait_monitor, &mut shutdown).await?
         }

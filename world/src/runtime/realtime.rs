@@ -4,7 +4,7 @@
 //! [`Backend`]'s business: integrating the latest commands (`sim.rs`) or sampling the robots'
 //! latest odometry (`relay.rs`), which also forwards each command to its robot as it arrives.
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, VecDeque};
 use std::future::Future;
 use std::pin::Pin;
 use std::time::Instant;
@@ -96,7 +96,12 @@ pub(super) async fn run<B: Backend, S: Future<Output = ()>>(
         interval.tick().await;
         let mut frame = backend.start(events).await;
         let mut reports: BTreeMap<AgentId, AttentionReport> = BTreeMap::new();
-        let mut published = Instant::now();
+        // When each frame still within the watchdog's reach went out: a late command's latency
+        // is measured from its own frame (a command that was never on time is still recorded).
+        let mut published: VecDeque<(u64, Instant)> = VecDeque::with_capacity(window as usize + 2);
+        published.push_back((frame.tick, Instant::now()));
+        // The newest tick each agent's latency was taken for (ids are the run's own: < N).
+        let mut timed: BTreeMap<AgentId, u64> = BTreeMap::new();
         let result = async {
             outputs.publish(&frame).await?;
             loop {
@@ -119,7 +124,10 @@ pub(super) async fn run<B: Backend, S: Future<Output = ()>>(
                         }
                         frame = backend.advance(k, &applied, events).await;
                         outputs.publish(&frame).await?;
-                        published = Instant::now();
+                        if published.len() > window as usize {
+                            published.pop_front();
+                        }
+                        published.push_back((frame.tick, Instant::now()));
                     }
                     m = rx.recv() => match m {
                         None => return Err(RunError::ChannelClosed),
@@ -131,8 +139,14 @@ pub(super) async fn run<B: Backend, S: Future<Output = ()>>(
                         }
                         Some(Inbound::Cmd { cmd, attention, at }) => {
                             let taken = backend.command(k, cmd, at, events, drops).await;
-                            if taken && cmd.tick == k {
-                                latencies.record(at.saturating_duration_since(published).as_secs_f64() * 1e3);
+                            // Each agent-tick's first command only (the relay's repeats are
+                            // refused, and the simulator keeps the newest).
+                            if taken
+                                && let Some((_, sent)) = published.iter().find(|(t, _)| *t == cmd.tick)
+                                && timed.get(&cmd.agent).is_none_or(|t| cmd.tick > *t)
+                            {
+                                timed.insert(cmd.agent, cmd.tick);
+                                latencies.record(at.saturating_duration_since(*sent).as_secs_f64() * 1e3);
                             }
                             if let Some(a) = attention
                                 && reports.get(&a.agent).is_none_or(|r| a.tick >= r.tick)

@@ -23,7 +23,7 @@ use zenoh::qos::CongestionControl;
 use super::inbound::{Inbound, dropped};
 use super::realtime::Backend;
 use super::{Events, RunError};
-use crate::relay::{Hold, Watchdog, arena_pose, cmd_vel_payload, saturate};
+use crate::relay::{Hold, OdomAge, OdomClock, Watchdog, arena_pose, cmd_vel_payload, saturate};
 
 fn unix_now() -> f64 {
     SystemTime::now().duration_since(UNIX_EPOCH).map(|d| d.as_secs_f64()).unwrap_or(0.0)
@@ -62,6 +62,10 @@ struct RobotState {
     out: CmdOut,
     watchdog: Watchdog,
     odom: Option<Box<Odometry>>,
+    /// How late its odometry arrives.
+    clock: OdomClock,
+    /// Whether its odometry was last seen late (reported once per episode).
+    late: bool,
     /// Why it is held, when it is, and whether that hold was reported (the wait for a first
     /// command, at the start of every run, is not).
     hold: Option<(Hold, bool)>,
@@ -81,6 +85,7 @@ pub(super) struct Relay {
     /// Robots in the frame last published.
     posed: usize,
     start_timeout: Duration,
+    drops: SharedDrops,
 }
 
 impl Relay {
@@ -92,6 +97,7 @@ impl Relay {
         watchdog: Duration,
         start_timeout: Duration,
         started: Instant,
+        drops: SharedDrops,
     ) -> Result<Self, NetError> {
         let zid = session.zid().to_le_bytes();
         let mut robots = Vec::new();
@@ -105,6 +111,8 @@ impl Relay {
                 out: CmdOut { robot: r.clone(), publisher, sequence: 0, gid: publisher_gid(zid, r.id) },
                 watchdog: Watchdog::default(),
                 odom: None,
+                clock: OdomClock::default(),
+                late: false,
                 hold: None,
             });
         }
@@ -117,6 +125,7 @@ impl Relay {
             forwarded: std::collections::BTreeMap::new(),
             posed: 0,
             start_timeout,
+            drops,
         };
         relay.stop_all().await;
         Ok(relay)
@@ -139,7 +148,8 @@ impl Relay {
         let now = self.now();
         for i in 0..self.robots.len() {
             let w = &self.robots[i].watchdog;
-            let (check, never_commanded) = (w.check(now, self.watchdog, self.odom_timeout), w.last_cmd.is_none());
+            let held = self.robots[i].hold.map(|(h, _)| h);
+            let (check, never_commanded) = (w.check(now, self.watchdog, self.odom_timeout, held), w.last_cmd.is_none());
             match check {
                 Ok(()) => {
                     if let Some((h, true)) = self.robots[i].hold.take() {
@@ -159,9 +169,10 @@ impl Relay {
                             Hold::AgentSilent => {
                                 format!("no command for {} ms; stopped", (self.watchdog * 1e3).round())
                             }
-                            Hold::OdometryStale => {
-                                format!("no odometry for {} ms; stopped", (self.odom_timeout * 1e3).round())
-                            }
+                            Hold::OdometryStale => format!(
+                                "no odometry taken in the last {} ms has arrived; stopped",
+                                (self.odom_timeout * 1e3).round()
+                            ),
                             Hold::NoAgent => "agent gone; stopped".to_owned(),
                         };
                         events.push(k, id, h.kind(), detail);
@@ -280,7 +291,8 @@ impl Backend for Relay {
         }
         self.robots[i].watchdog.last_cmd = Some(at.saturating_duration_since(self.started).as_secs_f64());
         let now = self.now();
-        if self.robots[i].watchdog.check(now, self.watchdog, self.odom_timeout).is_err() {
+        let held = self.robots[i].hold.map(|(h, _)| h);
+        if self.robots[i].watchdog.check(now, self.watchdog, self.odom_timeout, held).is_err() {
             return false;
         }
         // A held robot is released by the command that moves it again, so the record says so
@@ -302,22 +314,46 @@ impl Backend for Relay {
     async fn presence(&mut self, k: u64, agent: AgentId, up: bool, events: &mut Events) {
         let i = agent as usize;
         if let Some(r) = self.robots.get_mut(i) {
-            r.watchdog.agent_alive = up;
+            let was = std::mem::replace(&mut r.watchdog.agent_alive, up);
             if !up {
-                // Stop it now rather than at the next watchdog check.
+                // Stop it now rather than at the next watchdog check. A token that goes again
+                // while its agent is already lost (a router restart replays every token's
+                // departure) is no new event.
                 r.watchdog.last_cmd = None;
                 r.hold = Some((Hold::NoAgent, true));
-                events.push(k, agent, "lost", "liveliness token gone; stopped");
+                if was {
+                    events.push(k, agent, "lost", "liveliness token gone; stopped");
+                }
                 self.stop(i).await;
             }
         }
     }
 
+    /// A robot's odometry sample: fresh as of when it was taken, not when it arrived (a
+    /// sample that queued on a throttled link for a second is a second old), so the
+    /// odometry timeout holds the robot whether its odometry stops or only lags.
     fn odometry(&mut self, robot: usize, odom: Box<Odometry>, at: Instant) {
         let t = at.saturating_duration_since(self.started).as_secs_f64();
-        if let Some(r) = self.robots.get_mut(robot) {
-            r.watchdog.last_odom = Some(t);
-            r.odom = Some(odom);
+        let timeout = self.odom_timeout;
+        let Some(r) = self.robots.get_mut(robot) else { return };
+        match r.clock.observe(odom.header.stamp.as_secs_f64(), t) {
+            OdomAge::OutOfOrder => {
+                let detail = format!("robot {} stamp {:.3} s", r.out.robot.id, odom.header.stamp.as_secs_f64());
+                dropped(&self.drops, "odom", "out-of-order", &detail);
+            }
+            OdomAge::Take { age } => {
+                let late = age > timeout;
+                if late && !r.late {
+                    warn!(
+                        robot = r.out.robot.id,
+                        age_ms = (age * 1e3).round(),
+                        "odometry arrives late; its robot is held"
+                    );
+                }
+                r.late = late;
+                r.watchdog.last_odom = Some(t - age);
+                r.odom = Some(odom);
+            }
         }
     }
 
