@@ -18,6 +18,10 @@ struct Args {
     id: u32,
     #[command(flatten)]
     zenoh: ZenohArgs,
+    /// A fleet file: its router (unless `--connect` is given) and its swarm, for the robot of
+    /// this `--id`, so nothing is copied from it by hand.
+    #[arg(long, value_name = "FLEET.toml", conflicts_with = "swarm")]
+    fleet: Option<PathBuf>,
     /// Scenario file; without it the scenario is fetched from the world's `world/scenario`.
     #[arg(long)]
     scenario: Option<PathBuf>,
@@ -37,6 +41,9 @@ struct Args {
 }
 
 fn main() -> ExitCode {
+    if let Some(code) = stmr_net::docs::generate::<Args>() {
+        return code;
+    }
     // An agent decides on one frame at a time: Zenoh's runtimes on one thread.
     stmr_net::with_zenoh_runtime(stmr_net::SINGLE_THREAD_RUNTIME);
     init_logging();
@@ -57,7 +64,29 @@ fn main() -> ExitCode {
     }
 }
 
-async fn run(args: Args) -> anyhow::Result<()> {
+/// `--fleet`: the fleet's swarm, and its router unless `--connect` names one; `--id` must be one
+/// of its robots.
+fn apply_fleet(args: &mut Args) -> anyhow::Result<()> {
+    let Some(path) = &args.fleet else { return Ok(()) };
+    let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let fleet = stmr_config::fleet::Fleet::from_toml_str(&text, &path.display().to_string())?;
+    if !fleet.robots.iter().any(|r| r.id == args.id) {
+        anyhow::bail!(
+            "--id {}: {} has no robot of that id (its robots: {})",
+            args.id,
+            path.display(),
+            fleet.robots.iter().map(|r| r.id.to_string()).collect::<Vec<_>>().join(", ")
+        );
+    }
+    args.zenoh.swarm.clone_from(&fleet.swarm);
+    if args.zenoh.connect.is_empty() {
+        args.zenoh.connect.push(fleet.router);
+    }
+    Ok(())
+}
+
+async fn run(mut args: Args) -> anyhow::Result<()> {
+    apply_fleet(&mut args)?;
     let scenario = match &args.scenario {
         Some(path) => {
             let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;

@@ -45,9 +45,20 @@ enum Command {
     Paper(PaperArgs),
     /// List the built-in scenarios.
     Scenarios,
+    /// Write man pages and shell completions of stmr, stmr-agent, stmr-world and stmr-monitor
+    /// (each binary also answers `--man-page` and `--completions SHELL` itself).
+    Docs(DocsArgs),
     /// Real robots: render the deployment files of a fleet.
     #[command(subcommand)]
     Deploy(DeployCommand),
+}
+
+#[derive(Debug, clap::Args)]
+struct DocsArgs {
+    /// Output directory: `man/NAME.1` (and `man/NAME-SUBCOMMAND.1`) and
+    /// `completions/{bash,zsh,fish}/…` are written there.
+    #[arg(long, default_value = "docs-out")]
+    out: PathBuf,
 }
 
 #[derive(Debug, Subcommand)]
@@ -242,10 +253,14 @@ struct RouterArgs {
 }
 
 fn main() -> std::process::ExitCode {
+    if let Some(code) = stmr_net::docs::generate::<Cli>() {
+        return code;
+    }
     stmr_net::init_logging();
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Sim(args) => sim(&args),
+        Command::Docs(args) => docs(&args),
         Command::Up(args) => tokio_main(up_cmd(args)),
         Command::Router(args) => tokio_main(async {
             Ok(router(&args.listen, args.config.as_deref(), stmr_net::shutdown_signal(false)).await?)
@@ -279,6 +294,53 @@ fn main() -> std::process::ExitCode {
             std::process::ExitCode::FAILURE
         }
     }
+}
+
+/// The four binaries' man pages and completions, each asked of the binary itself (installed
+/// next to this one).
+fn docs(args: &DocsArgs) -> anyhow::Result<()> {
+    let me = std::env::current_exe().context("finding this executable")?;
+    let dir = me.parent().context("the directory of this executable")?;
+    // Where each shell looks for them: bash-completion's name, zsh's `_name`, fish's `name.fish`.
+    let shells = [("bash", "", ""), ("zsh", "_", ""), ("fish", "", ".fish")];
+    let mut written = 0;
+    for name in ["stmr", "stmr-agent", "stmr-world", "stmr-monitor"] {
+        let bin = dir.join(name);
+        let run = |args: &[&str]| -> anyhow::Result<Vec<u8>> {
+            let o = std::process::Command::new(&bin)
+                .args(args)
+                .output()
+                .with_context(|| format!("running {} (build every binary first: cargo build)", bin.display()))?;
+            anyhow::ensure!(
+                o.status.success(),
+                "{} {}: {}",
+                bin.display(),
+                args.join(" "),
+                String::from_utf8_lossy(&o.stderr)
+            );
+            Ok(o.stdout)
+        };
+        let write = |path: PathBuf, bytes: Vec<u8>| -> anyhow::Result<()> {
+            if let Some(parent) = path.parent() {
+                std::fs::create_dir_all(parent).with_context(|| format!("creating {}", parent.display()))?;
+            }
+            std::fs::write(&path, bytes).with_context(|| format!("writing {}", path.display()))
+        };
+        let man = args.out.join("man");
+        std::fs::create_dir_all(&man).with_context(|| format!("creating {}", man.display()))?;
+        let man = man.to_str().context("a UTF-8 output directory")?;
+        run(&["--man-page", man])?;
+        for (shell, prefix, suffix) in shells {
+            let path = args.out.join("completions").join(shell).join(format!("{prefix}{name}{suffix}"));
+            write(path, run(&["--completions", shell])?)?;
+        }
+        written += 3;
+    }
+    println!(
+        "wrote {written} completion scripts to {0}/completions/<shell>/ and the man pages to {0}/man/ (`man -l {0}/man/stmr.1`)",
+        args.out.display()
+    );
+    Ok(())
 }
 
 fn render(args: &RenderArgs) -> anyhow::Result<()> {
@@ -375,14 +437,33 @@ fn tokio_main(f: impl std::future::Future<Output = anyhow::Result<()>>) -> anyho
     tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build()?.block_on(f)
 }
 
+/// The time left at the mean rate so far, once there is a rate to speak of (half a second and
+/// 1 % in): before that, a guess from the first ticks (which include the start-up) would say
+/// minutes for a run of seconds.
+fn remaining(state: &indicatif::ProgressState, w: &mut dyn std::fmt::Write) {
+    let (pos, elapsed) = (state.pos(), state.elapsed().as_secs_f64());
+    let len = state.len().unwrap_or(0);
+    if pos == 0 || elapsed < 0.5 || pos * 100 < len {
+        let _ = w.write_str("eta …");
+        return;
+    }
+    let left = elapsed * (len.saturating_sub(pos)) as f64 / pos as f64;
+    let _ = if left < 60.0 {
+        write!(w, "eta {left:.0}s")
+    } else {
+        write!(w, "eta {}m{:02}s", (left / 60.0).floor(), (left % 60.0).floor())
+    };
+}
+
 fn progress_bar(len: u64, message: String) -> ProgressBar {
     if !std::io::stderr().is_terminal() {
         return ProgressBar::hidden();
     }
     let bar = ProgressBar::new(len);
     bar.set_style(
-        ProgressStyle::with_template("{spinner} {msg} [{bar:40}] {pos}/{len} ticks ({per_sec}, eta {eta})")
+        ProgressStyle::with_template("{spinner} {msg} [{bar:40}] {pos}/{len} ticks ({per_sec}, {remaining})")
             .unwrap_or_else(|_| ProgressStyle::default_bar())
+            .with_key("remaining", remaining)
             .progress_chars("=> "),
     );
     bar.set_message(message);

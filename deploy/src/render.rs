@@ -207,7 +207,9 @@ fn relay_unit(fleet: &Fleet, tls: Option<&Tls>) -> String {
          # One trial: `systemctl start stmr-relay`; it stops every robot and exits when the scenario ends.\n\
          ExecStart=/bin/sh -c 'exec {BIN}/stmr-world relay --fleet {ETC}/fleet.toml --config {ETC}/zenoh-client.json5{connect} \
          --out /var/lib/stmr/runs/$(date +%%Y%%m%%d-%%H%%M%%S)'\n\
-         StateDirectory=stmr\nKillSignal=SIGTERM\nTimeoutStopSec=10\nRestart=no\n",
+         StateDirectory=stmr\nKillSignal=SIGTERM\nTimeoutStopSec=10\nRestart=no\n\
+         # `systemctl stop` ends a trial early (status 143, after zero velocity to every robot): no failure.\n\
+         SuccessExitStatus=143\n",
         n = fleet.robots.len(),
         swarm = fleet.swarm
     )
@@ -448,6 +450,8 @@ mod tests {
         }
         assert!(get("base/stmr-relay.service").unwrap().contains("stmr-world relay --fleet /etc/stmr/fleet.toml"));
         assert!(get("base/stmr-relay.service").unwrap().contains(" --insecure"), "an open render says so");
+        // The relay's own status for a stop by SIGTERM is no failure of the unit.
+        assert!(get("base/stmr-relay.service").unwrap().contains("\nSuccessExitStatus=143\n"));
     }
 
     #[test]

@@ -78,9 +78,10 @@ fn site(tmp: &Path, seconds: f64, fake_args: &[&str]) -> Site {
     let agents = (0..5)
         .map(|i| {
             let id = i.to_string();
+            // The router and the swarm come from the fleet file, as on a robot.
             Reaped::spawn(
                 "stmr-agent",
-                &["--id", &id, "--connect", &endpoint, "--swarm", "turtlebot", "--exit-when-done"],
+                &["--id", &id, "--fleet", f, "--exit-when-done"],
                 Some(&dir.join(format!("agent-{i}.log"))),
             )
         })
@@ -243,7 +244,10 @@ fn a_killed_agent_stops_its_robot_within_the_watchdog_and_a_killed_relay_stops_e
     let term = unix_now();
     s.relay.signal("TERM");
     let status = s.relay.wait_for(Duration::from_secs(20)).expect("relay did not exit");
-    assert!(!status.success(), "an interrupted relay run is not a success");
+    // Not a success, nor a failure: 128 + SIGTERM, which the rendered unit's
+    // `SuccessExitStatus=143` tells systemd is a normal stop.
+    assert_eq!(status.code(), Some(143), "{status}:\n{}", s.log("relay.log"));
+    assert!(s.log("relay.log").contains("stmr-world: interrupted at tick"), "{}", s.log("relay.log"));
     for i in 0..5 {
         assert!(s.stopped(i), "robot {i} left moving");
         let after = s.commands_of(i, term);
@@ -260,6 +264,41 @@ fn a_killed_agent_stops_its_robot_within_the_watchdog_and_a_killed_relay_stops_e
         let last = truth.iter().rev().find(|r| r[1] == f64::from(i)).unwrap();
         assert_eq!((last[5], last[6]), (0.0, 0.0), "robot {i} still moving at the end");
     }
+}
+
+#[test]
+fn a_relay_that_no_agent_joins_is_no_run() {
+    let _serial = serial();
+    let tmp = tempfile::tempdir().unwrap();
+    let port = free_port();
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let _router = Reaped::spawn("stmr", &["router", "--listen", &endpoint], None);
+    let fleet = fleet_file(tmp.path(), port, 5.0);
+    let f = fleet.to_str().unwrap();
+    let _fake = Reaped::spawn("stmr-world", &["fake-robots", "--fleet", f], None);
+    // The agents run under another swarm name: the relay sees every robot and no agent.
+    let log = tmp.path().join("relay.log");
+    let run = tmp.path().join("run");
+    let args = ["relay", "--fleet", f, "--out", run.to_str().unwrap(), "--start-timeout", "3", "--insecure"];
+    let mut relay = Reaped::spawn("stmr-world", &args, Some(&log));
+    let status = relay.wait_for(Duration::from_secs(30)).expect("the relay did not give up");
+    let text = std::fs::read_to_string(&log).unwrap();
+    assert!(!status.success(), "{text}");
+    assert!(text.contains("none of the 5 agents appeared within 3 s"), "{text}");
+}
+
+#[test]
+fn an_agent_given_a_fleet_refuses_an_id_that_is_not_one_of_its_robots() {
+    let tmp = tempfile::tempdir().unwrap();
+    let fleet = fleet_file(tmp.path(), free_port(), 1.0);
+    let o = Command::new(bin("stmr-agent")).args(["--id", "9", "--fleet"]).arg(&fleet).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success());
+    assert!(err.contains("--id 9") && err.contains("fleet.toml") && err.contains("0, 1, 2, 3, 4"), "{err}");
+    // --swarm would contradict the fleet's.
+    let o =
+        Command::new(bin("stmr-agent")).args(["--id", "1", "--swarm", "x", "--fleet"]).arg(&fleet).output().unwrap();
+    assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("cannot be used with"));
 }
 
 #[test]

@@ -286,6 +286,30 @@ fn compare_overlays_several_runs() {
         let svg = std::fs::read_to_string(out.join(format!("plots/{stem}.svg"))).unwrap();
         assert!(svg.contains("cucker-smale"), "{stem}.svg has no legend entry for the second run");
     }
+    // Two runs that differ only in their sensing are labelled by that difference; two runs of the
+    // same scenario, by their directories.
+    let (c, d) = (tmp.path().join("c"), tmp.path().join("d"));
+    sim(&["paper-sim-20", "--set", "duration=3", "--set", "sensing.position_noise=0.02", "--no-report"], &c);
+    sim(&["paper-sim-20", "--set", "duration=3", "--no-report"], &d);
+    let o = Command::new(bin("stmr-monitor"))
+        .arg("compare")
+        .arg(&a)
+        .arg(&c)
+        .arg(&d)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let md = std::fs::read_to_string(out.join("compare.md")).unwrap();
+    let labels: Vec<&str> =
+        md.lines().skip(4).take(3).map(|l| l.trim_start_matches("| ").split(" | ").next().unwrap()).collect();
+    assert!(
+        labels[0].contains("sensing.position_noise=0.0]") && labels[0].ends_with(a.to_str().unwrap()),
+        "{labels:?}"
+    );
+    assert!(labels[1].contains("sensing.position_noise=0.02]"), "{labels:?}");
+    assert!(labels[2].ends_with(d.to_str().unwrap()), "{labels:?}");
 }
 
 #[test]
@@ -300,4 +324,52 @@ fn a_closed_stdout_is_not_a_crash() {
     drop(child.stdout.take());
     let o = child.wait_with_output().unwrap();
     assert!(o.status.success(), "{:?}: {}", o.status, String::from_utf8_lossy(&o.stderr));
+}
+
+#[test]
+fn man_pages_and_completions_come_from_the_binaries_own_arguments() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("docs");
+    let o = Command::new(bin("stmr")).arg("docs").arg("--out").arg(&out).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    for (name, option) in [
+        ("stmr", "--no-report"),
+        ("stmr-agent", "--scenario-timeout"),
+        ("stmr-world", "--deadline-ms"),
+        ("stmr-monitor", "--exit-when-done"),
+    ] {
+        let man = std::fs::read_to_string(out.join(format!("man/{name}.1"))).unwrap();
+        assert!(
+            man.starts_with(".ie") || man.starts_with(".TH"),
+            "{name}.1 is no man page: {}",
+            &man[..man.len().min(200)]
+        );
+        // Its pages, the subcommands' included, document the option.
+        let pages: String = std::fs::read_dir(out.join("man"))
+            .unwrap()
+            .map(|e| e.unwrap().path())
+            .filter(|p| p.file_name().unwrap().to_str().unwrap().starts_with(name))
+            .map(|p| std::fs::read_to_string(p).unwrap())
+            .collect();
+        assert!(pages.contains(&option.replace('-', "\\-")), "the man pages of {name} lack {option}");
+        let bash = out.join(format!("completions/bash/{name}"));
+        let text = std::fs::read_to_string(&bash).unwrap();
+        assert!(text.contains(option), "the {name} bash completion lacks {option}");
+        // The script is valid bash, and registers a completion for the binary.
+        let check = Command::new("bash").arg("-n").arg(&bash).output().unwrap();
+        assert!(check.status.success(), "{}: {}", bash.display(), String::from_utf8_lossy(&check.stderr));
+        assert!(text.contains("complete -F") && text.contains(name), "{name}");
+        assert!(out.join(format!("completions/zsh/_{name}")).is_file());
+        assert!(out.join(format!("completions/fish/{name}.fish")).is_file());
+    }
+    // A page per subcommand, as stmr.1's list of them names them; none for a hidden one.
+    for sub in ["sim", "up", "router", "bench", "paper", "deploy", "deploy-render", "docs"] {
+        let page = std::fs::read_to_string(out.join(format!("man/stmr-{sub}.1"))).unwrap();
+        assert!(page.contains(".SH SYNOPSIS"), "stmr-{sub}.1");
+    }
+    assert!(!out.join("man/stmr-floor.1").exists(), "a hidden subcommand is documented");
+    // Standard output, too: one page with every subcommand's options.
+    let o = Command::new(bin("stmr-world")).arg("--man-page").output().unwrap();
+    let page = String::from_utf8(o.stdout).unwrap();
+    assert!(page.contains("stmr\\-world relay") && page.contains("\\-\\-watchdog\\-ms"), "{page}");
 }

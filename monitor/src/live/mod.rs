@@ -53,6 +53,26 @@ pub struct Options {
     /// Stop when the world announces the end of the run.
     pub exit_when_done: bool,
     pub display: Display,
+    /// What becomes of each complete tick's metrics row.
+    pub rows: Rows,
+}
+
+/// Where the metrics rows of a live run go.
+pub enum Rows {
+    /// Kept in memory, for [`Outcome::rows`] (a test, a short run).
+    Keep,
+    /// Handed to this sink as each tick completes and not kept: memory stays flat however long
+    /// the run (`stmr-monitor --out` writes its CSV so).
+    Stream(Box<dyn FnMut(&MetricsRow) + Send>),
+}
+
+impl std::fmt::Debug for Rows {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Self::Keep => "Rows::Keep",
+            Self::Stream(_) => "Rows::Stream",
+        })
+    }
 }
 
 /// Why the live monitor stopped with an error.
@@ -71,7 +91,8 @@ pub enum LiveError {
 pub struct Outcome {
     /// The last view (swarm, live agents, latest metrics, drops by process).
     pub view: View,
-    /// The metrics of every complete tick, in order.
+    /// The metrics of every complete tick, in order ([`Rows::Keep`]; empty with
+    /// [`Rows::Stream`]).
     pub rows: Vec<MetricsRow>,
 }
 
@@ -188,7 +209,7 @@ pub async fn run(
     options: Options,
     shutdown: impl Future<Output = ()>,
 ) -> Result<Option<Outcome>, LiveError> {
-    let Options { swarm, scenario_timeout, once, exit_when_done, display } = options;
+    let Options { swarm, scenario_timeout, once, exit_when_done, display, rows: mut sink } = options;
     let swarm = &swarm;
     tokio::pin!(shutdown);
     let scenario = tokio::select! {
@@ -300,6 +321,7 @@ pub async fn run(
     let mut frames = TickGate::new(window, 3);
     let max_pending = usize::try_from(2 * window + 4).unwrap_or(usize::MAX);
     let mut rows: Vec<MetricsRow> = Vec::new();
+    let mut last_tick: Option<u64> = None;
     let mut live = std::collections::BTreeSet::new();
     let mut done = false;
     while !done {
@@ -398,9 +420,10 @@ pub async fn run(
                         drops.count("tick", "no-frame");
                         continue;
                     };
-                    if rows.last().is_some_and(|r| r.tick >= tick) {
+                    if last_tick.is_some_and(|t| t >= tick) {
                         continue;
                     }
+                    last_tick = Some(tick);
                     // Tracker nodes are the scenario's ids; reports in id order.
                     let reports: Vec<AttentionReport> = p.reports.into_values().collect();
                     let row = tracker.observe(tick, f.stamp, &f.poses, &reports);
@@ -414,7 +437,10 @@ pub async fn run(
                     view.history.push(&row);
                     update_drops(&mut view);
                     *current.lock().unwrap_or_else(PoisonError::into_inner) = view.json().to_string();
-                    rows.push(row);
+                    match &mut sink {
+                        Rows::Keep => rows.push(row),
+                        Rows::Stream(f) => f(&row),
+                    }
                     if once {
                         done = true;
                     }

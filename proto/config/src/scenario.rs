@@ -15,20 +15,25 @@ use stmr_proto::Invalid;
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Scenario {
-    /// Short name; run directories are `runs/<name>-<seed>/`.
+    /// Short name; run directories are `runs/<name>-<seed>/`. In a file it defaults to the
+    /// file's name without `.toml`.
+    #[serde(default)]
     pub name: String,
     #[serde(default)]
     pub description: String,
-    /// Number of agents N (ids 0..N−1).
+    /// Number of agents N (ids 0..N−1): the one key every scenario must give.
     pub agents: u32,
     /// Seed of the initial conditions (and of any noise).
     #[serde(default = "default_seed")]
     pub seed: u64,
     /// Step length (s).
+    #[serde(default = "default_dt")]
     pub dt: f64,
     /// Simulated duration (s); the run has round(duration / dt) steps.
+    #[serde(default = "default_duration")]
     pub duration: f64,
     /// Forward speed (m/s): constant for the STMR controllers, initial for every agent.
+    #[serde(default = "default_speed")]
     pub speed: f64,
     #[serde(default)]
     pub initial: Initial,
@@ -50,6 +55,28 @@ pub struct Scenario {
 
 fn default_seed() -> u64 {
     1
+}
+
+/// The defaults of `deploy/scenarios/default.toml`: 20 Hz, 50 s, 0.10 m/s.
+fn default_dt() -> f64 {
+    0.05
+}
+
+fn default_duration() -> f64 {
+    50.0
+}
+
+fn default_speed() -> f64 {
+    0.10
+}
+
+/// A scenario's name from its file: the file name without `.toml`, with any character a run
+/// directory's name may not hold replaced by `-`.
+fn name_from_source(source: &str) -> String {
+    let stem = std::path::Path::new(source).file_stem().and_then(|s| s.to_str()).unwrap_or("");
+    let name: String =
+        stem.chars().map(|c| if c.is_ascii_alphanumeric() || "._-".contains(c) { c } else { '-' }).collect();
+    if name.is_empty() { "scenario".to_owned() } else { name }
 }
 
 /// Initial-condition generator.
@@ -448,6 +475,9 @@ impl Scenario {
                 ScenarioError { file: "--set".into(), line: None, field, message }
             })?;
         }
+        if scenario.name.is_empty() {
+            scenario.name = name_from_source(source);
+        }
         let checked = scenario.check();
         scenario.resolve();
         if let Err(Invalid { field, reason: message }) = checked {
@@ -798,9 +828,20 @@ pub(crate) mod tests {
 
     #[test]
     fn missing_field_is_named() {
-        let text = MINIMAL.replace("speed = 0.1\n", "");
+        let text = MINIMAL.replace("agents = 3\n", "");
         let e = Scenario::from_toml_str(&text, "bad.toml").unwrap_err();
-        assert_eq!(e.field.as_deref(), Some("speed"), "{e}");
+        assert_eq!(e.field.as_deref(), Some("agents"), "{e}");
+    }
+
+    #[test]
+    fn a_scenario_of_only_its_agents_takes_the_defaults_and_its_files_name() {
+        let s = Scenario::from_toml_str("agents = 5\n", "some/dir/my swarm.toml").unwrap();
+        let d = Scenario::from_toml_str(crate::builtin::find("default").unwrap().1, "default.toml").unwrap();
+        assert_eq!((s.name.as_str(), s.agents, s.seed), ("my-swarm", 5, 1));
+        assert_eq!((s.dt, s.duration, s.speed), (d.dt, d.duration, d.speed));
+        // A name given wins.
+        let s = Scenario::from_toml_str("name = \"x\"\nagents = 5\n", "y.toml").unwrap();
+        assert_eq!(s.name, "x");
     }
 
     #[test]

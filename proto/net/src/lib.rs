@@ -315,10 +315,25 @@ pub async fn shutdown_signal(parent_watch: bool) {
             Err(_) => std::future::pending::<()>().await,
         }
     };
-    tokio::select! {
-        _ = tokio::signal::ctrl_c() => {}
-        () = terminate => {}
-        () = stdin_closed => {}
+    let signal = tokio::select! {
+        _ = tokio::signal::ctrl_c() => 2,
+        () = terminate => 15,
+        () = stdin_closed => 0,
+    };
+    STOPPED_BY.store(signal, std::sync::atomic::Ordering::Relaxed);
+}
+
+/// The signal [`shutdown_signal`] ended on (2 SIGINT, 15 SIGTERM), 0 for none or a closed stdin.
+static STOPPED_BY: std::sync::atomic::AtomicU8 = std::sync::atomic::AtomicU8::new(0);
+
+/// The conventional exit status of a process stopped by the signal [`shutdown_signal`] ended on:
+/// 128 + its number (130 for Ctrl-C, 143 for SIGTERM, which a systemd unit can call a success
+/// with `SuccessExitStatus=143`); `None` when no signal stopped it.
+#[must_use]
+pub fn signal_exit_status() -> Option<u8> {
+    match STOPPED_BY.load(std::sync::atomic::Ordering::Relaxed) {
+        0 => None,
+        sig => Some(128 + sig),
     }
 }
 
@@ -543,6 +558,8 @@ pub async fn collect_drops(
 pub fn seconds(name: &str, s: f64) -> Result<std::time::Duration, NetError> {
     std::time::Duration::try_from_secs_f64(s).map_err(|_| NetError::Seconds { name: name.to_owned(), value: s })
 }
+
+pub mod docs;
 
 #[cfg(test)]
 mod tests {

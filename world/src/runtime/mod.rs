@@ -91,10 +91,20 @@ pub enum RunError {
     Codec(#[from] CodecError),
     /// Stopped by the shutdown signal; the run directory (with `summary.json`) is complete up
     /// to `tick`.
-    #[error("interrupted at tick {tick}{}", if *.relay { " (every robot was sent zero velocity; the run directory is complete up to it)" } else { "" })]
+    #[error(
+        "interrupted at tick {tick}: ticks 0–{} are recorded{}",
+        .tick.saturating_sub(1),
+        if *.relay { "; every robot was sent zero velocity" } else { "" }
+    )]
     Interrupted { tick: u64, relay: bool },
     #[error("no odometry from robot(s) {robots:?} within {timeout_s} s: check their bridges and namespaces")]
     NoOdometry { robots: Vec<u32>, timeout_s: f64 },
+    /// Not one agent appeared before the start timeout: a run without agents measures nothing,
+    /// and is most often a wrong `--swarm` or router.
+    #[error(
+        "none of the {expected} agents appeared within {timeout_s} s: are they running, connected to this router, with this --swarm?"
+    )]
+    NoAgents { expected: u32, timeout_s: f64 },
     #[error("inbound channel closed")]
     ChannelClosed,
     /// The run completed but was degraded; its directory is complete and says why too.

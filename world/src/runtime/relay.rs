@@ -247,6 +247,10 @@ impl Backend for Relay {
                     if !missing.is_empty() {
                         return Err(RunError::NoOdometry { robots: missing, timeout_s: self.start_timeout.as_secs_f64() });
                     }
+                    if alive == 0 {
+                        // No robot would move: a wrong --swarm looks like that, and is no run.
+                        return Err(RunError::NoAgents { expected: n as u32, timeout_s: self.start_timeout.as_secs_f64() });
+                    }
                     warn!(alive, expected = n, monitor, "start timeout: running with the agents present");
                     return Ok(true);
                 }

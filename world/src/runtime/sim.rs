@@ -46,7 +46,8 @@ pub(super) async fn assemble<S: Future<Output = ()>>(
 ) -> Result<bool, RunError> {
     let n = scenario.agents as usize;
     let mut monitor = false;
-    let mut note = tokio::time::Instant::now() + NOTE_EVERY;
+    let started = tokio::time::Instant::now();
+    let mut note = started + NOTE_EVERY;
     while presence.alive.len() < n || (wait_monitor && !monitor) {
         tokio::select! {
             () = &mut *shutdown => return Ok(false),
@@ -68,6 +69,10 @@ pub(super) async fn assemble<S: Future<Output = ()>>(
                 Ok(Some(_)) => {}
                 Ok(None) => return Err(RunError::ChannelClosed),
                 Err(_) => {
+                    if presence.alive.is_empty() {
+                        let timeout_s = (ready_by - started).as_secs_f64().round();
+                        return Err(RunError::NoAgents { expected: scenario.agents, timeout_s });
+                    }
                     warn!(present = presence.alive.len(), expected = n, "start timeout: running with the agents present");
                     break;
                 }

@@ -1,6 +1,7 @@
 //! `stmr-monitor compare RUN_DIR...`: the time series of several recorded runs (e.g. one per
 //! controller) overlaid in one set of plots, plus a table of their final metrics.
 
+use std::collections::{BTreeMap, BTreeSet};
 use std::fmt::Write as _;
 use std::fs::File;
 use std::path::PathBuf;
@@ -18,7 +19,7 @@ pub struct CompareArgs {
     /// Run directories (each holds `run.log`).
     #[arg(required = true, num_args = 1..)]
     runs: Vec<PathBuf>,
-    /// Where to write `compare.md` and the plots [default: ./compare/].
+    /// Where to write `compare.md` and the plots.
     #[arg(long, default_value = "compare")]
     out: PathBuf,
 }
@@ -43,16 +44,74 @@ fn load(dir: &std::path::Path) -> anyhow::Result<Recomputed> {
     recompute(log.records, 0)
 }
 
-fn compare(args: &CompareArgs) -> anyhow::Result<()> {
-    let runs: Vec<(String, Recomputed)> = args
-        .runs
+/// Every leaf of a JSON value as `dotted.key` → value.
+fn flatten(prefix: &str, v: &serde_json::Value, out: &mut BTreeMap<String, String>) {
+    match v {
+        serde_json::Value::Object(m) => {
+            for (k, x) in m {
+                let key = if prefix.is_empty() { k.clone() } else { format!("{prefix}.{k}") };
+                flatten(&key, x, out);
+            }
+        }
+        other => {
+            out.insert(prefix.to_owned(), other.to_string());
+        }
+    }
+}
+
+/// One label per run: scenario, controller and seed, and where two runs share those, what else
+/// tells them apart (the first few scenario keys that differ among them, `—` where a run has
+/// no such key), and where even the scenarios are the same, their directories.
+fn labels(runs: &[(PathBuf, Recomputed)]) -> Vec<String> {
+    let base: Vec<String> = runs
         .iter()
-        .map(|d| {
-            let r = load(d)?;
-            let label = format!("{} {} (seed {})", r.scenario.name, r.scenario.controller.kind.name(), r.scenario.seed);
-            Ok((label, r))
+        .map(|(_, r)| format!("{} {} (seed {})", r.scenario.name, r.scenario.controller.kind.name(), r.scenario.seed))
+        .collect();
+    let flat: Vec<BTreeMap<String, String>> = runs
+        .iter()
+        .map(|(_, r)| {
+            let mut m = BTreeMap::new();
+            flatten("", &serde_json::to_value(&r.scenario).unwrap_or_default(), &mut m);
+            m
         })
-        .collect::<anyhow::Result<_>>()?;
+        .collect();
+    let labels: Vec<String> = (0..runs.len())
+        .map(|i| {
+            let group: Vec<usize> = (0..runs.len()).filter(|&j| base[j] == base[i]).collect();
+            if group.len() < 2 {
+                return base[i].clone();
+            }
+            let keys: BTreeSet<&String> = group.iter().flat_map(|&j| flat[j].keys()).collect();
+            let differing: Vec<&String> =
+                keys.into_iter().filter(|k| group.iter().any(|&j| flat[j].get(*k) != flat[group[0]].get(*k))).collect();
+            if differing.is_empty() {
+                return base[i].clone();
+            }
+            let shown: Vec<String> = differing
+                .iter()
+                .take(3)
+                .map(|k| format!("{k}={}", flat[i].get(*k).map_or("—", String::as_str)))
+                .collect();
+            let more = if differing.len() > 3 { ", …" } else { "" };
+            format!("{} [{}{more}]", base[i], shown.join(", "))
+        })
+        .collect();
+    // Runs of the very same scenario: by their directories.
+    (0..runs.len())
+        .map(|i| {
+            if labels.iter().filter(|l| **l == labels[i]).count() > 1 {
+                format!("{} in {}", labels[i], runs[i].0.display())
+            } else {
+                labels[i].clone()
+            }
+        })
+        .collect()
+}
+
+fn compare(args: &CompareArgs) -> anyhow::Result<()> {
+    let loaded: Vec<(PathBuf, Recomputed)> =
+        args.runs.iter().map(|d| Ok((d.clone(), load(d)?))).collect::<anyhow::Result<_>>()?;
+    let runs: Vec<(String, Recomputed)> = labels(&loaded).into_iter().zip(loaded.into_iter().map(|(_, r)| r)).collect();
     let plots = args.out.join("plots");
     std::fs::create_dir_all(&plots).with_context(|| plots.display().to_string())?;
     let mut md = String::from(

@@ -1,11 +1,12 @@
 //! `stmr-monitor`: the live monitor ([`stmr_monitor::live::run`]; a terminal dashboard when
-//! standard output is a terminal, plain lines or JSON otherwise; `metrics.csv` on exit), or a
+//! standard output is a terminal, plain lines or JSON otherwise; `--out` written tick by tick), or a
 //! report from a recorded run (`report`), or several runs compared (`compare`).
 
 use std::fs::File;
 use std::io::{BufWriter, IsTerminal};
 use std::path::PathBuf;
 use std::process::ExitCode;
+use std::sync::{Arc, Mutex, PoisonError};
 
 use anyhow::{Context, anyhow};
 use clap::Parser;
@@ -39,7 +40,7 @@ enum Command {
 struct Args {
     #[command(flatten)]
     zenoh: ZenohArgs,
-    /// Write the metrics of every complete tick to this CSV file on exit.
+    /// Write the metrics of every complete tick to this CSV file, as each completes.
     #[arg(long)]
     out: Option<PathBuf>,
     /// Exit when the world announces the end of the run.
@@ -71,6 +72,9 @@ impl Args {
 }
 
 fn main() -> ExitCode {
+    if let Some(code) = stmr_net::docs::generate::<Cli>() {
+        return code;
+    }
     let cli = Cli::parse();
     // The dashboard owns the terminal: log lines go into it (and to stderr once it closes).
     let logs = (cli.command.is_none() && cli.live.dashboard()).then(LogBuffer::default);
@@ -134,12 +138,39 @@ async fn run(args: Args, logs: Option<LogBuffer>) -> anyhow::Result<()> {
         None if args.json => Display::Json,
         None => Display::Plain,
     };
+    // `--out`: created now (a path that cannot be written fails before anything runs), each
+    // complete tick's row written as it completes, so the monitor's memory stays flat.
+    let csv = match &args.out {
+        Some(path) => {
+            let file = File::create(path).with_context(|| format!("creating {}", path.display()))?;
+            let w = MetricsWriter::new(BufWriter::new(file)).with_context(|| path.display().to_string())?;
+            Some(Arc::new(Mutex::new(Some(w))))
+        }
+        None => None,
+    };
+    let rows = match (&csv, &args.out) {
+        (Some(csv), Some(path)) => {
+            let (csv, path) = (Arc::clone(csv), path.clone());
+            live::Rows::Stream(Box::new(move |row| {
+                let mut guard = csv.lock().unwrap_or_else(PoisonError::into_inner);
+                if let Some(w) = guard.as_mut()
+                    && let Err(e) = w.write_row(row)
+                {
+                    // Said once; the live view goes on without the file.
+                    tracing::error!(file = %path.display(), error = %e, "cannot write the metrics; no more rows go to it");
+                    *guard = None;
+                }
+            }))
+        }
+        _ => live::Rows::Stream(Box::new(|_| {})),
+    };
     let options = Options {
         swarm: args.zenoh.swarm()?,
         scenario_timeout: seconds("--scenario-timeout", args.scenario_timeout)?,
         once: args.once,
         exit_when_done: args.exit_when_done,
         display,
+        rows,
     };
     let session = args.zenoh.open(Mode::Client).await?;
     // A monitor already watching this swarm has seen more of the run than one starting now
@@ -165,12 +196,9 @@ async fn run(args: Args, logs: Option<LogBuffer>) -> anyhow::Result<()> {
             println!("{line}");
         }
     }
-    if let Some(path) = &args.out {
-        let file = File::create(path).with_context(|| format!("creating {}", path.display()))?;
-        let mut w = MetricsWriter::new(BufWriter::new(file)).with_context(|| path.display().to_string())?;
-        for r in &outcome.rows {
-            w.write_row(r).with_context(|| path.display().to_string())?;
-        }
+    if let (Some(csv), Some(path)) = (csv, &args.out)
+        && let Some(w) = csv.lock().unwrap_or_else(PoisonError::into_inner).take()
+    {
         w.finish().with_context(|| path.display().to_string())?;
     }
     Ok(())

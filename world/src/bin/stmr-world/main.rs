@@ -85,6 +85,9 @@ pub struct Args {
 }
 
 fn main() -> ExitCode {
+    if let Some(code) = stmr_net::docs::generate::<Cli>() {
+        return code;
+    }
     // Zenoh's runtimes on one thread, also when the world hosts the router of `stmr up`: 15–25 %
     // less CPU per tick than Zenoh's default pools, the same p99 latency (stmr bench).
     stmr_net::with_zenoh_runtime(stmr_net::SINGLE_THREAD_RUNTIME);
@@ -104,6 +107,15 @@ fn main() -> ExitCode {
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
+        // Stopped by a signal (Ctrl-C, `systemctl stop`): said as what it is, with the
+        // conventional status 128 + the signal, not as an error.
+        Err(e)
+            if e.downcast_ref::<runtime::RunError>()
+                .is_some_and(|r| matches!(r, runtime::RunError::Interrupted { .. })) =>
+        {
+            eprintln!("stmr-world: {e:#}");
+            stmr_net::signal_exit_status().map_or(ExitCode::FAILURE, ExitCode::from)
+        }
         Err(e) => {
             eprintln!("stmr-world: error: {e:#}");
             ExitCode::FAILURE

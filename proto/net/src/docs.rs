@@ -1,0 +1,65 @@
+//! Shell completions and man pages, generated from each binary's own clap definition, so they
+//! never disagree with `--help`. Every binary answers two hidden first arguments:
+//!
+//! - `--completions SHELL` (bash, zsh, fish, elvish, powershell): the completion script on
+//!   standard output;
+//! - `--man-page`: its man page (roff) on standard output, subcommands included; `--man-page DIR`
+//!   writes one page per command and subcommand into DIR instead.
+//!
+//! `stmr docs --out DIR` collects them for all four binaries.
+
+use std::io::Write;
+use std::process::ExitCode;
+
+use clap::CommandFactory;
+
+/// When the first argument asks for completions or a man page, write them for `C` and return
+/// the exit status; otherwise `None` (parse the arguments as usual). Call first in `main`.
+#[must_use]
+pub fn generate<C: CommandFactory>() -> Option<ExitCode> {
+    let mut args = std::env::args().skip(1);
+    let first = args.next()?;
+    let mut cmd = C::command();
+    let name = cmd.get_name().to_owned();
+    let mut out = std::io::stdout().lock();
+    let result = match first.as_str() {
+        "--completions" => {
+            let Some(shell) = args.next().and_then(|s| s.parse::<clap_complete::Shell>().ok()) else {
+                eprintln!("{name}: --completions takes one of bash, zsh, fish, elvish, powershell");
+                return Some(ExitCode::FAILURE);
+            };
+            clap_complete::generate(shell, &mut cmd, name.clone(), &mut out);
+            Ok(())
+        }
+        // With a directory: one page per command and (visible) subcommand, `stmr-sim.1` and so on.
+        "--man-page" => match args.next() {
+            Some(dir) => clap_mangen::generate_to(cmd, &dir),
+            None => man_page(&cmd, &mut out),
+        },
+        _ => return None,
+    };
+    match result.and_then(|()| out.flush()) {
+        Ok(()) => Some(ExitCode::SUCCESS),
+        // A closed pipe (`… --man-page | head`) is the reader's choice, not an error.
+        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => Some(ExitCode::SUCCESS),
+        Err(e) => {
+            eprintln!("{name}: writing: {e}");
+            Some(ExitCode::FAILURE)
+        }
+    }
+}
+
+/// The man page of `cmd`, then one section per subcommand (its name, about and options).
+fn man_page(cmd: &clap::Command, out: &mut dyn Write) -> std::io::Result<()> {
+    let cmd = cmd.clone().disable_help_subcommand(true);
+    clap_mangen::Man::new(cmd.clone()).render(out)?;
+    for sub in cmd.get_subcommands().filter(|s| !s.is_hide_set()) {
+        let sub = sub.clone().name(format!("{} {}", cmd.get_name(), sub.get_name()));
+        let man = clap_mangen::Man::new(sub);
+        man.render_name_section(out)?;
+        man.render_synopsis_section(out)?;
+        man.render_description_section(out)?;
+        man.render_options_section(out)?;
+    }
+    Ok(())
+}
