@@ -2,5 +2,7 @@
 //! and their plots. The metrics themselves are computed by `stmr-metrics`.
 
 #[cfg(feature = "runtime")]
+pub mod foxglove;
+#[cfg(feature = "runtime")]
 pub mod live;
 pub mod plot;

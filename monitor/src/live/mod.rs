@@ -43,7 +43,6 @@ pub enum Display {
 }
 
 /// What the live monitor needs besides its session.
-#[derive(Debug)]
 pub struct Options {
     pub swarm: Swarm,
     /// How long to wait for the world's scenario.
@@ -55,7 +54,27 @@ pub struct Options {
     pub display: Display,
     /// What becomes of each complete tick's metrics row.
     pub rows: Rows,
+    /// Also called with each complete tick (its frame, reports, row and switch count), e.g. to
+    /// stream it to Foxglove.
+    pub on_tick: Option<OnTick>,
 }
+
+impl std::fmt::Debug for Options {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Options")
+            .field("swarm", &self.swarm)
+            .field("scenario_timeout", &self.scenario_timeout)
+            .field("once", &self.once)
+            .field("exit_when_done", &self.exit_when_done)
+            .field("display", &self.display)
+            .field("rows", &self.rows)
+            .field("on_tick", &self.on_tick.is_some())
+            .finish()
+    }
+}
+
+/// A hook on each complete tick: frame, attention reports, metrics row, switches.
+pub type OnTick = Box<dyn FnMut(&PoseFrame, &[AttentionReport], &MetricsRow, u64) + Send>;
 
 /// Where the metrics rows of a live run go.
 pub enum Rows {
@@ -209,7 +228,7 @@ pub async fn run(
     options: Options,
     shutdown: impl Future<Output = ()>,
 ) -> Result<Option<Outcome>, LiveError> {
-    let Options { swarm, scenario_timeout, once, exit_when_done, display, rows: mut sink } = options;
+    let Options { swarm, scenario_timeout, once, exit_when_done, display, rows: mut sink, mut on_tick } = options;
     let swarm = &swarm;
     tokio::pin!(shutdown);
     let scenario = tokio::select! {
@@ -428,6 +447,9 @@ pub async fn run(
                     let reports: Vec<AttentionReport> = p.reports.into_values().collect();
                     let row = tracker.observe(tick, f.stamp, &f.poses, &reports);
                     let switched = reports.iter().filter(|r| r.stmd.is_some_and(|s| s.switched)).count() as u64;
+                    if let Some(hook) = on_tick.as_mut() {
+                        hook(&f, &reports, &row, switched);
+                    }
                     recent.push_back((row.t, switched));
                     while recent.front().is_some_and(|&(t, _)| t <= row.t - 1.0) {
                         recent.pop_front();

@@ -128,6 +128,7 @@ pub async fn start_monitor(net: &Net) -> Running<live::Outcome> {
         exit_when_done: true,
         display: Display::Quiet,
         rows: live::Rows::Keep,
+        on_tick: None,
     };
     let task = tokio::spawn(async move {
         let r = live::run(&session, options, shutdown).await.unwrap().expect("the monitor got the scenario");

@@ -16,6 +16,7 @@ use stmr_net::{Mode, ZenohArgs, init_logging, init_logging_to, seconds, shutdown
 use stmr_rundir::metrics_csv::MetricsWriter;
 
 mod compare;
+mod export;
 mod report;
 
 #[derive(Debug, Parser)]
@@ -33,6 +34,8 @@ enum Command {
     Report(report::ReportArgs),
     /// Overlay the time series of several recorded runs in one set of plots.
     Compare(compare::CompareArgs),
+    /// Write a recorded run as an MCAP file for Foxglove: scene, metrics, events.
+    Export(export::ExportArgs),
 }
 
 /// The live monitor (no subcommand).
@@ -59,6 +62,14 @@ struct Args {
     /// Plain lines once per second even when standard output is a terminal (no dashboard).
     #[arg(long)]
     plain: bool,
+    /// Also serve the live swarm to Foxglove on this port (its WebSocket protocol: in Foxglove,
+    /// Open connection → Foxglove WebSocket → ws://HOST:PORT): the scene of every tick and its
+    /// metrics, as `stmr-monitor export` writes them.
+    #[arg(long, value_name = "PORT")]
+    foxglove: Option<u16>,
+    /// The address the Foxglove server listens on (another machine's Foxglove: 0.0.0.0).
+    #[arg(long, value_name = "HOST", default_value = "127.0.0.1", requires = "foxglove")]
+    foxglove_host: String,
     /// Stop when standard input closes (set by `stmr up`).
     #[arg(long, hide = true)]
     parent_watch: bool,
@@ -88,6 +99,7 @@ fn main() -> ExitCode {
     match cli.command {
         Some(Command::Report(args)) => return report::main(&args),
         Some(Command::Compare(args)) => return compare::main(&args),
+        Some(Command::Export(args)) => return export::main(&args),
         None => {}
     }
     // The live monitor takes one frame and N reports per tick: Zenoh's runtimes on one thread.
@@ -164,6 +176,30 @@ async fn run(args: Args, logs: Option<LogBuffer>) -> anyhow::Result<()> {
         }
         _ => live::Rows::Stream(Box::new(|_| {})),
     };
+    // `--foxglove`: a WebSocket server of its own context, fed every complete tick.
+    let (foxglove, on_tick) = match args.foxglove {
+        Some(port) => {
+            let ctx = foxglove::Context::new();
+            let server = foxglove::WebSocketServer::new()
+                .name("stmr-monitor")
+                .context(&ctx)
+                .bind(args.foxglove_host.clone(), port)
+                .start()
+                .await
+                .with_context(|| format!("starting the Foxglove server on {}:{port}", args.foxglove_host))?;
+            tracing::info!(
+                "Foxglove: open a Foxglove WebSocket connection to ws://{}:{}",
+                args.foxglove_host,
+                server.port()
+            );
+            let channels = stmr_monitor::foxglove::Channels::new(&ctx);
+            let hook: live::OnTick =
+                Box::new(move |frame, reports, row, switches| channels.tick(frame, reports, row, switches));
+            // The context must outlive the run: the server and the channels only refer to it.
+            (Some((server, ctx)), Some(hook))
+        }
+        None => (None, None),
+    };
     let options = Options {
         swarm: args.zenoh.swarm()?,
         scenario_timeout: seconds("--scenario-timeout", args.scenario_timeout)?,
@@ -171,6 +207,7 @@ async fn run(args: Args, logs: Option<LogBuffer>) -> anyhow::Result<()> {
         exit_when_done: args.exit_when_done,
         display,
         rows,
+        on_tick,
     };
     let session = args.zenoh.open(Mode::Client).await?;
     // A monitor already watching this swarm has seen more of the run than one starting now
@@ -184,6 +221,9 @@ async fn run(args: Args, logs: Option<LogBuffer>) -> anyhow::Result<()> {
     }
     let result = live::run(&session, options, shutdown_signal(args.parent_watch)).await;
     session.close().await.map_err(|e| anyhow!("closing session: {e}"))?;
+    if let Some((server, _ctx)) = foxglove {
+        server.stop().wait().await;
+    }
     let Some(outcome) = result? else { return Ok(()) };
     let view = &outcome.view;
     if args.once || args.json {
