@@ -9,5 +9,6 @@ pub mod render;
 pub mod run;
 pub mod scenarios;
 pub mod sim;
+pub mod sweep;
 pub mod tls;
 pub mod up;

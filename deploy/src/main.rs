@@ -34,6 +34,9 @@ enum Command {
     Sim(SimArgs),
     /// Run the swarm as separate processes over Zenoh: router, world, monitor, N agents.
     Up(UpArgs),
+    /// Run one scenario over a grid of parameter values and seeds, in process on all cores, and
+    /// summarise every run and every grid point (resumable: rerun the same command).
+    Sweep(SweepArgs),
     /// Host a Zenoh router for agents, worlds and monitors on other machines.
     Router(RouterArgs),
     /// Measure the distributed runtime with real processes (build with --release first).
@@ -129,6 +132,40 @@ struct SimArgs {
     /// Do not write the report (report.md and plots) into the run directory.
     #[arg(long)]
     no_report: bool,
+}
+
+#[derive(Debug, clap::Args)]
+struct SweepArgs {
+    /// Scenario file, or the name of a built-in scenario.
+    scenario: String,
+    /// One axis of the grid: KEY=a,b,c (a list), KEY=FROM:TO:COUNT (linear), or
+    /// KEY=log:FROM:TO:COUNT; any key `--set` takes. Repeat for more axes (the first varies slowest).
+    #[arg(long = "grid", value_name = "KEY=VALUES", required = true)]
+    grid: Vec<String>,
+    /// Seeds of every grid point: `1-10`, `1,4,9` or one.
+    #[arg(long, default_value = "1-10")]
+    seeds: String,
+    /// Runs at once [default: one per core].
+    #[arg(long)]
+    jobs: Option<usize>,
+    /// Simulated duration of every run (s), instead of the scenario's.
+    #[arg(long, value_parser = positive_seconds)]
+    seconds: Option<f64>,
+    /// Fixed overrides of every run (KEY=VALUE).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    set: Vec<String>,
+    /// Output directory: `runs.csv`, `runs.json`, `points.csv`, `plots/`, `summary.md`.
+    #[arg(long)]
+    out: PathBuf,
+    /// Keep every run's directory (`OUT/runs/p<point>-s<seed>/`, as `stmr sim` writes it).
+    #[arg(long)]
+    keep_runs: bool,
+    /// Distance (m) within which two agents are in one fragment.
+    #[arg(long, default_value_t = 1.0)]
+    proximity: f64,
+    /// Start afresh in an OUT that holds another sweep.
+    #[arg(long)]
+    force: bool,
 }
 
 #[derive(Debug, clap::Args)]
@@ -260,6 +297,7 @@ fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Sim(args) => sim(&args),
+        Command::Sweep(args) => sweep_cmd(&args),
         Command::Docs(args) => docs(&args),
         Command::Up(args) => tokio_main(up_cmd(args)),
         Command::Router(args) => tokio_main(async {
@@ -689,6 +727,164 @@ fn paper_cmd(args: &PaperArgs) -> anyhow::Result<()> {
         out.wall_seconds
     );
     out!("wrote {}/{{paper.md,claims.md,claims.json,figures/,runs/}}", args.out.display());
+    Ok(())
+}
+
+/// `stmr sweep`: validate every point first, then run what is not done yet on `--jobs`
+/// threads, appending each finished run to `OUT/done.jsonl` (so Ctrl-C or a crash loses only the
+/// runs in progress), and write the tables and figures once all are done.
+fn sweep_cmd(args: &SweepArgs) -> anyhow::Result<()> {
+    use std::io::Write as _;
+    use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+    use stmr_deploy::sweep::{RunRow, SweepSpec, parse_axis, parse_seeds, points, run_one, write_outputs};
+
+    let grid = args.grid.iter().map(|g| parse_axis(g)).collect::<Result<Vec<_>, _>>()?;
+    for (i, a) in grid.iter().enumerate() {
+        if grid[..i].iter().any(|b| b.key == a.key) {
+            anyhow::bail!("--grid {}: the key is given by two --grid", a.key);
+        }
+        if args.set.iter().any(|s| s.split_once('=').is_some_and(|(k, _)| k.trim() == a.key)) {
+            anyhow::bail!("--grid {}: the key is also fixed by --set", a.key);
+        }
+    }
+    anyhow::ensure!(args.proximity.is_finite() && args.proximity > 0.0, "--proximity must be > 0 m");
+    let seeds = parse_seeds(&args.seeds)?;
+    let spec = SweepSpec {
+        scenario: args.scenario.clone(),
+        set: args.set.clone(),
+        grid,
+        seeds,
+        seconds: args.seconds,
+        proximity: args.proximity,
+    };
+    let pts = points(&spec.grid);
+    anyhow::ensure!(
+        pts.len() <= stmr_deploy::sweep::MAX_POINTS,
+        "the grid has {} points, more than {}",
+        pts.len(),
+        stmr_deploy::sweep::MAX_POINTS
+    );
+    // Every point's scenario first: a bad value stops the sweep before any run.
+    let mut scenarios = Vec::with_capacity(pts.len());
+    for (i, p) in pts.iter().enumerate() {
+        let s = scenarios::load(Some(&spec.scenario), &spec.overrides(p), None).with_context(|| {
+            let at: Vec<String> = p.iter().map(|(k, v)| format!("{k}={v}")).collect();
+            format!("grid point {i} ({})", at.join(", "))
+        })?;
+        scenarios.push(s);
+    }
+    // The output directory: this sweep's, resumed, or a fresh one.
+    std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
+    let spec_path = args.out.join("sweep.json");
+    let done_path = args.out.join("done.jsonl");
+    let spec_json = serde_json::to_string_pretty(&spec)?;
+    if let Ok(old) = std::fs::read_to_string(&spec_path) {
+        let same = serde_json::from_str::<SweepSpec>(&old).is_ok_and(|o| o == spec);
+        if !same && !args.force {
+            anyhow::bail!(
+                "{} holds another sweep ({}): give another --out, or --force to start afresh there",
+                args.out.display(),
+                spec_path.display()
+            );
+        }
+        if !same {
+            let _ = std::fs::remove_file(&done_path);
+        }
+    }
+    std::fs::write(&spec_path, spec_json + "\n").with_context(|| format!("writing {}", spec_path.display()))?;
+    let mut rows: Vec<RunRow> = Vec::new();
+    if let Ok(text) = std::fs::read_to_string(&done_path) {
+        // A line cut short by a kill is only a run to do again.
+        rows.extend(text.lines().filter_map(|l| serde_json::from_str::<RunRow>(l).ok()));
+    }
+    let done: std::collections::BTreeSet<(usize, u64)> = rows.iter().map(|r| (r.point, r.seed)).collect();
+    let todo: Vec<(usize, u64)> =
+        (0..pts.len()).flat_map(|p| spec.seeds.iter().map(move |&s| (p, s))).filter(|k| !done.contains(k)).collect();
+    let total = pts.len() * spec.seeds.len();
+    let jobs = args
+        .jobs
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, std::num::NonZero::get))
+        .clamp(1, 256);
+    if !done.is_empty() {
+        eprintln!("resuming: {} of {total} runs already done", done.len());
+    }
+    let interrupted = std::sync::Arc::new(AtomicBool::new(false));
+    {
+        let flag = std::sync::Arc::clone(&interrupted);
+        // Ctrl-C or SIGTERM: no new runs; the ones in progress finish and are kept.
+        let _ = std::thread::Builder::new().name("signals".into()).spawn(move || {
+            if let Ok(rt) = tokio::runtime::Builder::new_current_thread().enable_all().build() {
+                rt.block_on(stmr_net::shutdown_signal(false));
+                flag.store(true, Ordering::Relaxed);
+            }
+        });
+    }
+    let bar = progress_bar(todo.len() as u64, format!("sweep {} ({} runs, {jobs} at once)", spec.scenario, todo.len()));
+    let mut log = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(&done_path)
+        .with_context(|| format!("opening {}", done_path.display()))?;
+    let next = AtomicUsize::new(0);
+    let (tx, rx) = std::sync::mpsc::channel::<anyhow::Result<RunRow>>();
+    let failure: anyhow::Result<()> = std::thread::scope(|scope| {
+        for _ in 0..jobs.min(todo.len().max(1)) {
+            let tx = tx.clone();
+            let (todo, next, interrupted, scenarios, pts, spec) = (&todo, &next, &interrupted, &scenarios, &pts, &spec);
+            scope.spawn(move || {
+                loop {
+                    if interrupted.load(Ordering::Relaxed) {
+                        return;
+                    }
+                    let Some(&(point, seed)) = todo.get(next.fetch_add(1, Ordering::Relaxed)) else { return };
+                    let mut scenario = scenarios[point].clone();
+                    scenario.seed = seed;
+                    let dir = args.keep_runs.then(|| args.out.join("runs").join(format!("p{point}-s{seed}")));
+                    if let Some(d) = &dir {
+                        // What a killed run left is no run.
+                        let _ = std::fs::remove_dir_all(d);
+                    }
+                    let r = run_one(&scenario, dir.as_deref(), spec.proximity)
+                        .map(|measures| RunRow { point, seed, values: pts[point].clone(), measures })
+                        .with_context(|| format!("run of point {point}, seed {seed}"));
+                    let failed = r.is_err();
+                    if tx.send(r).is_err() || failed {
+                        interrupted.store(true, Ordering::Relaxed);
+                        return;
+                    }
+                }
+            });
+        }
+        drop(tx);
+        for r in rx {
+            let row = r?;
+            writeln!(log, "{}", serde_json::to_string(&row)?).with_context(|| done_path.display().to_string())?;
+            log.flush().with_context(|| done_path.display().to_string())?;
+            rows.push(row);
+            bar.inc(1);
+        }
+        Ok(())
+    });
+    bar.finish_and_clear();
+    failure?;
+    if rows.len() < total {
+        eprintln!(
+            "interrupted: {} of {total} runs done, kept in {}; run the same command again to resume",
+            rows.len(),
+            done_path.display()
+        );
+        std::process::exit(130);
+    }
+    write_outputs(&args.out, &spec, &rows)
+        .with_context(|| format!("writing the results into {}", args.out.display()))?;
+    let wall: f64 = rows.iter().map(|r| r.measures.wall_seconds).sum();
+    out!(
+        "{total} runs ({} points × {} seeds, {:.1} s of runs on {jobs} threads); wrote {}/{{summary.md,runs.csv,runs.json,points.csv,plots/}}",
+        pts.len(),
+        spec.seeds.len(),
+        wall,
+        args.out.display()
+    );
     Ok(())
 }
 

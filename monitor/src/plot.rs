@@ -704,3 +704,119 @@ mod tests {
         }
     }
 }
+
+/// Values over a grid of two parameters: one cell per (x, y) pair, coloured on one scale from
+/// `range.0` (dark blue) to `range.1` (yellow), each cell labelled with its value.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct HeatMap {
+    pub title: String,
+    pub x_label: String,
+    pub y_label: String,
+    /// Column labels (the x grid values) and row labels (the y grid values), bottom to top.
+    pub xs: Vec<String>,
+    pub ys: Vec<String>,
+    /// `values[row][column]`; non-finite cells are drawn grey and labelled "–".
+    pub values: Vec<Vec<f64>>,
+    /// The colour scale's ends (e.g. (0, 1) for polarisation); `None`: the data's range.
+    pub range: Option<(f64, f64)>,
+}
+
+/// A viridis-like scale: `u` in [0, 1] from dark blue through teal and green to yellow.
+fn scale_colour(u: f64) -> RGBColor {
+    const STOPS: [(f64, (f64, f64, f64)); 5] = [
+        (0.0, (68.0, 1.0, 84.0)),
+        (0.25, (59.0, 82.0, 139.0)),
+        (0.5, (33.0, 145.0, 140.0)),
+        (0.75, (94.0, 201.0, 98.0)),
+        (1.0, (253.0, 231.0, 37.0)),
+    ];
+    let u = if u.is_finite() { u.clamp(0.0, 1.0) } else { 0.0 };
+    let i = STOPS.iter().rposition(|(s, _)| *s <= u).unwrap_or(0).min(STOPS.len() - 2);
+    let ((a, ca), (b, cb)) = (STOPS[i], STOPS[i + 1]);
+    let f = (u - a) / (b - a);
+    let mix = |p: f64, q: f64| {
+        // Between two channel values in 0..=255: the cast is exact after the clamp.
+        #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
+        let v = (p + f * (q - p)).round().clamp(0.0, 255.0) as u8;
+        v
+    };
+    RGBColor(mix(ca.0, cb.0), mix(ca.1, cb.1), mix(ca.2, cb.2))
+}
+
+/// A [`HeatMap`] as PNG and SVG.
+pub fn heat_map(map: &HeatMap, png: &Path, svg: &Path) -> Result<(), PlotError> {
+    ensure_font()?;
+    for path in [png, svg] {
+        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(dir)
+                .map_err(|source| PlotError::Io { path: path.display().to_string(), source })?;
+        }
+    }
+    let err = |path: &Path| {
+        let path = path.display().to_string();
+        move |message: String| PlotError::Draw { path, message }
+    };
+    paint_heat_map(map, BitMapBackend::new(png, FIGURE_SIZE).into_drawing_area()).map_err(err(png))?;
+    paint_heat_map(map, SVGBackend::new(svg, FIGURE_SIZE).into_drawing_area()).map_err(err(svg))?;
+    Ok(())
+}
+
+fn paint_heat_map<DB: DrawingBackend>(map: &HeatMap, root: DrawingArea<DB, Shift>) -> Result<(), String> {
+    let e = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
+    root.fill(&WHITE).map_err(e)?;
+    let text = FIGURE_TEXT;
+    let area = root.margin(10, 0, 0, 0).titled(&map.title, (FONT_FAMILY, text.title).into_font()).map_err(e)?;
+    let area = area.margin(6, 10, 10, 30);
+    let (nx, ny) = (map.xs.len().max(1), map.ys.len().max(1));
+    let finite: Vec<f64> = map.values.iter().flatten().copied().filter(|v| v.is_finite()).collect();
+    let (lo, hi) = map.range.unwrap_or_else(|| {
+        let lo = finite.iter().copied().fold(f64::INFINITY, f64::min);
+        let hi = finite.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        if lo.is_finite() { (lo, if hi > lo { hi } else { lo + 1.0 }) } else { (0.0, 1.0) }
+    });
+    let (nxf, nyf) = (nx as f64, ny as f64);
+    let mut chart = ChartBuilder::on(&area)
+        .x_label_area_size(50)
+        .y_label_area_size(85)
+        .build_cartesian_2d(0.0..nxf, 0.0..nyf)
+        .map_err(e)?;
+    let label = |labels: &[String], v: f64| {
+        // Cell centres only (i + 0.5): the cast is of a small non-negative index.
+        #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
+        let i = v.floor() as usize;
+        if (v - (i as f64 + 0.5)).abs() < 1e-6 { labels.get(i).cloned().unwrap_or_default() } else { String::new() }
+    };
+    let (xf, yf) = (|v: &f64| label(&map.xs, *v), |v: &f64| label(&map.ys, *v));
+    chart
+        .configure_mesh()
+        .disable_mesh()
+        .x_desc(map.x_label.as_str())
+        .y_desc(map.y_label.as_str())
+        .axis_desc_style((FONT_FAMILY, text.desc).into_font())
+        .label_style((FONT_FAMILY, text.label).into_font())
+        .x_labels(2 * nx + 1)
+        .y_labels(2 * ny + 1)
+        .x_label_formatter(&xf)
+        .y_label_formatter(&yf)
+        .draw()
+        .map_err(e)?;
+    for (row, values) in map.values.iter().enumerate() {
+        for (col, v) in values.iter().enumerate() {
+            let (x, y) = (col as f64, row as f64);
+            let fill = if v.is_finite() { scale_colour((v - lo) / (hi - lo)) } else { RGBColor(200, 200, 200) };
+            chart
+                .draw_series(std::iter::once(Rectangle::new([(x, y), (x + 1.0, y + 1.0)], fill.filled())))
+                .map_err(e)?;
+            let shown = if v.is_finite() { tick_label(*v) } else { "–".to_owned() };
+            let light = v.is_finite() && (v - lo) / (hi - lo) < 0.6;
+            let colour = if light { WHITE } else { BLACK };
+            let style =
+                (FONT_FAMILY, text.label).into_font().color(&colour).pos(plotters::style::text_anchor::Pos::new(
+                    plotters::style::text_anchor::HPos::Center,
+                    plotters::style::text_anchor::VPos::Center,
+                ));
+            chart.draw_series(std::iter::once(Text::new(shown, (x + 0.5, y + 0.5), style))).map_err(e)?;
+        }
+    }
+    Ok(())
+}
