@@ -40,9 +40,10 @@ pub struct Axis {
 /// The most points a grid may have (every point runs every seed).
 pub const MAX_POINTS: usize = 100_000;
 
-/// `f64` without the noise of its arithmetic (12 significant digits), shortest form.
+/// A computed grid value to 6 significant digits, shortest form: what the runs use is what the
+/// tables and figures show (and what one types to `stmr sim --set` to repeat a point).
 fn clean(v: f64) -> String {
-    let v: f64 = format!("{v:.11e}").parse().unwrap_or(v);
+    let v: f64 = format!("{v:.5e}").parse().unwrap_or(v);
     // `0` rather than `-0`.
     if v == 0.0 { "0".to_owned() } else { format!("{v}") }
 }

@@ -777,7 +777,7 @@ fn paint_heat_map<DB: DrawingBackend>(map: &HeatMap, root: DrawingArea<DB, Shift
     let (nxf, nyf) = (nx as f64, ny as f64);
     let mut chart = ChartBuilder::on(&area)
         .x_label_area_size(50)
-        .y_label_area_size(85)
+        .y_label_area_size(110)
         .build_cartesian_2d(0.0..nxf, 0.0..nyf)
         .map_err(e)?;
     let label = |labels: &[String], v: f64| {
