@@ -2,6 +2,7 @@
 //! run directories, and the paper's figure suite (`stmr paper`). The binary in `main.rs` only parses arguments and prints.
 
 pub mod bench;
+pub mod bundle;
 pub mod floor;
 pub mod paper;
 pub mod procstat;

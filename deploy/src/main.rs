@@ -69,6 +69,38 @@ enum DeployCommand {
     /// Write, from a fleet file, every robot's agent config, systemd unit, Zenoh client config and
     /// zenoh-bridge-ros2dds config, and the base station's router and relay configs and units.
     Render(RenderArgs),
+    /// One installable archive per robot (agent binary, configs, TLS material, units and an
+    /// install.sh that checks its manifest) and one for the base station.
+    Bundle(BundleArgs),
+}
+
+#[derive(Debug, clap::Args)]
+struct BundleArgs {
+    /// Fleet file (TOML).
+    fleet: PathBuf,
+    /// Output directory: robot-<id>.tar.gz, base.tar.gz (and their unpacked trees); the site CA
+    /// in OUT/ca/ (made, or reused from there; its key never goes into a bundle).
+    #[arg(long)]
+    out: PathBuf,
+    /// The robots' target, e.g. aarch64-unknown-linux-gnu (a Raspberry Pi's Ubuntu arm64): the
+    /// agent is taken from target/<TARGET>/release/stmr-agent unless --agent names it.
+    #[arg(long, value_name = "TRIPLE")]
+    target: Option<String>,
+    /// The agent binary to bundle [default: from --target, else the stmr-agent next to this binary].
+    #[arg(long, value_name = "FILE")]
+    agent: Option<PathBuf>,
+    /// Where the base station's stmr, stmr-world and stmr-monitor are [default: next to this binary].
+    #[arg(long, value_name = "DIR")]
+    base_bin_dir: Option<PathBuf>,
+    /// An open deployment (plain TCP, no access control): see `stmr deploy render --insecure`.
+    #[arg(long)]
+    insecure: bool,
+    /// Another name or address of the router in its certificate.
+    #[arg(long, value_name = "NAME", conflicts_with = "insecure")]
+    tls_san: Vec<String>,
+    /// Validity of the process certificates, in days (a new CA gets ten times this).
+    #[arg(long, value_name = "DAYS", default_value_t = 365, conflicts_with = "insecure", value_parser = clap::value_parser!(u32).range(1..=36500))]
+    tls_days: u32,
 }
 
 #[derive(Debug, clap::Args)]
@@ -316,6 +348,7 @@ fn main() -> std::process::ExitCode {
         }
         Command::Paper(args) => paper_cmd(&args),
         Command::Deploy(DeployCommand::Render(args)) => render(&args),
+        Command::Deploy(DeployCommand::Bundle(args)) => bundle(&args),
         Command::Scenarios => {
             for (name, text) in scenarios::BUILTIN {
                 let description =
@@ -392,7 +425,7 @@ fn render(args: &RenderArgs) -> anyhow::Result<()> {
         );
         None
     } else {
-        Some(site_credentials(args, &fleet)?)
+        Some(site_credentials(&args.out, &args.tls_san, args.tls_days, &fleet)?)
     };
     let files = stmr_deploy::render::render(&fleet, &text, tls.as_ref())?;
     for f in &files {
@@ -414,11 +447,67 @@ fn render(args: &RenderArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// `stmr deploy bundle`: render in memory, then one bundle per robot and one for the base.
+fn bundle(args: &BundleArgs) -> anyhow::Result<()> {
+    use stmr_deploy::bundle;
+    let text = std::fs::read_to_string(&args.fleet).with_context(|| format!("reading {}", args.fleet.display()))?;
+    let fleet = stmr_config::fleet::Fleet::from_toml_str(&text, &args.fleet.display().to_string())?;
+    let tls = if args.insecure {
+        eprintln!(
+            "warning: an open deployment (--insecure): plain TCP, no access control (see stmr deploy render --help)"
+        );
+        None
+    } else {
+        Some(site_credentials(&args.out, &args.tls_san, args.tls_days, &fleet)?)
+    };
+    let rendered = stmr_deploy::render::render(&fleet, &text, tls.as_ref())?;
+    // The site CA stays here, with its key, for the next render or bundle.
+    for f in rendered.iter().filter(|f| f.path.starts_with("ca")) {
+        write_rendered(&args.out, f)?;
+    }
+    let here = std::env::current_exe().context("finding this executable")?;
+    let here = here.parent().context("the directory of this executable")?.to_path_buf();
+    let agent = match (&args.agent, &args.target) {
+        (Some(a), _) => a.clone(),
+        (None, Some(t)) => PathBuf::from("target").join(t).join("release/stmr-agent"),
+        (None, None) => here.join("stmr-agent"),
+    };
+    let base_bin = args.base_bin_dir.clone().unwrap_or(here);
+    let mut archives = Vec::new();
+    for r in &fleet.robots {
+        let name = format!("robot-{}", r.id);
+        let entries = bundle::entries(&rendered, &name, &[("stmr-agent", &agent)])?;
+        let mut units = vec!["stmr-agent".to_owned()];
+        if r.mapping == stmr_config::fleet::KeyMapping::Ros2dds {
+            units.push("zenoh-bridge-ros2dds".to_owned());
+        }
+        archives.push(bundle::write(&args.out, &name, &entries, &units)?);
+    }
+    let bins: Vec<(&str, PathBuf)> =
+        ["stmr", "stmr-world", "stmr-monitor"].iter().map(|n| (*n, base_bin.join(n))).collect();
+    let bins: Vec<(&str, &Path)> = bins.iter().map(|(n, p)| (*n, p.as_path())).collect();
+    let entries = bundle::entries(&rendered, "base", &bins)?;
+    archives.push(bundle::write(&args.out, "base", &entries, &["stmr-router".to_owned()])?);
+    for a in &archives {
+        let size = std::fs::metadata(a).map(|m| m.len()).unwrap_or(0);
+        out!("{} ({:.1} MiB)", a.display(), size as f64 / 1_048_576.0);
+    }
+    out!(
+        "on each robot: tar xzf robot-<id>.tar.gz && sudo robot-<id>/install.sh (--dry-run first to see what it does); on the base station the same with base.tar.gz"
+    );
+    Ok(())
+}
+
 /// The site CA of `OUT/ca/` when there is one (so that re-rendering keeps every installed
 /// certificate valid), a new one otherwise; and fresh certificates for every process.
-fn site_credentials(args: &RenderArgs, fleet: &stmr_config::fleet::Fleet) -> anyhow::Result<stmr_deploy::render::Tls> {
+fn site_credentials(
+    out: &Path,
+    tls_san: &[String],
+    tls_days: u32,
+    fleet: &stmr_config::fleet::Fleet,
+) -> anyhow::Result<stmr_deploy::render::Tls> {
     use stmr_deploy::tls::SiteCa;
-    let (cert, key) = (args.out.join("ca/ca.pem"), args.out.join("ca/ca-key.pem"));
+    let (cert, key) = (out.join("ca/ca.pem"), out.join("ca/ca-key.pem"));
     let ca = if cert.is_file() && key.is_file() {
         let read = |p: &std::path::Path| std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()));
         let ca = SiteCa::load(&read(&cert)?, &read(&key)?)
@@ -426,9 +515,9 @@ fn site_credentials(args: &RenderArgs, fleet: &stmr_config::fleet::Fleet) -> any
         println!("signing with the existing site CA {}", cert.display());
         ca
     } else {
-        SiteCa::generate(args.tls_days.saturating_mul(10))?
+        SiteCa::generate(tls_days.saturating_mul(10))?
     };
-    Ok(stmr_deploy::render::Tls::issue(fleet, ca, &args.tls_san, args.tls_days)?)
+    Ok(stmr_deploy::render::Tls::issue(fleet, ca, tls_san, tls_days)?)
 }
 
 /// Write one rendered file under `out`; a private key readable by its owner only.

@@ -218,11 +218,13 @@ fn relay_unit(fleet: &Fleet, tls: Option<&Tls>) -> String {
 fn agent_env(fleet: &Fleet, r: &Robot, tls: Option<&Tls>) -> String {
     format!(
         "# stmr-agent of robot {id} ({ns}); read by stmr-agent.service\nSTMR_ID={id}\nSTMR_CONNECT={router}\n\
-         STMR_SWARM={swarm}\nRUST_LOG=info\n",
+         STMR_SWARM={swarm}\nRUST_LOG=info\n\
+         # Zenoh on one thread (the agent would otherwise set it by re-executing itself)\nZENOH_RUNTIME=\"{runtime}\"\n",
         id = r.id,
         ns = r.ros_namespace(),
         router = link(fleet, tls, "").0,
-        swarm = fleet.swarm
+        swarm = fleet.swarm,
+        runtime = stmr_net::SINGLE_THREAD_RUNTIME
     )
 }
 

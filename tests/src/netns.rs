@@ -6,6 +6,7 @@
 //! Everything made here is removed on drop, even when the test fails: the processes in a
 //! namespace are killed first, then the namespace (which takes its veth ends with it).
 
+use std::io::Write as _;
 use std::path::Path;
 use std::process::{Command, Stdio};
 use std::sync::atomic::{AtomicU32, Ordering};
@@ -53,7 +54,11 @@ pub fn or_skip(test: &str) -> bool {
         Ok(()) => true,
         Err(why) => {
             assert!(!required(), "{test}: STMR_NETNS=require, but network namespaces are unavailable: {why}");
-            eprintln!("SKIPPED {test}: network namespaces are unavailable here ({why}); run as root to include it");
+            // Straight to the terminal: libtest shows a passing test's captured output to no one.
+            let _ = writeln!(
+                std::io::stderr(),
+                "SKIPPED {test}: network namespaces are unavailable here ({why}); run as root to include it"
+            );
             false
         }
     }
