@@ -14,8 +14,11 @@ if ! command -v aarch64-linux-gnu-gcc >/dev/null 2>&1; then
 fi
 rustup target list --installed | grep -qx "$target" || rustup target add "$target"
 cargo build --release --locked --target "$target" -p stmr-agent --bin stmr-agent
-bin="target/$target/release/stmr-agent"
-echo "built $bin: $(du -h "$bin" | cut -f1)"
+built="target/$target/release/stmr-agent"
+# The release profile keeps debug info (for profiling here); the robot needs none of it.
+bin="target/$target/release/stmr-agent-robot"
+aarch64-linux-gnu-strip -o "$bin" "$built"
+echo "built $built ($(du -h "$built" | cut -f1)), stripped for the robot: $bin ($(du -h "$bin" | cut -f1))"
 echo "it needs: $(aarch64-linux-gnu-readelf -d "$bin" | sed -n 's/.*NEEDED.*\[\(.*\)\]/\1/p' | tr '\n' ' ')"
 echo "newest glibc symbol version it uses: $(aarch64-linux-gnu-objdump -T "$bin" | grep -o 'GLIBC_[0-9.]*' | sort -uV | tail -1) (Ubuntu 22.04 has 2.35, 24.04 has 2.39)"
 if command -v qemu-aarch64-static >/dev/null 2>&1; then
@@ -24,5 +27,5 @@ if command -v qemu-aarch64-static >/dev/null 2>&1; then
 fi
 if [ $# -ge 1 ]; then
     cargo build --release --locked --bin stmr --bin stmr-world --bin stmr-monitor
-    ./target/release/stmr deploy bundle "$1" --target "$target" --out "${2:-deploy-out/bundles}"
+    ./target/release/stmr deploy bundle "$1" --target "$target" --agent "$bin" --out "${2:-deploy-out/bundles}"
 fi

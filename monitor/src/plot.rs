@@ -400,6 +400,14 @@ enum Drawing<'a> {
 
 /// Draws `drawing` into a PNG and an SVG of `size` pixels.
 fn render_both(drawing: &Drawing<'_>, png: &Path, svg: &Path, size: (u32, u32)) -> Result<(), PlotError> {
+    prepare(png, svg)?;
+    paint(drawing, BitMapBackend::new(png, size).into_drawing_area()).map_err(draw_error(png))?;
+    paint(drawing, SVGBackend::new(svg, size).into_drawing_area()).map_err(draw_error(svg))?;
+    Ok(())
+}
+
+/// The font registered and the output directories made, before drawing `png` and `svg`.
+fn prepare(png: &Path, svg: &Path) -> Result<(), PlotError> {
     ensure_font()?;
     for path in [png, svg] {
         if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
@@ -407,13 +415,13 @@ fn render_both(drawing: &Drawing<'_>, png: &Path, svg: &Path, size: (u32, u32)) 
                 .map_err(|source| PlotError::Io { path: path.display().to_string(), source })?;
         }
     }
-    let err = |path: &Path| {
-        let path = path.display().to_string();
-        move |message: String| PlotError::Draw { path, message }
-    };
-    paint(drawing, BitMapBackend::new(png, size).into_drawing_area()).map_err(err(png))?;
-    paint(drawing, SVGBackend::new(svg, size).into_drawing_area()).map_err(err(svg))?;
     Ok(())
+}
+
+/// A backend's error message as the [`PlotError`] of drawing `path`.
+fn draw_error(path: &Path) -> impl FnOnce(String) -> PlotError {
+    let path = path.display().to_string();
+    move |message: String| PlotError::Draw { path, message }
 }
 
 /// The one painting routine shared by the PNG and SVG outputs.
@@ -745,19 +753,9 @@ fn scale_colour(u: f64) -> RGBColor {
 
 /// A [`HeatMap`] as PNG and SVG.
 pub fn heat_map(map: &HeatMap, png: &Path, svg: &Path) -> Result<(), PlotError> {
-    ensure_font()?;
-    for path in [png, svg] {
-        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-            std::fs::create_dir_all(dir)
-                .map_err(|source| PlotError::Io { path: path.display().to_string(), source })?;
-        }
-    }
-    let err = |path: &Path| {
-        let path = path.display().to_string();
-        move |message: String| PlotError::Draw { path, message }
-    };
-    paint_heat_map(map, BitMapBackend::new(png, FIGURE_SIZE).into_drawing_area()).map_err(err(png))?;
-    paint_heat_map(map, SVGBackend::new(svg, FIGURE_SIZE).into_drawing_area()).map_err(err(svg))?;
+    prepare(png, svg)?;
+    paint_heat_map(map, BitMapBackend::new(png, FIGURE_SIZE).into_drawing_area()).map_err(draw_error(png))?;
+    paint_heat_map(map, SVGBackend::new(svg, FIGURE_SIZE).into_drawing_area()).map_err(draw_error(svg))?;
     Ok(())
 }
 

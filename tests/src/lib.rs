@@ -239,6 +239,18 @@ pub fn assert_same_run(a: &Path, b: &Path) {
     }
 }
 
+/// Rows of a CSV file (its header skipped) as f64 columns; a field that is not a number is NaN,
+/// a missing file no rows.
+#[must_use]
+pub fn csv_rows(path: &Path) -> Vec<Vec<f64>> {
+    let text = std::fs::read_to_string(path).unwrap_or_default();
+    text.lines()
+        .skip(1)
+        .filter(|l| !l.is_empty())
+        .map(|l| l.split(',').map(|f| f.parse().unwrap_or(f64::NAN)).collect())
+        .collect()
+}
+
 /// The JSON of `dir/summary.json`.
 #[must_use]
 pub fn summary(dir: &Path) -> serde_json::Value {

@@ -21,7 +21,7 @@ use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
 use stmr_tests::netns::{Link, Netns, or_skip};
 use stmr_tests::proxy::{FaultProxy, Faults};
-use stmr_tests::{Reaped, free_port, serial, summary, wait_until};
+use stmr_tests::{Reaped, csv_rows, free_port, serial, summary, wait_until};
 
 const ROBOTS: u32 = 5;
 /// The relay's watchdog (the fleet's `watchdog_ms`) and the scenario's tick.
@@ -76,16 +76,6 @@ fn fleet_file(dir: &Path, seconds: f64) -> PathBuf {
     let path = dir.join("fleet.toml");
     std::fs::write(&path, text).unwrap();
     path
-}
-
-/// Rows of a CSV file as f64 columns (the header skipped).
-fn rows(path: &Path) -> Vec<Vec<f64>> {
-    let text = std::fs::read_to_string(path).unwrap_or_default();
-    text.lines()
-        .skip(1)
-        .filter(|l| !l.is_empty())
-        .map(|l| l.split(',').map(|f| f.parse().unwrap_or(f64::NAN)).collect())
-        .collect()
 }
 
 struct Site {
@@ -151,7 +141,7 @@ impl Site {
             .join("\n")
     }
     fn commands_of(&self, id: u32) -> Vec<Received> {
-        rows(&self.dir.join("fake/commands.csv"))
+        csv_rows(&self.dir.join("fake/commands.csv"))
             .iter()
             .filter(|r| r[1] == f64::from(id))
             .map(|r| (r[0], r[2], r[3]))
@@ -203,7 +193,7 @@ fn held_and_resumed(site: &Site, id: u32, from: f64, to: f64) -> (f64, f64) {
 fn record_complete(run: &Path) -> serde_json::Value {
     let sum = summary(run);
     let ticks = sum["ticks"].as_u64().unwrap();
-    let traj = rows(&run.join("trajectories.csv"));
+    let traj = csv_rows(&run.join("trajectories.csv"));
     for id in 0..ROBOTS {
         let mine: Vec<u64> = traj.iter().filter(|t| t[2] == f64::from(id)).map(|t| t[0] as u64).collect();
         assert_eq!(mine, (0..=ticks).collect::<Vec<u64>>(), "robot {id}: ticks missing from trajectories.csv");

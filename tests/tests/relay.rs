@@ -9,7 +9,7 @@ use std::process::Command;
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
 use stmr_config::fleet::Fleet;
-use stmr_tests::{Reaped, bin, free_port, serial, summary, wait_until};
+use stmr_tests::{Reaped, bin, csv_rows, free_port, serial, summary, wait_until};
 
 /// The shipped 5-Turtlebot fleet on a loopback router; robots 3 and 4 speak rmw_zenoh with
 /// `TwistStamped` (Jazzy), the others zenoh-bridge-ros2dds with `Twist` (Humble).
@@ -35,16 +35,6 @@ fn fleet_file(dir: &Path, port: u16, seconds: f64) -> PathBuf {
 
 fn unix_now() -> f64 {
     SystemTime::now().duration_since(UNIX_EPOCH).unwrap().as_secs_f64()
-}
-
-/// Rows of a CSV file as f64 columns (the header skipped; empty fields are NaN).
-fn rows(path: &Path) -> Vec<Vec<f64>> {
-    let text = std::fs::read_to_string(path).unwrap_or_default();
-    text.lines()
-        .skip(1)
-        .filter(|l| !l.is_empty())
-        .map(|l| l.split(',').map(|f| f.parse().unwrap_or(f64::NAN)).collect())
-        .collect()
 }
 
 /// Router, fake robots, relay and agents of one test.
@@ -94,7 +84,7 @@ impl Site {
         std::fs::read_to_string(self.dir.join(name)).unwrap_or_default()
     }
     fn commands(&self) -> Vec<Vec<f64>> {
-        rows(&self.dir.join("fake/commands.csv"))
+        csv_rows(&self.dir.join("fake/commands.csv"))
     }
     /// Commands robot `id` received at or after unix time `t`.
     fn commands_of(&self, id: u32, t: f64) -> Vec<(f64, f64, f64)> {
@@ -129,7 +119,7 @@ fn agents_steer_fake_turtlebots_through_the_relay_and_the_record_matches_their_o
     // The live monitor followed the relay run to its end.
     let status = monitor.wait_for(Duration::from_secs(30));
     assert!(status.is_some_and(|st| st.success()), "monitor: {status:?}\n{}", s.log("monitor.log"));
-    assert!(rows(&live).len() >= 100, "the monitor saw {} ticks", rows(&live).len());
+    assert!(csv_rows(&live).len() >= 100, "the monitor saw {} ticks", csv_rows(&live).len());
     // The agents end with the run (`--exit-when-done`, for a service manager to restart them).
     for (i, a) in s.agents.iter_mut().enumerate() {
         let status = a.wait_for(Duration::from_secs(10));
@@ -144,9 +134,9 @@ fn agents_steer_fake_turtlebots_through_the_relay_and_the_record_matches_their_o
     assert!(events.is_empty(), "nothing went wrong, yet: {events:?}");
 
     let fleet = Fleet::from_toml_str(&std::fs::read_to_string(&s.fleet).unwrap(), "fleet.toml").unwrap();
-    let traj = rows(&run.join("trajectories.csv"));
-    let odom = rows(&s.dir.join("fake/odom.csv"));
-    let truth = rows(&s.dir.join("fake/truth.csv"));
+    let traj = csv_rows(&run.join("trajectories.csv"));
+    let odom = csv_rows(&s.dir.join("fake/odom.csv"));
+    let truth = csv_rows(&s.dir.join("fake/truth.csv"));
     assert_eq!(traj.len(), 121 * 5);
     for r in &fleet.robots {
         let id = f64::from(r.id);
@@ -259,7 +249,7 @@ fn a_killed_agent_stops_its_robot_within_the_watchdog_and_a_killed_relay_stops_e
     assert!(events.iter().any(|e| e["agent"] == 2 && e["kind"] == "lost"), "{events:?}");
     assert!(events.iter().any(|e| e["agent"] == 1 && e["kind"] == "watchdog"), "{events:?}");
     assert!(events.iter().any(|e| e["agent"] == 1 && e["kind"] == "resumed"), "{events:?}");
-    let truth = rows(&s.dir.join("fake/truth.csv"));
+    let truth = csv_rows(&s.dir.join("fake/truth.csv"));
     for i in 0..5u32 {
         let last = truth.iter().rev().find(|r| r[1] == f64::from(i)).unwrap();
         assert_eq!((last[5], last[6]), (0.0, 0.0), "robot {i} still moving at the end");
@@ -440,7 +430,7 @@ async fn bad_input() {
         let status = a.wait_for(Duration::from_secs(10));
         assert!(status.is_some_and(|st| st.success()), "agent {i}: {status:?}");
     }
-    let traj = rows(&s.dir.join("run/trajectories.csv"));
+    let traj = csv_rows(&s.dir.join("run/trajectories.csv"));
     assert!(traj.iter().all(|t| t[3].hypot(t[4]) < 3.0), "a garbage pose reached the record");
     assert_eq!(traj.len(), 101 * 5);
     for i in 0..5 {
