@@ -92,15 +92,8 @@ struct BundleArgs {
     /// Where the base station's stmr, stmr-world and stmr-monitor are [default: next to this binary].
     #[arg(long, value_name = "DIR")]
     base_bin_dir: Option<PathBuf>,
-    /// An open deployment (plain TCP, no access control): see `stmr deploy render --insecure`.
-    #[arg(long)]
-    insecure: bool,
-    /// Another name or address of the router in its certificate.
-    #[arg(long, value_name = "NAME", conflicts_with = "insecure")]
-    tls_san: Vec<String>,
-    /// Validity of the process certificates, in days (a new CA gets ten times this).
-    #[arg(long, value_name = "DAYS", default_value_t = 365, conflicts_with = "insecure", value_parser = clap::value_parser!(u32).range(1..=36500))]
-    tls_days: u32,
+    #[command(flatten)]
+    site: SiteArgs,
 }
 
 #[derive(Debug, clap::Args)]
@@ -115,6 +108,13 @@ struct RenderArgs {
     /// router. Kept for scripts that name it.
     #[arg(long, hide = true, conflicts_with = "insecure")]
     tls: bool,
+    #[command(flatten)]
+    site: SiteArgs,
+}
+
+/// How a deployment (`render`, `bundle`) is secured.
+#[derive(Debug, clap::Args)]
+struct SiteArgs {
     /// An open deployment: plain TCP and no access control. Anyone who can reach the router can
     /// then drive every robot (publish its commands or its `cmd_vel`), forge the world's frames
     /// and read everything. For an isolated bench network only.
@@ -127,6 +127,26 @@ struct RenderArgs {
     /// Validity of the process certificates, in days (a new CA gets ten times this).
     #[arg(long, value_name = "DAYS", default_value_t = 365, conflicts_with = "insecure", value_parser = clap::value_parser!(u32).range(1..=36500))]
     tls_days: u32,
+}
+
+impl SiteArgs {
+    /// The site's credentials (the CA of `out/ca/` reused, or a new one), or `None` for an open
+    /// deployment, after saying what that allows.
+    fn credentials(
+        &self,
+        out: &Path,
+        fleet: &stmr_config::fleet::Fleet,
+    ) -> anyhow::Result<Option<stmr_deploy::render::Tls>> {
+        if self.insecure {
+            eprintln!(
+                "warning: an open deployment (--insecure): plain TCP, no access control. Anyone who can reach {} can \
+                 drive every robot, forge the world's frames and read everything.",
+                fleet.router
+            );
+            return Ok(None);
+        }
+        Ok(Some(site_credentials(out, &self.tls_san, self.tls_days, fleet)?))
+    }
 }
 
 #[derive(Debug, clap::Args)]
@@ -417,16 +437,7 @@ fn docs(args: &DocsArgs) -> anyhow::Result<()> {
 fn render(args: &RenderArgs) -> anyhow::Result<()> {
     let text = std::fs::read_to_string(&args.fleet).with_context(|| format!("reading {}", args.fleet.display()))?;
     let fleet = stmr_config::fleet::Fleet::from_toml_str(&text, &args.fleet.display().to_string())?;
-    let tls = if args.insecure {
-        eprintln!(
-            "warning: an open deployment (--insecure): plain TCP, no access control. Anyone who can reach {} can drive \
-             every robot, forge the world's frames and read everything.",
-            fleet.router
-        );
-        None
-    } else {
-        Some(site_credentials(&args.out, &args.tls_san, args.tls_days, &fleet)?)
-    };
+    let tls = args.site.credentials(&args.out, &fleet)?;
     let files = stmr_deploy::render::render(&fleet, &text, tls.as_ref())?;
     for f in &files {
         write_rendered(&args.out, f)?;
@@ -452,14 +463,7 @@ fn bundle(args: &BundleArgs) -> anyhow::Result<()> {
     use stmr_deploy::bundle;
     let text = std::fs::read_to_string(&args.fleet).with_context(|| format!("reading {}", args.fleet.display()))?;
     let fleet = stmr_config::fleet::Fleet::from_toml_str(&text, &args.fleet.display().to_string())?;
-    let tls = if args.insecure {
-        eprintln!(
-            "warning: an open deployment (--insecure): plain TCP, no access control (see stmr deploy render --help)"
-        );
-        None
-    } else {
-        Some(site_credentials(&args.out, &args.tls_san, args.tls_days, &fleet)?)
-    };
+    let tls = args.site.credentials(&args.out, &fleet)?;
     let rendered = stmr_deploy::render::render(&fleet, &text, tls.as_ref())?;
     // The site CA stays here, with its key, for the next render or bundle.
     for f in rendered.iter().filter(|f| f.path.starts_with("ca")) {

@@ -260,17 +260,23 @@ fn lab_plan(lab: &Lab, port: u16, seconds: f64) -> Plan<'_> {
     }
 }
 
-#[test]
-fn the_agents_link_cut_for_3_s_stops_every_robot_within_the_watchdog_and_they_resume_when_it_heals() {
-    const TEST: &str = "netfaults::the_agents_link_cut_for_3_s";
-    if !or_skip(TEST) {
-        return;
+/// A namespace test's start: the lab and its 15 s site, every robot steered; `None` (said so)
+/// where namespaces are unavailable. Hold the guard for the whole test.
+fn lab_site(test: &str) -> Option<(std::sync::MutexGuard<'static, ()>, tempfile::TempDir, Lab, Site)> {
+    if !or_skip(test) {
+        return None;
     }
-    let _serial = serial();
+    let serial = serial();
     let tmp = tempfile::tempdir().unwrap();
     let lab = lab();
-    let mut site = start(tmp.path(), &lab_plan(&lab, 7447, 15.0));
+    let site = start(tmp.path(), &lab_plan(&lab, 7447, 15.0));
     site.wait_steered();
+    Some((serial, tmp, lab, site))
+}
+
+#[test]
+fn the_agents_link_cut_for_3_s_stops_every_robot_within_the_watchdog_and_they_resume_when_it_heals() {
+    let Some((_serial, _tmp, lab, mut site)) = lab_site("netfaults::the_agents_link_cut_for_3_s") else { return };
     std::thread::sleep(Duration::from_secs(2));
     let from = unix_now();
     lab.agent_link.cut();
@@ -410,15 +416,7 @@ fn the_swarm_goes_on_when_its_router_is_killed_and_restarted() {
 
 #[test]
 fn a_starved_robot_link_holds_the_robots_while_their_odometry_lags_and_a_slow_one_does_not() {
-    const TEST: &str = "netfaults::a_starved_robot_link";
-    if !or_skip(TEST) {
-        return;
-    }
-    let _serial = serial();
-    let tmp = tempfile::tempdir().unwrap();
-    let lab = lab();
-    let mut site = start(tmp.path(), &lab_plan(&lab, 7447, 15.0));
-    site.wait_steered();
+    let Some((_serial, _tmp, lab, mut site)) = lab_site("netfaults::a_starved_robot_link") else { return };
     // 1 Mbit/s carries the five robots' odometry (about 0.45 Mbit/s with Zenoh's framing): a
     // slow link, and nothing happens.
     let slow = unix_now();
