@@ -66,6 +66,8 @@ struct RobotState {
     clock: OdomClock,
     /// Whether its odometry was last seen late (reported once per episode).
     late: bool,
+    /// Reported lost and not moved since: a further departure of its token is no new loss.
+    lost: bool,
     /// Why it is held, when it is, and whether that hold was reported (the wait for a first
     /// command, at the start of every run, is not).
     hold: Option<(Hold, bool)>,
@@ -113,6 +115,7 @@ impl Relay {
                 odom: None,
                 clock: OdomClock::default(),
                 late: false,
+                lost: false,
                 hold: None,
             });
         }
@@ -155,14 +158,22 @@ impl Relay {
                     if let Some((h, true)) = self.robots[i].hold.take() {
                         let id = self.robots[i].out.robot.id;
                         events.push(k, id, "resumed", format!("was held ({})", h.kind()));
+                        self.robots[i].lost = false;
                     }
                 }
                 Err(h) => {
                     let was = self.robots[i].hold;
                     // Never having commanded it yet is no event: that is how every run starts.
                     let quiet = never_commanded && h == Hold::NoAgent && was.is_none_or(|(_, told)| !told);
-                    let announce = !quiet && was.is_none_or(|(w, _)| w != h);
-                    self.robots[i].hold = Some((h, announce || was.is_some_and(|(w, told)| w == h && told)));
+                    // Its agent reported lost and not back since: holding it for that again (after
+                    // a hold for its odometry in between) is no new loss.
+                    let lost_again = h == Hold::NoAgent && self.robots[i].lost;
+                    let announce = !quiet && !lost_again && was.is_none_or(|(w, _)| w != h);
+                    self.robots[i].hold =
+                        Some((h, announce || lost_again || was.is_some_and(|(w, told)| w == h && told)));
+                    if announce && h == Hold::NoAgent {
+                        self.robots[i].lost = true;
+                    }
                     if announce {
                         let id = self.robots[i].out.robot.id;
                         let detail = match h {
@@ -306,6 +317,7 @@ impl Backend for Relay {
         {
             let id = self.robots[i].out.robot.id;
             events.push(k, id, "resumed", format!("was held ({})", h.kind()));
+            self.robots[i].lost = false;
         }
         let (v, omega) = saturate(&self.robots[i].out.robot, cmd.v, cmd.omega);
         if let Err(e) = self.robots[i].out.send(v, omega).await {
@@ -318,14 +330,14 @@ impl Backend for Relay {
     async fn presence(&mut self, k: u64, agent: AgentId, up: bool, events: &mut Events) {
         let i = agent as usize;
         if let Some(r) = self.robots.get_mut(i) {
-            let was = std::mem::replace(&mut r.watchdog.agent_alive, up);
+            r.watchdog.agent_alive = up;
             if !up {
                 // Stop it now rather than at the next watchdog check. A token that goes again
-                // while its agent is already lost (a router restart replays every token's
-                // departure) is no new event.
+                // before its robot has moved since the last loss (a restarted router replays
+                // every token: back, gone, back) is no new event.
                 r.watchdog.last_cmd = None;
                 r.hold = Some((Hold::NoAgent, true));
-                if was {
+                if !std::mem::replace(&mut r.lost, true) {
                     events.push(k, agent, "lost", "liveliness token gone; stopped");
                 }
                 self.stop(i).await;
