@@ -48,8 +48,11 @@ async fn burst(session: &zenoh::Session, swarm: &Swarm, run: u64, tick: u64, age
         // otherwise dropped by the sender's own session.
         session.put(swarm.key(Key::Frame), bytes).congestion_control(CongestionControl::Block).await.unwrap();
         // And one of the run's own size, which is decoded and then judged by its tick and run.
+        // Blocking too: right behind the large one, Zenoh's default (drop when the queue is
+        // full) sometimes lost it at the sender, and every receiver then counted one fewer.
         let frame = PoseFrame { tick: t, stamp: 1.0, poses: (0..agents).map(|a| pose(a, t)).collect() };
-        session.put(swarm.key(Key::Frame), encode(&FrameMsg { run: r, frame }).unwrap()).await.unwrap();
+        let bytes = encode(&FrameMsg { run: r, frame }).unwrap();
+        session.put(swarm.key(Key::Frame), bytes).congestion_control(CongestionControl::Block).await.unwrap();
         tokio::time::sleep(Duration::from_millis(200)).await;
         // Commands with reports for every id of the run and beyond, for ticks far ahead, far
         // behind, and of another run.
