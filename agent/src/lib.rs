@@ -20,7 +20,7 @@ use stmr_proto::{AgentId, AttentionReport, PoseFrame, VelocityCommand};
 
 use controllers::{ControlLaw, Tick};
 use dwell::DwellGate;
-use perception::Panorama;
+use perception::{Panorama, Scene};
 use sensing::Sensor;
 
 /// Why a frame could not be decided on.
@@ -97,6 +97,14 @@ impl Agent {
     /// With `[sensing]` in the scenario the decision is taken from the delayed, noisy frame the
     /// agent's [`Sensor`] perceives instead of `frame` itself.
     pub fn decide(&mut self, frame: &PoseFrame) -> Result<Decision, AgentError> {
+        self.decide_in(frame, None)
+    }
+
+    /// [`Self::decide`] with a grid over `frame.poses` built once for every agent deciding on
+    /// that frame ([`Scene::new`]). The decision is bit for bit [`Self::decide`]'s; the grid
+    /// only saves work, and is ignored when it is not of this frame or the agent perceives
+    /// through a `[sensing]` model (its frame is its own).
+    pub fn decide_in(&mut self, frame: &PoseFrame, scene: Option<&Scene>) -> Result<Decision, AgentError> {
         if frame.get(self.id).is_none() {
             return Err(AgentError::MissingSelf { agent: self.id, tick: frame.tick });
         }
@@ -115,7 +123,8 @@ impl Agent {
             None => frame,
         };
         let me = frame.get(self.id).ok_or(AgentError::MissingSelf { agent: self.id, tick: frame.tick })?;
-        let mut tick = Tick::new(me, frame, self.dt, elapsed, &mut self.rng, &mut self.panorama);
+        let scene = if self.sensor.is_some() { None } else { scene };
+        let mut tick = Tick::new(me, frame, self.dt, elapsed, &mut self.rng, &mut self.panorama, scene);
         let steer = self.law.decide(&mut tick);
         let (v, omega) = self.limits.saturate(steer.v, steer.omega);
         Ok(Decision {

@@ -187,6 +187,12 @@ pub struct BenchReport {
     pub realtime: Vec<RealtimeRow>,
 }
 
+/// The processor's model name, from `/proc/cpuinfo`.
+#[must_use]
+pub fn machine() -> String {
+    cpu_model()
+}
+
 fn cpu_model() -> String {
     std::fs::read_to_string("/proc/cpuinfo")
         .ok()

@@ -8,6 +8,7 @@ pub mod paper;
 pub mod procstat;
 pub mod render;
 pub mod run;
+pub mod scale;
 pub mod scenarios;
 pub mod sim;
 pub mod sweep;

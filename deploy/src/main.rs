@@ -184,6 +184,10 @@ struct SimArgs {
     /// Do not write the report (report.md and plots) into the run directory.
     #[arg(long)]
     no_report: bool,
+    /// Threads the agents of a tick are decided on [default: one per core]. The run is the
+    /// same whatever the number; swarms under 64 agents use one.
+    #[arg(long, default_value_t = 0, hide_default_value = true)]
+    threads: usize,
 }
 
 #[derive(Debug, clap::Args)]
@@ -283,9 +287,9 @@ struct BenchArgs {
     /// Agent counts for the real-time runs.
     #[arg(long, value_delimiter = ',', default_value = "20,50,100,200")]
     realtime: Vec<u32>,
-    /// Simulated seconds per run.
-    #[arg(long, default_value_t = 20.0)]
-    seconds: f64,
+    /// Simulated seconds per run [default: 20; 5 with --scale].
+    #[arg(long)]
+    seconds: Option<f64>,
     /// Which process hosts the router of the runs (as `stmr up --router`).
     #[arg(long, value_enum, default_value = "world")]
     router: Topology,
@@ -303,6 +307,23 @@ struct BenchArgs {
     /// Agents of the soak run.
     #[arg(long, default_value_t = 50, requires = "soak")]
     soak_agents: u32,
+    /// Instead of the table: how one process's simulation (`stmr sim`'s work) grows with N, at
+    /// the scenario's density, for each of `--scale-models` and `--scale-agents`, each case in a
+    /// process of its own (`OUT/scale.{json,csv,png,svg}`). `--seconds` defaults to 5 here.
+    #[arg(long, conflicts_with = "soak")]
+    scale: bool,
+    /// Agent counts of `--scale`.
+    #[arg(long, value_delimiter = ',', default_value = "20,50,100,300,1000,3000,10000", requires = "scale")]
+    scale_agents: Vec<u32>,
+    /// Render models of `--scale`.
+    #[arg(long, value_delimiter = ',', default_value = "disc,point", value_parser = ["disc", "point"], requires = "scale")]
+    scale_models: Vec<String>,
+    /// Threads of each `--scale` case [default: one per core].
+    #[arg(long, default_value_t = 0, hide_default_value = true)]
+    threads: usize,
+    /// One case of `--scale`, MODEL:N, run in this process (how the parent starts each case).
+    #[arg(long, hide = true)]
+    scale_case: Option<String>,
 }
 
 fn positive_minutes(s: &str) -> Result<f64, String> {
@@ -355,6 +376,7 @@ fn main() -> std::process::ExitCode {
         Command::Router(args) => tokio_main(async {
             Ok(router(&args.listen, args.config.as_deref(), stmr_net::shutdown_signal(false)).await?)
         }),
+        Command::Bench(args) if args.scale || args.scale_case.is_some() => scale_cmd(&args),
         Command::Bench(args) => {
             // The floor's router is this process's: give it the world's Zenoh runtimes, so the
             // floor is measured against the router configuration of the runs.
@@ -734,6 +756,144 @@ async fn floor_cmd(args: FloorArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// `stmr bench --scale`: each case in a child process, then the table, the fit and the plot.
+fn scale_cmd(args: &BenchArgs) -> anyhow::Result<()> {
+    use stmr_deploy::scale;
+    let base = scenarios::load(Some(&args.scenario), &[], None)?;
+    let seconds = args.seconds.unwrap_or(5.0);
+    if let Some(spec) = &args.scale_case {
+        let (model, n) = spec.split_once(':').context("--scale-case is MODEL:N")?;
+        let n: u32 = n.parse().context("--scale-case N")?;
+        let overrides = [
+            format!("agents={n}"),
+            format!("render.model={model}"),
+            format!("initial.side={}", scale::scaled_side(&base, n)),
+            format!("duration={seconds}"),
+        ];
+        let scenario = scenarios::load(Some(&args.scenario), &overrides, None)?;
+        let dir = args.out.join(format!("scale-{model}-{n}"));
+        if dir.exists() {
+            std::fs::remove_dir_all(&dir).with_context(|| format!("clearing {}", dir.display()))?;
+        }
+        let case = scale::run_case(&scenario, args.threads, &dir)?;
+        std::fs::remove_dir_all(&dir).with_context(|| format!("removing {}", dir.display()))?;
+        out!("{}", serde_json::to_string(&case)?);
+        return Ok(());
+    }
+    std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
+    let exe = std::env::current_exe().context("locating the stmr binary")?;
+    let mut cases = Vec::new();
+    out!(
+        "{:<6} {:>6} {:>8} {:>9} {:>9} {:>9} {:>11} {:>9}",
+        "model",
+        "N",
+        "threads",
+        "ms/tick",
+        "× real",
+        "CPU s",
+        "record ms",
+        "peak MiB"
+    );
+    out!("{:<6} {:>6} {:>8} {:>9} {:>9} {:>9} {:>11} {:>9}", "", "", "", "", "", "", "mean/max", "");
+    for model in &args.scale_models {
+        for &n in &args.scale_agents {
+            let output = std::process::Command::new(&exe)
+                .args(["bench", "--scenario", &args.scenario, "--out"])
+                .arg(&args.out)
+                .args(["--seconds", &seconds.to_string(), "--threads", &args.threads.to_string()])
+                .args(["--scale-case", &format!("{model}:{n}")])
+                .stderr(std::process::Stdio::inherit())
+                .output()
+                .context("starting a scale case")?;
+            anyhow::ensure!(output.status.success(), "the case {model}:{n} failed ({})", output.status);
+            let line = String::from_utf8_lossy(&output.stdout);
+            let case: scale::ScaleCase =
+                serde_json::from_str(line.trim()).with_context(|| format!("reading the case {model}:{n}: {line}"))?;
+            out!(
+                "{:<6} {:>6} {:>8} {:>9.3} {:>9.2} {:>9.2} {:>5.2}/{:<5.1} {:>9.1}",
+                case.model,
+                case.agents,
+                case.threads,
+                case.ms_per_tick,
+                case.realtime,
+                case.cpu_s,
+                case.record_ms_mean,
+                case.record_ms_max,
+                case.peak_mib
+            );
+            cases.push(case);
+        }
+    }
+    let mut fits = std::collections::BTreeMap::new();
+    let mut series = Vec::new();
+    for model in &args.scale_models {
+        let of: Vec<&scale::ScaleCase> = cases.iter().filter(|c| &c.model == model).collect();
+        if let Some(k) = scale::growth_exponent(&of, 100) {
+            out!("{model}: time per tick grows as N^{k:.2} from N = 100 on");
+            fits.insert(model.clone(), k);
+        }
+        series.push(stmr_monitor::plot::Series {
+            label: format!("{model} model"),
+            points: of.iter().map(|c| (f64::from(c.agents).log10(), c.ms_per_tick.log10())).collect(),
+        });
+    }
+    let dt_ms = base.dt * 1e3;
+    let (lo, hi) = args
+        .scale_agents
+        .iter()
+        .fold((f64::INFINITY, 0.0_f64), |(a, b), &n| (a.min(f64::from(n)), b.max(f64::from(n))));
+    for (label, ms) in [("real time (dt)", dt_ms), ("2× real time", dt_ms / 2.0)] {
+        series.push(stmr_monitor::plot::Series {
+            label: label.to_owned(),
+            points: vec![(lo.log10(), ms.log10()), (hi.log10(), ms.log10())],
+        });
+    }
+    let plot = stmr_monitor::plot::LinePlot {
+        title: format!(
+            "time per tick against N ({}, {} threads from N = 64)",
+            base.name,
+            cases.iter().map(|c| c.threads).max().unwrap_or(1)
+        ),
+        x_label: "log₁₀ N".to_owned(),
+        y_label: "log₁₀ wall time per tick (ms)".to_owned(),
+        series,
+    };
+    stmr_monitor::plot::line_plot(&plot, &args.out.join("scale.png"), &args.out.join("scale.svg"))?;
+    let mut csv = String::from(
+        "model,agents,threads,ticks,side,wall_s,cpu_s,ms_per_tick,realtime,record_ms_mean,record_ms_max,peak_mib\n",
+    );
+    for c in &cases {
+        csv.push_str(&format!(
+            "{},{},{},{},{},{},{},{},{},{},{},{}\n",
+            c.model,
+            c.agents,
+            c.threads,
+            c.ticks,
+            c.side,
+            c.wall_s,
+            c.cpu_s,
+            c.ms_per_tick,
+            c.realtime,
+            c.record_ms_mean,
+            c.record_ms_max,
+            c.peak_mib
+        ));
+    }
+    std::fs::write(args.out.join("scale.csv"), csv).context("writing scale.csv")?;
+    let report = serde_json::json!({
+        "machine": stmr_deploy::bench::machine(),
+        "cores": std::thread::available_parallelism().map_or(1, std::num::NonZero::get),
+        "scenario": base.name,
+        "seconds": seconds,
+        "cases": cases,
+        "exponents_from_100": fits,
+    });
+    std::fs::write(args.out.join("scale.json"), format!("{}\n", serde_json::to_string_pretty(&report)?))
+        .context("writing scale.json")?;
+    out!("machine: {}; wrote {}/scale.{{json,csv,png,svg}}", stmr_deploy::bench::machine(), args.out.display());
+    Ok(())
+}
+
 async fn bench_cmd(args: BenchArgs) -> anyhow::Result<()> {
     let scenario = scenarios::load(Some(&args.scenario), &[], None)?;
     let exe = std::env::current_exe().context("locating the stmr binary")?;
@@ -743,7 +903,7 @@ async fn bench_cmd(args: BenchArgs) -> anyhow::Result<()> {
         out: args.out.clone(),
         lockstep: args.lockstep.clone(),
         realtime: args.realtime.clone(),
-        seconds: args.seconds,
+        seconds: args.seconds.unwrap_or(20.0),
         topology: args.router,
     };
     let json = args.json;
@@ -806,15 +966,22 @@ fn paper_cmd(args: &PaperArgs) -> anyhow::Result<()> {
         out!("{}", serde_json::to_string_pretty(&out.table)?);
         return Ok(());
     }
-    out!("{:<3} {:<40} measured", "", "claim");
+    out!("{:<3} {:<40} measured  ((r): a revised criterion, shown but not counted)", "", "claim");
     for c in &out.table.claims {
-        out!("{:<3} {:<40} {}", if c.reproduced { "ok" } else { "NO" }, c.id, c.measured);
+        let verdict = match (c.reproduced, c.revised.is_some()) {
+            (_, true) => "(r)",
+            (true, false) => "ok",
+            (false, false) => "NO",
+        };
+        out!("{verdict:<3} {:<40} {}", c.id, c.measured);
     }
     out!();
     out!(
-        "{} of {} claims reproduced; {} runs and {} figures in {:.1} s",
+        "{} of {} claims reproduced ({} under the first criteria, {} of which were revised to the paper's sentences); {} runs and {} figures in {:.1} s",
         out.table.reproduced,
         out.table.total,
+        out.table.reproduced_first_criteria,
+        out.table.claims.iter().filter(|c| c.revised.is_some()).count(),
         out.runs,
         out.figures.len(),
         out.wall_seconds
@@ -985,7 +1152,7 @@ fn sim(args: &SimArgs) -> anyhow::Result<()> {
     let scenario = scenarios::load(args.scenario.as_deref(), &args.set, args.seed)?;
     let dir = run_dir(args.out.as_deref(), &scenario, args.force)?;
     let bar = progress_bar(scenario.ticks() + 1, format!("{} seed {}", scenario.name, scenario.seed));
-    let summary = simulate_to_dir(&scenario, &dir, |tick| {
+    let summary = simulate_to_dir(&scenario, &dir, args.threads, |tick| {
         if tick % 20 == 0 {
             bar.set_position(tick + 1);
         }
@@ -1005,6 +1172,17 @@ fn sim(args: &SimArgs) -> anyhow::Result<()> {
         }
     }
     Ok(())
+}
+
+/// A speed-up as people read it: `340×`, `2.4×`, `0.31×`.
+fn speed_up(x: f64) -> String {
+    if x >= 10.0 {
+        format!("{x:.0}×")
+    } else if x >= 1.0 {
+        format!("{x:.1}×")
+    } else {
+        format!("{x:.2}×")
+    }
 }
 
 /// How a value is spelled in JSON (a kebab-case enum: its name, unquoted).
@@ -1027,7 +1205,7 @@ fn print_table(s: &Summary, dir: &std::path::Path) {
     out!("run        {} (seed {}), {} agents, {ticks} ticks of {dt} s, {mode}", sc.name, s.seed, s.n);
     let gain = json_name(&sc.controller.gain);
     out!("controller {} (gain {gain}), render {}", json_name(&sc.controller.kind), json_name(&sc.render.model));
-    out!("wall       {wall:.3} s for {sim_seconds} s simulated ({:.0}x real time)", sim_seconds / wall.max(1e-9));
+    out!("wall       {wall:.3} s for {sim_seconds} s simulated ({} real time)", speed_up(sim_seconds / wall.max(1e-9)));
     out!();
     out!("{:<28} {:>12}", "final metric", "value");
     let m = s.final_metrics;

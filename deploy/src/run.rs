@@ -17,6 +17,8 @@ pub enum RunError {
     Dir(#[from] RunDirError),
     #[error(transparent)]
     Agent(#[from] AgentError),
+    #[error("could not start the simulation's threads: {0}")]
+    Threads(#[from] rayon::ThreadPoolBuildError),
 }
 
 /// Where a run writes by default: `runs/<scenario>-<seed>/`.
@@ -25,12 +27,18 @@ pub fn default_dir(scenario: &Scenario) -> PathBuf {
     PathBuf::from("runs").join(format!("{}-{}", scenario.name, scenario.seed))
 }
 
-/// Run `scenario` in process and write its run directory `dir`. `progress(tick)` is called after
-/// every tick.
-pub fn simulate_to_dir(scenario: &Scenario, dir: &Path, mut progress: impl FnMut(u64)) -> Result<Summary, RunError> {
+/// Run `scenario` in process, its agents on `threads` threads (0: one per core; the run is the
+/// same whatever the number), and write its run directory `dir`. `progress(tick)` is called
+/// after every tick.
+pub fn simulate_to_dir(
+    scenario: &Scenario,
+    dir: &Path,
+    threads: usize,
+    mut progress: impl FnMut(u64) + Send,
+) -> Result<Summary, RunError> {
     let start = Instant::now();
     let mut recorder = Recorder::create(dir, scenario, None, "stmr sim")?;
-    let mut sim = Simulation::new(scenario);
+    let mut sim = Simulation::new(scenario).with_threads(threads)?;
     sim.run(|view| -> Result<(), RunError> {
         recorder.record(view.frame, view.t, view.commands, view.reports)?;
         progress(view.frame.tick);

@@ -1,7 +1,9 @@
 //! The in-process simulator: the world and N agents stepped in one process with exactly the
 //! library code the separate processes run (SPEC §5 step order).
 
-use stmr_agent::{Agent, AgentError};
+use rayon::prelude::*;
+use stmr_agent::perception::Scene;
+use stmr_agent::{Agent, AgentError, Decision};
 use stmr_config::Scenario;
 use stmr_proto::{AgentId, AttentionReport, PoseFrame, VelocityCommand};
 use stmr_world::World;
@@ -24,6 +26,10 @@ impl TickView<'_> {
     }
 }
 
+/// Below this many agents a tick is decided on the calling thread: handing out the work
+/// costs more than it saves.
+const PARALLEL_MIN_AGENTS: usize = 64;
+
 /// A whole swarm in one process.
 #[derive(Debug)]
 pub struct Simulation {
@@ -32,6 +38,11 @@ pub struct Simulation {
     agents: Vec<Agent>,
     commands: Vec<VelocityCommand>,
     reports: Vec<AttentionReport>,
+    /// One grid over each tick's poses, shared by every agent's renderer.
+    scene: Scene,
+    decisions: Vec<Option<Result<Decision, AgentError>>>,
+    /// The threads the agents of one tick are decided on (none: the calling thread).
+    pool: Option<rayon::ThreadPool>,
 }
 
 impl Simulation {
@@ -45,7 +56,38 @@ impl Simulation {
             agents: (0..scenario.agents).map(|id| Agent::new(id, scenario)).collect(),
             commands: Vec::with_capacity(n),
             reports: Vec::with_capacity(n),
+            scene: Scene::for_model(scenario.render.model),
+            decisions: Vec::with_capacity(n),
+            pool: None,
         }
+    }
+
+    /// Decide each tick's agents on `threads` threads (0: one per core). Every agent decides
+    /// from the same frame with its own state only, so the run is bit for bit the same
+    /// whatever the number of threads.
+    ///
+    /// # Errors
+    /// The threads could not be started.
+    pub fn with_threads(mut self, threads: usize) -> Result<Self, rayon::ThreadPoolBuildError> {
+        let threads =
+            if threads == 0 { std::thread::available_parallelism().map_or(1, std::num::NonZero::get) } else { threads };
+        self.pool = if threads > 1 && self.agents.len() >= PARALLEL_MIN_AGENTS {
+            Some(
+                rayon::ThreadPoolBuilder::new()
+                    .num_threads(threads)
+                    .thread_name(|i| format!("stmr-sim-{i}"))
+                    .build()?,
+            )
+        } else {
+            None
+        };
+        Ok(self)
+    }
+
+    /// Threads a tick's agents are decided on.
+    #[must_use]
+    pub fn threads(&self) -> usize {
+        self.pool.as_ref().map_or(1, rayon::ThreadPool::current_num_threads)
     }
 
     /// Number of steps; ticks 0..=ticks are observed.
@@ -54,28 +96,148 @@ impl Simulation {
         self.ticks
     }
 
-    /// Run every tick, calling `observe` once per tick (0..=ticks) before the world moves on.
-    pub fn run<E>(&mut self, mut observe: impl FnMut(&TickView<'_>) -> Result<(), E>) -> Result<(), E>
+    /// Run every tick, calling `observe` once per tick (0..=ticks), in tick order, with that
+    /// tick's poses and decisions.
+    ///
+    /// On more than one thread, `observe` of tick k runs while the agents decide tick k + 1
+    /// (the world has moved on by then; the view holds a copy of tick k's poses). The first
+    /// error wins: `observe`'s of tick k before a decision's of tick k + 1.
+    pub fn run<E>(&mut self, observe: impl FnMut(&TickView<'_>) -> Result<(), E> + Send) -> Result<(), E>
+    where
+        E: From<AgentError> + Send,
+    {
+        match self.pool.take() {
+            Some(pool) => {
+                let result = self.run_pipelined(&pool, observe);
+                self.pool = Some(pool);
+                result
+            }
+            None => self.run_serial(observe),
+        }
+    }
+
+    fn run_serial<E>(&mut self, mut observe: impl FnMut(&TickView<'_>) -> Result<(), E>) -> Result<(), E>
     where
         E: From<AgentError>,
     {
+        let Self { ticks, world, agents, commands, reports, scene, decisions, .. } = self;
         loop {
-            let frame = self.world.frame();
+            let frame = world.frame();
             let tick = frame.tick;
-            self.commands.clear();
-            self.reports.clear();
-            for agent in &mut self.agents {
-                let d = agent.decide(frame)?;
-                self.commands.push(d.command);
-                self.reports.push(d.attention);
-            }
-            let t = self.world.time_of(tick);
-            observe(&TickView { frame, t, commands: &self.commands, reports: &self.reports })?;
-            if tick >= self.ticks {
+            scene.rebuild(&frame.poses);
+            decide_all(false, agents, decisions, frame, scene, commands, reports)?;
+            observe(&TickView { frame, t: world.time_of(tick), commands, reports })?;
+            if tick >= *ticks {
                 return Ok(());
             }
-            let commands = &self.commands;
-            self.world.step(|id| commands.get(id as usize).copied());
+            world.step(|id| commands.get(id as usize).copied());
+        }
+    }
+
+    fn run_pipelined<E>(
+        &mut self,
+        pool: &rayon::ThreadPool,
+        mut observe: impl FnMut(&TickView<'_>) -> Result<(), E> + Send,
+    ) -> Result<(), E>
+    where
+        E: From<AgentError> + Send,
+    {
+        let Self { ticks, world, agents, commands, reports, scene, decisions, .. } = self;
+        {
+            let frame = world.frame();
+            scene.rebuild(&frame.poses);
+            pool.install(|| decide_all(true, agents, decisions, frame, scene, commands, reports))?;
+        }
+        // Tick k's poses and decisions while tick k + 1 is decided.
+        let mut held = PoseFrame { tick: 0, stamp: 0.0, poses: Vec::new() };
+        let (mut held_commands, mut held_reports) = (Vec::new(), Vec::new());
+        loop {
+            let tick = world.frame().tick;
+            let t = world.time_of(tick);
+            if tick >= *ticks {
+                return observe(&TickView { frame: world.frame(), t, commands, reports });
+            }
+            held.clone_from(world.frame());
+            std::mem::swap(commands, &mut held_commands);
+            std::mem::swap(reports, &mut held_reports);
+            world.step(|id| held_commands.get(id as usize).copied());
+            let frame = world.frame();
+            scene.rebuild(&frame.poses);
+            let view = TickView { frame: &held, t, commands: &held_commands, reports: &held_reports };
+            let (seen, decided) = pool.install(|| {
+                rayon::join(|| observe(&view), || decide_all(true, agents, decisions, frame, scene, commands, reports))
+            });
+            seen?;
+            decided?;
+        }
+    }
+}
+
+/// Every agent's decision on `frame`, in id order, into `commands` and `reports` (on the
+/// current rayon pool when `parallel`).
+fn decide_all(
+    parallel: bool,
+    agents: &mut [Agent],
+    decisions: &mut Vec<Option<Result<Decision, AgentError>>>,
+    frame: &PoseFrame,
+    scene: &Scene,
+    commands: &mut Vec<VelocityCommand>,
+    reports: &mut Vec<AttentionReport>,
+) -> Result<(), AgentError> {
+    commands.clear();
+    reports.clear();
+    if parallel {
+        decisions.clear();
+        decisions.resize_with(agents.len(), || None);
+        // Runs of 32 agents: enough to spread the load, few enough hand-overs.
+        agents
+            .par_iter_mut()
+            .zip(decisions.par_iter_mut())
+            .with_min_len(32)
+            .for_each(|(agent, out)| *out = Some(agent.decide_in(frame, Some(scene))));
+        for d in decisions.drain(..).flatten() {
+            let d = d?;
+            commands.push(d.command);
+            reports.push(d.attention);
+        }
+    } else {
+        for agent in agents {
+            let d = agent.decide_in(frame, Some(scene))?;
+            commands.push(d.command);
+            reports.push(d.attention);
+        }
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)] // test code: a failed unwrap is a failed test
+
+    use super::*;
+
+    fn trace(scenario: &Scenario, threads: usize) -> Vec<(PoseFrame, Vec<VelocityCommand>, Vec<AttentionReport>)> {
+        let mut sim = Simulation::new(scenario).with_threads(threads).unwrap();
+        let mut out = Vec::new();
+        sim.run(|v| -> Result<(), AgentError> {
+            out.push((v.frame.clone(), v.commands.to_vec(), v.reports.to_vec()));
+            Ok(())
+        })
+        .unwrap();
+        out
+    }
+
+    #[test]
+    fn a_run_is_the_same_on_one_thread_as_on_three() {
+        for model in ["disc", "point"] {
+            let text = format!(
+                "agents = 150\nduration = 1.0\nseed = 9\n[initial]\nside = 8.2\n[render]\nmodel = \"{model}\"\n"
+            );
+            let s = Scenario::from_toml_str(&text, "t.toml").unwrap();
+            let (one, three) = (trace(&s, 1), trace(&s, 3));
+            assert_eq!(one.len(), 21);
+            assert_eq!(one, three, "{model}");
+            assert_eq!(Simulation::new(&s).with_threads(3).unwrap().threads(), 3);
         }
     }
 }

@@ -11,7 +11,8 @@ use crate::msg::{AttentionReport, ClockTick, CmdMsg, DropCounts, FrameMsg, Pose,
 /// 2: scenarios carry `sensing` (noise and latency of perception).
 /// 3: frames, clocks and commands carry their run; a command carries its attention report (one
 /// publication per agent-tick; `attention/<id>` is gone).
-pub const PROTOCOL_VERSION: u8 = 3;
+/// 4: scenarios carry `initial.spread` (headings within ±s of a common heading).
+pub const PROTOCOL_VERSION: u8 = 4;
 
 /// Largest payload accepted, version byte included (1 MiB: a pose frame of ~16 000 agents).
 pub const MAX_PAYLOAD: usize = 1 << 20;

@@ -20,7 +20,20 @@ pub fn wrap_angle(a: f64) -> f64 {
     if a > -PI && a <= PI {
         return a;
     }
-    let r = (a + PI).rem_euclid(TAU) - PI;
+    let y = a + PI;
+    // Within a turn of the interval (sums and differences of wrapped angles), y mod 2π is
+    // what `rem_euclid` computes, without its `fmod` call: for 2π ≤ y < 4π, y − 2π is exact
+    // (Sterbenz), and for −2π < y < 0, `fmod` returns y and `rem_euclid` adds 2π.
+    let m = if (0.0..TAU).contains(&y) {
+        y
+    } else if (TAU..2.0 * TAU).contains(&y) {
+        y - TAU
+    } else if y > -TAU && y < 0.0 {
+        y + TAU
+    } else {
+        y.rem_euclid(TAU)
+    };
+    let r = m - PI;
     // rem_euclid maps onto [−π, π); move −π to +π so the interval is half-open at −π.
     if r <= -PI { r + TAU } else { r }
 }
@@ -29,6 +42,39 @@ pub fn wrap_angle(a: f64) -> f64 {
 mod tests {
     use super::wrap_angle;
     use std::f64::consts::PI;
+
+    /// The reference: the remainder by `rem_euclid` alone.
+    fn wrap_by_rem_euclid(a: f64) -> f64 {
+        use std::f64::consts::TAU;
+        if a > -PI && a <= PI {
+            return a;
+        }
+        let r = (a + PI).rem_euclid(TAU) - PI;
+        if r <= -PI { r + TAU } else { r }
+    }
+
+    #[test]
+    fn the_shortcut_within_a_turn_is_bit_identical_to_rem_euclid() {
+        use std::f64::consts::TAU;
+        let mut edges =
+            vec![-3.0 * PI, -2.0 * PI, -PI, PI, 2.0 * PI, 3.0 * PI, -TAU - PI, TAU + PI, 0.0, -0.0, 1e300, -1e300];
+        for e in edges.clone() {
+            edges.extend([e.next_up(), e.next_down(), e.next_up().next_up(), e.next_down().next_down()]);
+        }
+        // A deterministic spread over ±5π, dense near the seams.
+        let mut x: u64 = 0x9e37_79b9_7f4a_7c15;
+        for _ in 0..200_000 {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            let u = (x >> 11) as f64 / (1u64 << 53) as f64;
+            edges.push((u - 0.5) * 10.0 * PI);
+        }
+        for a in edges {
+            assert_eq!(wrap_angle(a).to_bits(), wrap_by_rem_euclid(a).to_bits(), "{a:e}");
+        }
+        assert!(wrap_angle(f64::NAN).is_nan());
+    }
 
     #[test]
     fn wrap_is_in_half_open_interval_and_preserves_angle() {

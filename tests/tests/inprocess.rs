@@ -30,7 +30,8 @@ fn csv(rows: &[stmr_metrics::MetricsRow]) -> Vec<u8> {
 }
 
 fn simulate(scenario: &Scenario, dir: &Path) -> PathBuf {
-    stmr_deploy::run::simulate_to_dir(scenario, dir, |_| {}).unwrap();
+    // Two threads: swarms of 64 or more share one grid and decide in parallel.
+    stmr_deploy::run::simulate_to_dir(scenario, dir, 2, |_| {}).unwrap();
     dir.to_path_buf()
 }
 
@@ -42,6 +43,9 @@ async fn a_lockstep_swarm_in_one_process_is_bit_identical_to_the_simulator() {
     let cases = [
         scenario("turtlebot-5", &["sensing.position_noise=0.02", "sensing.latency=0.1", "sensing.seed=3", "seed=2"]),
         scenario("paper-sim-20", &["duration=5", "seed=1"]),
+        // Large enough for the grid renderer: each agent builds its own grid, the simulator
+        // one for all (and decides on two threads).
+        scenario("default", &["agents=72", "initial.side=5.7", "duration=1.5", "seed=4"]),
     ];
     for s in cases {
         let net = Net::new().await;

@@ -85,17 +85,37 @@ fn the_quick_paper_suite_writes_every_figure_and_a_claims_table_that_agrees_with
     let table: Value = serde_json::from_str(&std::fs::read_to_string(out.join("claims.json")).unwrap()).unwrap();
     let claims = table["claims"].as_array().unwrap();
     assert_eq!(table["quick"], true);
-    assert_eq!(table["total"].as_u64().unwrap() as usize, claims.len());
-    let reproduced = claims.iter().filter(|c| c["reproduced"] == true).count();
+    // Each claim counts once, under its current criterion: a revised one is kept (with its
+    // verdict) but counted by the as-written criterion that replaces it, right below it.
+    let current: Vec<&Value> = claims.iter().filter(|c| c["revised"].is_null()).collect();
+    assert_eq!(table["total"].as_u64().unwrap() as usize, current.len());
+    assert_eq!(current.len(), 28, "the paper's claims");
+    let reproduced = current.iter().filter(|c| c["reproduced"] == true).count();
     assert_eq!(table["reproduced"].as_u64().unwrap() as usize, reproduced);
+    let first = claims.iter().filter(|c| c["replaces"].is_null()).filter(|c| c["reproduced"] == true).count();
+    assert_eq!(table["reproduced_first_criteria"].as_u64().unwrap() as usize, first);
     let md = std::fs::read_to_string(out.join("claims.md")).unwrap();
-    assert!(md.contains(&format!("{reproduced} of {} claims reproduced", claims.len())));
-    assert_eq!(md.matches("reproduced |").count(), claims.len(), "one row per claim");
-    for c in claims {
-        for field in ["figure", "claim", "criterion", "measured"] {
+    assert!(md.contains(&format!("{reproduced} of {} claims reproduced", current.len())));
+    let rows = md.lines().filter(|l| l.starts_with("| ✅") || l.starts_with("| ❌")).count();
+    assert_eq!(rows, claims.len(), "one row per criterion");
+    for (k, c) in claims.iter().enumerate() {
+        for field in ["figure", "claim", "section", "quote", "criterion", "measured"] {
             assert!(!c[field].as_str().unwrap().is_empty(), "{} has no {field}", c["id"]);
         }
+        if let Some(why) = c["revised"].as_str() {
+            // The replacement follows, and quotes the same sentence.
+            let next = &claims[k + 1];
+            assert_eq!(next["replaces"], c["id"]);
+            assert_eq!(next["quote"], c["quote"]);
+            assert!(why.starts_with("revised: ") && why.contains(next["id"].as_str().unwrap()), "{why}");
+        }
     }
+    assert!(
+        claim(&table, "sim1.directional-consensus")["quote"]
+            .as_str()
+            .unwrap()
+            .contains("general directional consensus")
+    );
     for id in [
         "connectivity.stmr-lambda2-zero",
         "connectivity.others-connected",

@@ -1,5 +1,5 @@
-//! Seeded initial conditions (tick 0): uniform in a square with uniform or aligned headings, or
-//! an explicit list. Every agent starts at the scenario's speed with ω = 0.
+//! Seeded initial conditions (tick 0): uniform in a square with uniform, aligned or spread
+//! headings (within ±s of a common heading), or an explicit list. Every agent starts at the scenario's speed with ω = 0.
 
 use std::f64::consts::PI;
 
@@ -25,6 +25,7 @@ pub fn initial_poses(scenario: &Scenario, seed: u64) -> Vec<Pose> {
                     let theta = match i.headings {
                         Headings::Uniform => wrap_angle(rng.random_range(-PI..PI)),
                         Headings::Aligned => wrap_angle(i.theta),
+                        Headings::Spread => wrap_angle(i.theta + rng.random_range(-i.spread..=i.spread)),
                     };
                     (x, y, theta)
                 }
@@ -70,5 +71,22 @@ mod tests {
         let p = initial_poses(&s, 0);
         assert_eq!((p[0].x, p[0].y, p[0].theta), (1.0, 2.0, 0.5));
         assert_eq!(p[1].theta, wrap_angle(7.0));
+    }
+
+    #[test]
+    fn spread_headings_fill_their_interval_around_the_common_heading() {
+        for (theta, spread) in [(0.0, 0.5), (3.0, 1.0), (-2.0, PI)] {
+            let s = scenario(&format!("[initial]\nheadings = \"spread\"\ntheta = {theta}\nspread = {spread}\n"));
+            let a = initial_poses(&s, 4);
+            let off: Vec<f64> = a.iter().map(|p| wrap_angle(p.theta - theta)).collect();
+            assert!(off.iter().all(|d| d.abs() <= spread + 1e-12), "θ={theta} s={spread}");
+            // Uniform on [−s, s]: mean ≈ 0, variance s²/3 (400 draws: within 15 %).
+            let mean = off.iter().sum::<f64>() / 400.0;
+            let var = off.iter().map(|d| (d - mean).powi(2)).sum::<f64>() / 400.0;
+            assert!(mean.abs() < 0.1 * spread, "mean {mean}");
+            assert!((var / (spread * spread / 3.0) - 1.0).abs() < 0.15, "variance {var}");
+        }
+        let zero = scenario("[initial]\nheadings = \"spread\"\ntheta = 1.0\nspread = 0.0\n");
+        assert!(initial_poses(&zero, 1).iter().all(|p| p.theta == 1.0));
     }
 }

@@ -26,7 +26,7 @@ use stmr_config::scenario::{Controller, ControllerKind};
 use stmr_proto::{AgentId, AttentionEdge, Pose, PoseFrame, StmdReport};
 
 use crate::dwell::DwellGate;
-use crate::perception::Panorama;
+use crate::perception::{Panorama, Sample, Scene, stmd};
 
 pub use cucker_smale::{CuckerSmale, cucker_smale, reach_velocity};
 pub use ma_wfi::{MaWfi, wfi_a1};
@@ -79,7 +79,11 @@ pub struct Tick<'a> {
     /// (`Stream::Controller`); draw from it only when the law is noisy.
     pub rng: &'a mut ChaCha8Rng,
     panorama: &'a mut Panorama,
+    /// A grid over `frame`'s poses shared by every agent deciding on it, if the caller has one.
+    scene: Option<&'a Scene>,
     rendered: bool,
+    /// The STMD's winner, once asked for.
+    peak: Option<Option<Sample>>,
 }
 
 impl<'a> Tick<'a> {
@@ -90,17 +94,37 @@ impl<'a> Tick<'a> {
         elapsed: f64,
         rng: &'a mut ChaCha8Rng,
         panorama: &'a mut Panorama,
+        scene: Option<&'a Scene>,
     ) -> Self {
-        Self { me, frame, dt, elapsed, rng, panorama, rendered: false }
+        Self { me, frame, dt, elapsed, rng, panorama, scene, rendered: false, peak: None }
     }
 
     /// The panorama seen from `me` this tick, rendered on the first call.
     pub fn panorama(&mut self) -> &Panorama {
         if !self.rendered {
-            self.panorama.render(self.me, &self.frame.poses);
+            self.panorama.render_in(self.me, &self.frame.poses, self.scene);
             self.rendered = true;
         }
         self.panorama
+    }
+
+    /// The STMD's winner this tick ([`stmd`] of the panorama's samples).
+    ///
+    /// Asked before [`Self::panorama`], a point-model panorama may find it without sampling
+    /// every neighbour ([`Panorama::peak_in`]); its samples are then empty, and a controller
+    /// takes any other neighbour's bearing and flow from its pose.
+    pub fn peak(&mut self) -> Option<Sample> {
+        if let Some(peak) = self.peak {
+            return peak;
+        }
+        let peak = if self.rendered {
+            stmd(self.panorama.samples()).copied()
+        } else {
+            self.rendered = true;
+            self.panorama.peak_in(self.me, &self.frame.poses, self.scene)
+        };
+        self.peak = Some(peak);
+        peak
     }
 }
 

@@ -7,7 +7,7 @@ use stmr_proto::{AttentionEdge, StmdReport, wrap_angle};
 
 use super::{ControlLaw, Steer, Tick};
 use crate::dwell::DwellGate;
-use crate::perception::{Body, point_flow, stmd, strongest_on};
+use crate::perception::{Body, point_flow, strongest_on};
 
 /// What the agent knows of its tracked target this tick.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -54,8 +54,8 @@ impl<L: TargetLaw> ControlLaw for Stmr<L> {
     fn decide(&mut self, tick: &mut Tick<'_>) -> Steer {
         let (me, frame, elapsed) = (tick.me, tick.frame, tick.elapsed);
         let body = Body::from(me);
+        let peak = tick.peak();
         let samples = tick.panorama().samples();
-        let peak = stmd(samples).copied();
         let present = self.gate.tracked().is_some_and(|t| frame.get(t).is_some());
         let gate = self.gate.step(elapsed, peak.map(|s| s.neighbour), present);
         let view = gate.target.and_then(|t| match strongest_on(samples, t) {

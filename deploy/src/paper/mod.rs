@@ -12,6 +12,7 @@ pub mod claims;
 mod figures;
 pub mod measure;
 pub mod setups;
+mod sources;
 mod verdicts;
 
 use std::path::{Path, PathBuf};

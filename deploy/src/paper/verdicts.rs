@@ -49,12 +49,54 @@ fn final_polarisation(r: &RunData) -> f64 {
     r.first_last().1.polarisation
 }
 
+/// Mean heading variance and polarisation over the first and the last tenth of a run:
+/// (variance first, variance last, polarisation first, polarisation last).
+fn tenths(r: &RunData) -> (f64, f64, f64, f64) {
+    let m = &r.metrics;
+    let k = (m.len() / 10).max(1).min(m.len());
+    let avg = |rows: &[stmr_metrics::MetricsRow], f: fn(&stmr_metrics::MetricsRow) -> f64| {
+        mean(&rows.iter().map(f).collect::<Vec<_>>())
+    };
+    let (first, last) = (&m[..k], &m[m.len() - k..]);
+    (
+        avg(first, |x| x.heading_variance),
+        avg(last, |x| x.heading_variance),
+        avg(first, |x| x.polarisation),
+        avg(last, |x| x.polarisation),
+    )
+}
+
+/// "General directional consensus" as the sentence reads it: in every run the headings come
+/// together (variance falls, polarisation rises from the first tenth to the last), at no set
+/// level.
+fn consensus_as_written(id: &str, rs: &[RunData]) -> Claim {
+    let t: Vec<(f64, f64, f64, f64)> = rs.iter().map(tenths).collect();
+    let holds = t.iter().filter(|(v0, v1, p0, p1)| v1 < v0 && p1 > p0).count();
+    Claim::new(
+        id,
+        "",
+        "",
+        "in every run, heading variance over the last tenth < over the first tenth, and polarisation over the last tenth > over the first tenth (no level set)",
+        format!(
+            "holds in {holds} of {} runs; heading variance first → last tenth: {}; polarisation: {}",
+            t.len(),
+            t.iter().map(|(a, b, _, _)| format!("{a:.2}→{b:.2}")).collect::<Vec<_>>().join(", "),
+            t.iter().map(|(_, _, a, b)| format!("{a:.2}→{b:.2}")).collect::<Vec<_>>().join(", ")
+        ),
+        &[("runs_holding", holds as f64), ("runs", t.len() as f64)],
+        !t.is_empty() && holds == t.len(),
+    )
+}
+
+/// Why the polarisation ≥ 0.8 criteria were revised.
+const CONSENSUS_REVISED: &str = "the sentence says \"general directional consensus\" and gives no level, and the paper calls STMR's polarisation \"continuously variable\"; polarisation ≥ 0.8 reads more into it";
+
 fn sim1(runs: &Runs) -> Vec<Claim> {
     let seeds = runs.suite.seeds();
     let fig = "Figs. sim1a, sim1b";
     let p_dwell: Vec<f64> = runs.dwell.iter().map(final_polarisation).collect();
     let p_nodwell: Vec<f64> = runs.nodwell.iter().map(final_polarisation).collect();
-    let mut out = vec![Claim::new(
+    let mut out = Claim::new(
         "sim1.directional-consensus",
         fig,
         "N = 20 with dwell time: the agents show general directional consensus for each initial condition.",
@@ -62,7 +104,9 @@ fn sim1(runs: &Runs) -> Vec<Claim> {
         format!("final polarisation per seed {:?}: {} (mean {:.3})", seeds, fmt_list(&p_dwell, 3), mean(&p_dwell)),
         &[("mean_final_polarisation", mean(&p_dwell))],
         mean(&p_dwell) >= 0.8,
-    )];
+    )
+    .revised(CONSENSUS_REVISED, consensus_as_written("", &runs.dwell))
+    .to_vec();
 
     // Bounded orientations: no agent's heading runs away (a full turn or more from its start).
     let turn = |r: &RunData| {
@@ -137,15 +181,18 @@ fn sim1(runs: &Runs) -> Vec<Claim> {
         &[("rate_nodwell", mean(&rates_n)), ("rate_dwell", mean(&rates_d)), ("ratio", ratio)],
         ratio >= 5.0,
     ));
-    out.push(Claim::new(
-        "sim1c.directional-consensus",
-        "Fig. sim1c",
-        "Without dwell time the agents still show general directional consensus over time.",
-        "mean final polarisation over the initial conditions ≥ 0.8",
-        format!("final polarisation per seed: {} (mean {:.3})", fmt_list(&p_nodwell, 3), mean(&p_nodwell)),
-        &[("mean_final_polarisation", mean(&p_nodwell))],
-        mean(&p_nodwell) >= 0.8,
-    ));
+    out.extend(
+        Claim::new(
+            "sim1c.directional-consensus",
+            "Fig. sim1c",
+            "Without dwell time the agents still show general directional consensus over time.",
+            "mean final polarisation over the initial conditions ≥ 0.8",
+            format!("final polarisation per seed: {} (mean {:.3})", fmt_list(&p_nodwell, 3), mean(&p_nodwell)),
+            &[("mean_final_polarisation", mean(&p_nodwell))],
+            mean(&p_nodwell) >= 0.8,
+        )
+        .revised(CONSENSUS_REVISED, consensus_as_written("", &runs.nodwell)),
+    );
     let groups = |rs: &[RunData]| -> Vec<f64> {
         rs.iter().map(|r| Graph::proximity(&r.final_positions(), GROUP_LINK).components() as f64).collect()
     };
@@ -215,7 +262,7 @@ fn comp_a(runs: &Runs) -> Vec<Claim> {
     use stmr_config::scenario::ControllerKind as K;
     let fig = "Fig. comp_a";
     let get = |k| by_kind(&runs.comp_a, k).map(controlled);
-    let (Some((wfi, _)), Some((vic, _)), Some((stmr, stmr_d)), Some((cs, _))) =
+    let (Some((wfi, _)), Some((vic, _)), Some((stmr, stmr_d)), Some((cs, cs_d))) =
         (get(K::MaWfi), get(K::Vicsek), get(K::StmrPursuit), get(K::CuckerSmale))
     else {
         return Vec::new();
@@ -227,7 +274,7 @@ fn comp_a(runs: &Runs) -> Vec<Claim> {
     let offset = stmr.first().copied().unwrap_or(0.0);
     let (sw, sv) = (settle(&wfi), settle(&vic));
     let show = |s: Option<f64>| s.map_or("never".to_owned(), |x| format!("{x:.2} s"));
-    vec![
+    let mut out = vec![
         Claim::new(
             "comp_a.ma-wfi-reaches-zero",
             fig,
@@ -259,16 +306,31 @@ fn comp_a(runs: &Runs) -> Vec<Claim> {
             &[("final_heading", last(&stmr)), ("distance_to_formation", stmr_d)],
             last(&stmr).abs() > HEADING_TOL && stmr_d <= ring_radius,
         ),
+    ];
+    let [inert, inert_as_written] = Claim::new(
+        "comp_a.cucker-smale-inert",
+        fig,
+        "The Cucker–Smale agent does not participate in the motion (it keeps its initial offset).",
+        "|θ(end) − θ(0)| ≤ 0.05 rad",
+        format!("θ from {offset:.2} rad to {:.3} rad", last(&cs)),
+        &[("heading_change", last(&cs) - offset)],
+        (last(&cs) - offset).abs() <= HEADING_TOL,
+    )
+    .revised(
+        "the sentence says only that the agent \"does not participate in the motion\", not that its heading stays within 0.05 rad",
         Claim::new(
-            "comp_a.cucker-smale-inert",
-            fig,
-            "The Cucker–Smale agent does not participate in the motion (it keeps its initial offset).",
-            "|θ(end) − θ(0)| ≤ 0.05 rad",
-            format!("θ from {offset:.2} rad to {:.3} rad", last(&cs)),
-            &[("heading_change", last(&cs) - offset)],
-            (last(&cs) - offset).abs() <= HEADING_TOL,
+            "",
+            "",
+            "",
+            "the agent ends outside the formation: distance to the formation's centroid > the ring radius (the converse of the STMR agent's test)",
+            format!("distance to the formation's centroid {cs_d:.2} m (ring radius {ring_radius:.2} m)"),
+            &[("distance_to_formation", cs_d)],
+            cs_d > ring_radius,
         ),
-    ]
+    );
+    out.push(inert);
+    out.push(inert_as_written);
+    out
 }
 
 fn compare(runs: &Runs) -> Vec<Claim> {
@@ -293,7 +355,7 @@ fn compare(runs: &Runs) -> Vec<Claim> {
     };
     let cs_spread = velocity_spread(cs);
     let p_wfi = final_polarisation(wfi);
-    vec![
+    let mut out = vec![
         Claim::new(
             "compare.stmr-cohesion",
             fig,
@@ -312,6 +374,8 @@ fn compare(runs: &Runs) -> Vec<Claim> {
             &[("final_polarisation", p_wfi)],
             p_wfi < 0.9,
         ),
+    ];
+    out.extend(
         Claim::new(
             "compare.vicsek-average-orientation",
             fig,
@@ -320,17 +384,30 @@ fn compare(runs: &Runs) -> Vec<Claim> {
             format!("final polarisation {:.4}; mean heading moved {drift:.3} rad", v1.polarisation),
             &[("final_polarisation", v1.polarisation), ("mean_heading_drift", drift)],
             v1.polarisation >= 0.99 && drift.abs() <= 0.1,
+        )
+        .revised(
+            "the sentence says the agents converge to the group's average orientation (\"an arbitrary general swarm heading\" in the connectivity results), not to the initial mean heading",
+            Claim::new(
+                "",
+                "",
+                "",
+                "final polarisation ≥ 0.99 and final heading variance ≤ 0.05 rad² (wherever the common heading lies)",
+                format!("final polarisation {:.4}; final heading variance {:.4} rad²", v1.polarisation, v1.heading_variance),
+                &[("final_polarisation", v1.polarisation), ("final_heading_variance", v1.heading_variance)],
+                v1.polarisation >= 0.99 && v1.heading_variance <= 0.05,
+            ),
         ),
-        Claim::new(
-            "compare.cucker-smale-equilibrium",
-            fig,
-            "Cucker–Smale agents converge to an equilibrium velocity.",
-            "largest deviation of an agent's velocity from the mean velocity at the end ≤ 0.01 m/s",
-            format!("largest velocity deviation {cs_spread:.4} m/s"),
-            &[("velocity_spread", cs_spread)],
-            cs_spread <= 0.01,
-        ),
-    ]
+    );
+    out.push(Claim::new(
+        "compare.cucker-smale-equilibrium",
+        fig,
+        "Cucker–Smale agents converge to an equilibrium velocity.",
+        "largest deviation of an agent's velocity from the mean velocity at the end ≤ 0.01 m/s",
+        format!("largest velocity deviation {cs_spread:.4} m/s"),
+        &[("velocity_spread", cs_spread)],
+        cs_spread <= 0.01,
+    ));
+    out
 }
 
 fn connectivity(runs: &Runs) -> Vec<Claim> {
@@ -363,19 +440,51 @@ fn connectivity(runs: &Runs) -> Vec<Claim> {
         })
         .collect();
     let all_connected = others.iter().all(|(_, c, _)| *c >= 1.0);
-    out.push(Claim::new(
-        "connectivity.others-connected",
-        fig,
-        "The other models are connected at every instant (C-S and MA-WFI fully, Vicsek in subsets).",
-        "λ₂(G) > 1e-9 at every tick for each of MA-WFI, Vicsek, Cucker–Smale",
-        others
-            .iter()
-            .map(|(l, c, m)| format!("{l}: connected on {:.1} % of ticks (min λ₂ {m:.3})", c * 100.0))
-            .collect::<Vec<_>>()
-            .join("; "),
-        &others.iter().map(|(l, c, _)| (*l, *c)).collect::<Vec<_>>(),
-        all_connected,
-    ));
+    // As written: C-S and MA-WFI connected at every tick, Vicsek with some agents interacting
+    // (two or more within its radius: a group, fewer groups than agents) at every tick.
+    let fully: Vec<(&str, f64)> = others
+        .iter()
+        .zip(COMPARED.iter().filter(|k| **k != K::StmrPursuit))
+        .filter(|(_, k)| **k != K::Vicsek)
+        .map(|((l, c, _), _)| (*l, *c))
+        .collect();
+    let vicsek_grouped = by_kind(rs, K::Vicsek).map_or(0.0, |r| {
+        let radius = r.scenario.controller.radius;
+        let grouped =
+            (0..r.poses.len()).filter(|&k| Graph::proximity(&r.positions(k), radius).components() < r.agents()).count();
+        grouped as f64 / r.poses.len().max(1) as f64
+    });
+    out.extend(
+        Claim::new(
+            "connectivity.others-connected",
+            fig,
+            "The other models are connected at every instant (C-S and MA-WFI fully, Vicsek in subsets).",
+            "λ₂(G) > 1e-9 at every tick for each of MA-WFI, Vicsek, Cucker–Smale",
+            others
+                .iter()
+                .map(|(l, c, m)| format!("{l}: connected on {:.1} % of ticks (min λ₂ {m:.3})", c * 100.0))
+                .collect::<Vec<_>>()
+                .join("; "),
+            &others.iter().map(|(l, c, _)| (*l, *c)).collect::<Vec<_>>(),
+            all_connected,
+        )
+        .revised(
+            "for Vicsek the sentence says only that \"a subset of agents are fully connected\", not that its whole graph is (λ₂ > 0)",
+            Claim::new(
+                "",
+                "",
+                "",
+                "λ₂(G) > 1e-9 at every tick for MA-WFI and Cucker–Smale; Vicsek: at every tick some agents interact (fewer groups within its radius than agents)",
+                format!(
+                    "{}; Vicsek: agents interacting on {:.1} % of ticks",
+                    fully.iter().map(|(l, c)| format!("{l}: connected on {:.1} % of ticks", c * 100.0)).collect::<Vec<_>>().join("; "),
+                    vicsek_grouped * 100.0
+                ),
+                &[fully.as_slice(), &[("vicsek_interacting", vicsek_grouped)]].concat(),
+                fully.iter().all(|(_, c)| *c >= 1.0) && vicsek_grouped >= 1.0,
+            ),
+        ),
+    );
     let lowest = rs
         .iter()
         .zip(COMPARED)
@@ -476,7 +585,8 @@ fn turtlebot(runs: &Runs) -> Vec<Claim> {
         rs.iter().map(|r| (0..r.poses.len()).map(|k| r.positions(k)).collect()).collect()
     };
     let spread_p = trial_spread(&trials(&runs.pursuit)).overall;
-    let spread_m = trial_spread(&trials(&runs.camouflage)).overall;
+    let camouflage_spread = trial_spread(&trials(&runs.camouflage));
+    let spread_m = camouflage_spread.overall;
     let shrink = |r: &RunData| mean_pairwise_distance(&r.final_positions()) / mean_pairwise_distance(&r.positions(0));
     let shrink_p: Vec<f64> = runs.pursuit.iter().map(shrink).collect();
     let footprint = runs.camouflage.first().map_or(0.2, |r| 2.0 * r.scenario.render.radius);
@@ -489,7 +599,8 @@ fn turtlebot(runs: &Runs) -> Vec<Claim> {
     let pol = |rs: &[RunData]| mean(&rs.iter().map(final_polarisation).collect::<Vec<_>>());
     let (pol_p, pol_m) = (pol(&runs.pursuit), pol(&runs.camouflage));
     let n = runs.pursuit.len();
-    vec![
+    let robot_spread_m: Vec<f64> = camouflage_spread.rms.iter().map(|r| mean(r)).collect();
+    let mut out = vec![
         Claim::new(
             "turtlebot.pursuit-converges",
             fig,
@@ -508,6 +619,9 @@ fn turtlebot(runs: &Runs) -> Vec<Claim> {
             &[("closest_camouflage", close_m), ("closest_pursuit", close_p)],
             close_m >= footprint,
         ),
+    ];
+    let worst_robot = robot_spread_m.iter().copied().fold(0.0, f64::max);
+    out.extend(
         Claim::new(
             "turtlebot.camouflage-less-variance",
             fig,
@@ -518,15 +632,28 @@ fn turtlebot(runs: &Runs) -> Vec<Claim> {
             ),
             &[("spread_camouflage", spread_m), ("spread_pursuit", spread_p)],
             spread_m < spread_p,
+        )
+        .revised(
+            "the sentence says the camouflage trials \"consistently demonstrate low variance\" and compares them with nothing",
+            Claim::new(
+                "",
+                "",
+                "",
+                "every robot's RMS deviation of its camouflage trials from their mean trajectory, averaged over time, < the 2ρ = 0.2 m footprint",
+                format!("per robot: {} m (largest {worst_robot:.3} m)", fmt_list(&robot_spread_m, 3)),
+                &[("largest_robot_spread", worst_robot)],
+                !robot_spread_m.is_empty() && worst_robot < footprint,
+            ),
         ),
-        Claim::new(
-            "turtlebot.camouflage-polarisation",
-            fig,
-            "The camouflage group motion shows higher polarisation than pursuit.",
-            "mean final polarisation over the trials: camouflage > pursuit",
-            format!("camouflage {pol_m:.3} vs pursuit {pol_p:.3}"),
-            &[("polarisation_camouflage", pol_m), ("polarisation_pursuit", pol_p)],
-            pol_m > pol_p,
-        ),
-    ]
+    );
+    out.push(Claim::new(
+        "turtlebot.camouflage-polarisation",
+        fig,
+        "The camouflage group motion shows higher polarisation than pursuit.",
+        "mean final polarisation over the trials: camouflage > pursuit",
+        format!("camouflage {pol_m:.3} vs pursuit {pol_p:.3}"),
+        &[("polarisation_camouflage", pol_m), ("polarisation_pursuit", pol_p)],
+        pol_m > pol_p,
+    ));
+    out
 }

@@ -1,5 +1,7 @@
 //! Undirected weighted interaction graphs, their Laplacian and λ₂ (algebraic connectivity).
 
+use std::collections::HashMap;
+
 use nalgebra::DMatrix;
 use stmr_proto::{AgentId, AttentionReport};
 
@@ -46,30 +48,62 @@ impl NodeIndex {
     }
 }
 
-/// Undirected weighted graph on nodes `0..n`: dense symmetric n×n weights, zero diagonal,
-/// all weights finite and ≥ 0, plus the adjacency lists of the positive weights (so that
-/// connectivity, unions and the sparse λ₂ cost O(n + edges), not O(n²)).
+/// Graphs of up to this many nodes keep their weights as a dense n×n matrix (at most 32 MiB);
+/// larger ones keep only the positive weights, in a map looked up by pair (a tick graph of
+/// 10,000 agents would otherwise take 800 MB).
+pub const DENSE_MAX_NODES: usize = 2048;
+
+/// Undirected weighted graph on nodes `0..n`: symmetric weights, zero diagonal, all weights
+/// finite and ≥ 0, plus the adjacency lists of the positive weights (so that connectivity,
+/// unions and the sparse λ₂ cost O(n + edges), not O(n²)).
 ///
 /// Equality compares the weights only (not the order in which edges were added).
 #[derive(Debug, Clone)]
 pub struct Graph {
     n: usize,
-    w: Vec<f64>,
+    w: Weights,
     /// Neighbours j of each node i with w_ij > 0, in insertion order.
     adj: Vec<Vec<usize>>,
 }
 
+/// Where the weights live: dense rows, or a map from each pair (i < j) to its positive weight
+/// (only looked up, never iterated: iteration goes through the adjacency lists).
+#[derive(Debug, Clone)]
+enum Weights {
+    Dense(Vec<f64>),
+    Sparse(HashMap<(u32, u32), f64>),
+}
+
 impl PartialEq for Graph {
     fn eq(&self, other: &Self) -> bool {
-        self.n == other.n && self.w == other.w
+        self.n == other.n
+            && self.edge_count() == other.edge_count()
+            && self
+                .adj
+                .iter()
+                .enumerate()
+                .all(|(i, nbrs)| nbrs.iter().all(|&j| self.weight(i, j) == other.weight(i, j)))
     }
 }
 
+/// The map key of pair {i, j}; node counts of sparse graphs fit in u32 (frames hold at most
+/// MAX_AGENTS poses, and `Graph::new` checks).
+#[allow(clippy::cast_possible_truncation)]
+fn pair(i: usize, j: usize) -> (u32, u32) {
+    (i.min(j) as u32, i.max(j) as u32)
+}
+
 impl Graph {
-    /// The empty (edgeless) graph on `n` nodes.
+    /// The empty (edgeless) graph on `n` nodes. Panics when n does not fit in u32.
     #[must_use]
     pub fn new(n: usize) -> Self {
-        Self { n, w: vec![0.0; n * n], adj: vec![Vec::new(); n] }
+        let w = if n <= DENSE_MAX_NODES {
+            Weights::Dense(vec![0.0; n * n])
+        } else {
+            assert!(u32::try_from(n).is_ok(), "graph of {n} nodes");
+            Weights::Sparse(HashMap::new())
+        };
+        Self { n, w, adj: vec![Vec::new(); n] }
     }
 
     /// Number of nodes.
@@ -81,7 +115,11 @@ impl Graph {
     /// Weight of edge {i, j} (0 when absent, and on the diagonal). Panics if out of range.
     #[must_use]
     pub fn weight(&self, i: usize, j: usize) -> f64 {
-        self.w[i * self.n + j]
+        assert!(i < self.n && j < self.n, "node index out of range");
+        match &self.w {
+            Weights::Dense(w) => w[i * self.n + j],
+            Weights::Sparse(m) => m.get(&pair(i, j)).copied().unwrap_or(0.0),
+        }
     }
 
     /// Sets w_ij = w_ji = max(current, w). Ignored when i == j or w is not finite.
@@ -94,7 +132,7 @@ impl Graph {
     pub(crate) fn raise(&mut self, i: usize, j: usize, w: f64) -> bool {
         let n = self.n;
         assert!(i < n && j < n, "node index out of range");
-        let old = self.w[i * n + j];
+        let old = self.weight(i, j);
         if i == j || !w.is_finite() || w <= old {
             return false;
         }
@@ -102,14 +140,24 @@ impl Graph {
             self.adj[i].push(j);
             self.adj[j].push(i);
         }
-        self.w[i * n + j] = w;
-        self.w[j * n + i] = w;
+        match &mut self.w {
+            Weights::Dense(m) => {
+                m[i * n + j] = w;
+                m[j * n + i] = w;
+            }
+            Weights::Sparse(m) => {
+                m.insert(pair(i, j), w);
+            }
+        }
         true
     }
 
-    /// Row i of the weights (w_i0 … w_i,n−1). Panics if out of range.
-    pub(crate) fn row(&self, i: usize) -> &[f64] {
-        &self.w[i * self.n..(i + 1) * self.n]
+    /// Row i of the weights (w_i0 … w_i,n−1), when they are dense. Panics if out of range.
+    pub(crate) fn dense_row(&self, i: usize) -> Option<&[f64]> {
+        match &self.w {
+            Weights::Dense(w) => Some(&w[i * self.n..(i + 1) * self.n]),
+            Weights::Sparse(_) => None,
+        }
     }
 
     /// The neighbours of node i (positive weight), in insertion order. Panics if out of range.
@@ -123,22 +171,29 @@ impl Graph {
         self.adj.iter().map(Vec::len).sum::<usize>() / 2
     }
 
-    /// Weighted degree d_i = Σ_j w_ij. Panics if out of range.
+    /// Weighted degree d_i = Σ_j w_ij, summed in increasing j (bitwise the same whichever way
+    /// the weights are stored). Panics if out of range.
     #[must_use]
     pub fn degree(&self, i: usize) -> f64 {
-        self.w[i * self.n..(i + 1) * self.n].iter().sum()
+        match self.dense_row(i) {
+            Some(row) => row.iter().sum(),
+            None => {
+                let mut nbrs = self.adj[i].clone();
+                nbrs.sort_unstable();
+                nbrs.iter().map(|&j| self.weight(i, j)).sum()
+            }
+        }
     }
 
     /// Element-wise max with `other` (same n; panics otherwise). Returns true if any entry
     /// increased. O(edges of `other`).
     pub fn union_with(&mut self, other: &Graph) -> bool {
         assert_eq!(self.n, other.n, "union of graphs of different sizes");
-        let n = self.n;
         let mut changed = false;
         for (i, nbrs) in other.adj.iter().enumerate() {
             for &j in nbrs {
                 if j > i {
-                    changed |= self.raise(i, j, other.w[i * n + j]);
+                    changed |= self.raise(i, j, other.weight(i, j));
                 }
             }
         }
@@ -150,7 +205,7 @@ impl Graph {
     pub fn laplacian(&self) -> DMatrix<f64> {
         let n = self.n;
         let deg: Vec<f64> = (0..n).map(|i| self.degree(i)).collect();
-        DMatrix::from_fn(n, n, |i, j| if i == j { deg[i] } else { -self.w[i * n + j] })
+        DMatrix::from_fn(n, n, |i, j| if i == j { deg[i] } else { -self.weight(i, j) })
     }
 
     /// True when every node is reachable from every other over positive-weight edges
@@ -736,5 +791,48 @@ mod tests {
         assert_eq!(g.weight(0, 1), 0.0);
         assert_eq!(g.weight(1, 1), 0.0);
         assert_eq!(g.weight(1, 2), 0.0);
+    }
+
+    #[test]
+    fn graphs_above_the_dense_limit_store_sparse_and_keep_their_spectrum() {
+        // The hypercube Q_12 (4,096 nodes, 12 edges each): λ₂ = 2 exactly.
+        let d = 12;
+        let n = 1 << d;
+        assert!(n > DENSE_MAX_NODES);
+        let mut q = Graph::new(n);
+        for i in 0..n {
+            for b in 0..d {
+                q.set_max(i, i ^ (1 << b), 1.0);
+            }
+        }
+        assert!(matches!(q.w, Weights::Sparse(_)));
+        assert_eq!(q.edge_count(), n * d / 2);
+        assert!((lambda2(&q) - 2.0).abs() < 1e-8, "λ₂(Q_12) = {}", lambda2(&q));
+        // The star K_{1,n−1} with n = 3,000: λ₂ = 1.
+        let mut star = Graph::new(3000);
+        for j in 1..3000 {
+            star.set_max(0, j, 1.0);
+        }
+        assert!((lambda2(&star) - 1.0).abs() < 1e-8);
+        // Degrees summed in increasing j whatever the insertion order, weights raised by max,
+        // absent pairs weigh 0, and a disconnected one has λ₂ = 0 exactly.
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        let mut g = Graph::new(2500);
+
+        for _ in 0..20_000 {
+            let (i, j, w) = (rng.random_range(0..2500), rng.random_range(0..2500), rng.random_range(0.0..2.0));
+            g.set_max(i, j, w);
+        }
+        for i in 0..2500 {
+            let row: Vec<f64> = (0..2500).map(|j| g.weight(i, j)).collect();
+            assert_eq!(g.degree(i).to_bits(), row.iter().sum::<f64>().to_bits());
+            assert_eq!(g.weight(i, i), 0.0);
+        }
+
+        assert_eq!(lambda2(&Graph::new(2500)), 0.0);
+        let mut h = g.clone();
+        assert_eq!(h, g);
+        h.set_max(0, 1, 5.0);
+        assert_ne!(h, g);
     }
 }

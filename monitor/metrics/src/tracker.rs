@@ -69,6 +69,9 @@ struct SwitchState {
 pub struct Tracker {
     index: NodeIndex,
     union: Graph,
+    /// The union graph's components, kept as its edges arrive: while it has more than one,
+    /// λ₂(G∪) = 0 without looking at the graph.
+    parts: UnionFind,
     lambda2_union: f64,
     work: f64,
     /// Time of the first and of the latest observed tick.
@@ -86,6 +89,7 @@ impl Tracker {
         Self {
             index,
             union: Graph::new(n),
+            parts: UnionFind::new(n),
             lambda2_union: 0.0,
             work: 0.0,
             span: None,
@@ -125,14 +129,19 @@ impl Tracker {
                     continue; // counted by from_reports
                 }
                 match (a, self.index.get(e.neighbour)) {
-                    (Some(i), Some(j)) => changed |= self.union.raise(i, j, e.weight),
+                    (Some(i), Some(j)) => {
+                        if self.union.raise(i, j, e.weight) {
+                            changed = true;
+                            self.parts.join(i, j);
+                        }
+                    }
                     _ => self.dropped += 1,
                 }
             }
         }
         let prev = self.lambda2_union;
         if changed {
-            self.lambda2_union = lambda2(&self.union);
+            self.lambda2_union = if self.parts.count() > 1 { 0.0 } else { lambda2(&self.union) };
         }
 
         match &mut self.span {
@@ -186,6 +195,45 @@ impl Tracker {
     #[must_use]
     pub fn dropped_edges(&self) -> u64 {
         self.dropped
+    }
+}
+
+/// Disjoint sets of nodes (union by size, path halving), counting its sets.
+#[derive(Debug, Clone)]
+struct UnionFind {
+    parent: Vec<usize>,
+    size: Vec<usize>,
+    count: usize,
+}
+
+impl UnionFind {
+    fn new(n: usize) -> Self {
+        Self { parent: (0..n).collect(), size: vec![1; n], count: n }
+    }
+
+    fn root(&mut self, mut i: usize) -> usize {
+        while self.parent[i] != i {
+            self.parent[i] = self.parent[self.parent[i]];
+            i = self.parent[i];
+        }
+        i
+    }
+
+    fn join(&mut self, a: usize, b: usize) {
+        let (mut a, mut b) = (self.root(a), self.root(b));
+        if a == b {
+            return;
+        }
+        if self.size[a] < self.size[b] {
+            std::mem::swap(&mut a, &mut b);
+        }
+        self.parent[b] = a;
+        self.size[a] += self.size[b];
+        self.count -= 1;
+    }
+
+    fn count(&self) -> usize {
+        self.count
     }
 }
 
@@ -310,5 +358,31 @@ mod tests {
                 AgentSummary { agent: 3, switches: 1, average_dwell_time: Some(elapsed), final_target: Some(1) },
             ]
         );
+    }
+
+    #[test]
+    fn incremental_components_match_a_search_of_the_union_graph() {
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let n = 300;
+        let ids: Vec<AgentId> = (0..n).collect();
+        let mut tr = Tracker::new(&ids);
+        let poses: Vec<Pose> = ids.iter().map(|&a| pose(a, 0, 0.0)).collect();
+        let mut connected_at = None;
+        for tick in 0..400 {
+            let mut reports = Vec::new();
+            for a in 0..n {
+                let j = rng.random_range(0..n);
+                if rng.random_bool(0.01) {
+                    reports.push(edge_report(a, tick, j, 1.0));
+                }
+            }
+            let row = tr.observe(tick, tick as f64, &poses, &reports);
+            assert_eq!(tr.parts.count(), tr.union_graph().components(), "tick {tick}");
+            if tr.parts.count() == 1 && connected_at.is_none() {
+                connected_at = Some(tick);
+            }
+            assert_eq!(row.lambda2_union > 0.0, tr.parts.count() == 1, "tick {tick}");
+        }
+        assert!(connected_at.is_some(), "the union never connected: the test saw only one side");
     }
 }

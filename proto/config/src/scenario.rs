@@ -4,6 +4,7 @@
 //! The same [`Scenario`] travels on the wire (the world's `world/scenario` queryable), so it uses
 //! only bincode-friendly serde shapes (plain structs and unit enums).
 
+use std::f64::consts::PI;
 use std::fmt;
 
 use serde::{Deserialize, Serialize};
@@ -91,10 +92,13 @@ pub struct Initial {
     pub center_y: f64,
     /// How headings are drawn (kind = "square").
     pub headings: Headings,
-    /// The common heading (rad) when `headings = "aligned"`.
+    /// The common heading (rad) when `headings = "aligned"` or `"spread"`.
     pub theta: f64,
     /// Explicit poses, one per agent in id order (kind = "poses").
     pub poses: Vec<InitialPose>,
+    /// Half-width s (rad, 0…π) of the headings when `headings = "spread"`: uniform in
+    /// [θ − s, θ + s]. 0 is aligned; π is uniform around the circle.
+    pub spread: f64,
 }
 
 impl Default for Initial {
@@ -107,6 +111,7 @@ impl Default for Initial {
             headings: Headings::Uniform,
             theta: 0.0,
             poses: Vec::new(),
+            spread: PI,
         }
     }
 }
@@ -127,6 +132,8 @@ pub enum Headings {
     Uniform,
     /// All equal to `initial.theta`.
     Aligned,
+    /// Uniform within ±`initial.spread` of `initial.theta`.
+    Spread,
 }
 
 /// One explicit initial pose.
@@ -581,6 +588,12 @@ impl Scenario {
         finite("initial.center_x", i.center_x)?;
         finite("initial.center_y", i.center_y)?;
         finite("initial.theta", i.theta)?;
+        if !(0.0..=PI).contains(&i.spread) {
+            return Err(Invalid::new("initial.spread", format!("must be in [0, π] rad, got {}", i.spread)));
+        }
+        if i.spread != PI && i.headings != Headings::Spread {
+            return Err(Invalid::new("initial.spread", "is only used with initial.headings = \"spread\""));
+        }
         match i.kind {
             InitialKind::Square => positive("initial.side", i.side)?,
             InitialKind::Poses => {
@@ -898,5 +911,28 @@ pub(crate) mod tests {
         let e = Scenario::from_toml_str(&text, "p.toml").unwrap_err();
         assert_eq!(e.field.as_deref(), Some("initial.poses"), "{e}");
         assert_eq!(e.line, Some(8), "{e}");
+    }
+
+    #[test]
+    fn a_heading_spread_is_checked_and_needs_spread_headings() {
+        let ok = format!("{MINIMAL}[initial]\nheadings = \"spread\"\nspread = 0.25\n");
+        assert_eq!(Scenario::from_toml_str(&ok, "s.toml").unwrap().initial.spread, 0.25);
+        for (extra, why) in [
+            ("[initial]\nheadings = \"spread\"\nspread = 3.5\n", "in [0, π]"),
+            ("[initial]\nheadings = \"spread\"\nspread = -0.1\n", "in [0, π]"),
+            ("[initial]\nspread = 0.5\n", "only used with"),
+        ] {
+            let e = Scenario::from_toml_str(&format!("{MINIMAL}{extra}"), "s.toml").unwrap_err();
+            assert_eq!(e.field.as_deref(), Some("initial.spread"), "{e}");
+            assert!(e.to_string().contains(why), "{e}");
+        }
+        // As a sweep sets it.
+        let s = Scenario::from_toml_with_overrides(
+            MINIMAL,
+            "s.toml",
+            &["initial.headings=spread".into(), "initial.spread=1".into()],
+        )
+        .unwrap();
+        assert_eq!((s.initial.headings, s.initial.spread), (Headings::Spread, 1.0));
     }
 }

@@ -280,7 +280,16 @@ impl Recorder {
         self.log
             .write(&Record::Tick { t, frame: frame.clone(), commands: commands.to_vec(), reports: reports.to_vec() })
             .map_err(io(&self.lpath))?;
-        let target = |id: AgentId| reports.iter().find(|r| r.agent == id).and_then(|r| r.stmd.and_then(|s| s.target));
+        // Report k is usually agent k's (both simulators); then look it up, else search.
+        let by_index = reports.iter().enumerate().all(|(k, r)| usize::try_from(r.agent).is_ok_and(|a| a == k));
+        let target = |id: AgentId| {
+            let report = if by_index {
+                usize::try_from(id).ok().and_then(|k| reports.get(k))
+            } else {
+                reports.iter().find(|r| r.agent == id)
+            };
+            report.and_then(|r| r.stmd.and_then(|s| s.target))
+        };
         self.traj.write_tick(frame, t, target).map_err(io(&self.tpath))?;
         let row = self.tracker.observe(frame.tick, t, &frame.poses, reports);
         self.metrics.write_row(&row).map_err(io(&self.mpath))?;

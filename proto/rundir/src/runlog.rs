@@ -1,8 +1,9 @@
 //! The run log: the authoritative record of a run, written by the world (and by `stmr sim`), read
 //! back by `stmr-monitor report`.
 //!
-//! Format, version 2 (`run.log` in the run directory; version 1 had no `sensing` in its scenario):
-//! - 8 bytes of magic, `STMRLOG2`;
+//! Format, version 3 (`run.log` in the run directory; version 1 had no `sensing` in its
+//! scenario, version 2 no `initial.spread`):
+//! - 8 bytes of magic, `STMRLOG3`;
 //! - then records, each `len: u32 LE`, `crc: u32 LE`, then `len` bytes of payload, where the
 //!   payload is one [`Record`] in the wire codec's bincode configuration (no version byte: the
 //!   magic carries it) and `crc` is the CRC-32 (IEEE) of the payload.
@@ -20,7 +21,7 @@ use stmr_proto::codec::MAX_PAYLOAD;
 use stmr_proto::{AgentId, AttentionReport, ClockMode, PoseFrame, VelocityCommand};
 
 /// First bytes of every run log.
-pub const MAGIC: &[u8; 8] = b"STMRLOG2";
+pub const MAGIC: &[u8; 8] = b"STMRLOG3";
 
 /// One entry of the log.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -121,7 +122,14 @@ pub fn parse_log(bytes: &[u8]) -> Log {
         error: Some(LogError { record, offset: offset as u64, reason }),
     };
     if bytes.len() < MAGIC.len() || &bytes[..MAGIC.len()] != MAGIC {
-        return fail(records, 0, 0, "not an STMR run log (bad magic)".into());
+        let reason = match bytes.get(..MAGIC.len()) {
+            Some(m) if m.starts_with(b"STMRLOG") => format!(
+                "a run log of format version {} (an older stmr wrote it); this one reads version 3: its CSV files and summary.json are still readable",
+                char::from(m[7])
+            ),
+            _ => "not an STMR run log (bad magic)".into(),
+        };
+        return fail(records, 0, 0, reason);
     }
     let mut at = MAGIC.len();
     let mut n = 0u64;
@@ -192,6 +200,15 @@ mod tests {
             w.write(r).unwrap();
         }
         (w.out, records)
+    }
+
+    #[test]
+    fn a_log_of_an_older_format_says_so() {
+        let mut old = b"STMRLOG2".to_vec();
+        old.extend_from_slice(&[0; 16]);
+        let e = parse_log(&old).error.unwrap();
+        assert!(e.reason.contains("format version 2") && e.reason.contains("reads version 3"), "{}", e.reason);
+        assert!(parse_log(b"GARBAGE!").error.unwrap().reason.contains("bad magic"));
     }
 
     #[test]

@@ -83,8 +83,7 @@ impl Csr {
             // same as `Graph::degree`) whatever order the edges were added in: dense rows are
             // scanned (branch-free compaction), sparse ones sorted.
             let mut d = 0.0;
-            if g.neighbours(i).len() * 16 >= n {
-                let row = g.row(i);
+            if let Some(row) = g.dense_row(i).filter(|_| g.neighbours(i).len() * 16 >= n) {
                 let base = col.len();
                 col.resize(base + n, 0);
                 val.resize(base + n, 0.0);

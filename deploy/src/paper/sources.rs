@@ -1,0 +1,172 @@
+//! The sentence of the paper each claim comes from, quoted (LaTeX markup turned into text), with
+//! where it stands. A claim whose criterion reads more into its sentence than it says has a
+//! second, as-written criterion next to it (`<id>.as-written`), which quotes the same sentence.
+
+/// (claim id, section, quote), in the order of the claims.
+pub const SOURCES: &[(&str, &str, &str)] = &[
+    (
+        "sim1.directional-consensus",
+        "Results — Simulation results",
+        "Fig. sim1b shows all the agents' orientations θᵢ over the simulation period. The agents show general directional consensus and bounded θᵢ for each of the different initial conditions.",
+    ),
+    (
+        "sim1.bounded-headings",
+        "Results — Simulation results",
+        "Fig. sim1b shows all the agents' orientations θᵢ over the simulation period. The agents show general directional consensus and bounded θᵢ for each of the different initial conditions.",
+    ),
+    (
+        "sim1.bounded-states",
+        "Discussion",
+        "The agents' states are bounded over time (Fig. sim1a, sim1b) and group motion is achieved.",
+    ),
+    (
+        "sim1.dwell-bound",
+        "Methods and Approach — Simulation Study",
+        "Target switching for each agent is allowed only if the average dwell time bound is satisfied.",
+    ),
+    (
+        "sim1c.switching-rate",
+        "Discussion",
+        "The simulation results of the multi-agent system verifies that the addition of average dwell time bounds on the switching system ensures stability in terms of bounded states and prevents high frequency switching between the subsystems. Trajectories without the average-dwell time bound (Fig. sim1c) suggest very high frequency switching can lead to factions splitting from the group.",
+    ),
+    (
+        "sim1c.directional-consensus",
+        "Results — Simulation results",
+        "The agents still show general directional consensus over time, but one observes fragmentation into smaller groups of agents in some cases (Fig. sim1c, top right).",
+    ),
+    (
+        "sim1c.fragmentation",
+        "Discussion of Assumptions and Implications",
+        "Similar behavior can be seen without the constraint (Fig. sim1c) but the agents are then more prone to splitting into multiple groups.",
+    ),
+    (
+        "simexp2.switch-above-minimum",
+        "Results — Simulation results",
+        "It is clear that switching between ‘tracked’ agents occurs only when the average dwell time for that agent is above the minimum specified.",
+    ),
+    (
+        "comp_a.ma-wfi-reaches-zero",
+        "Results — Comparison study results",
+        "Fig. comp_a shows the output of the first case where only one agent is controlled among an established swarm motion. MA-WFI agent reaches an equilibrium condition of θ* = 0 from its initial orientation offset, as predicted.",
+    ),
+    (
+        "comp_a.vicsek-faster",
+        "Results — Comparison study results",
+        "The Vicsek agent also reaches equilibrium, using the average orientation of its neighbors as feedback, with a response time faster than MA-WFI.",
+    ),
+    (
+        "comp_a.stmr-rejoins",
+        "Results — Comparison study results",
+        "The STMR agent initially continues in its initial orientation, before returning towards the other agents. It does not reach θ* = 0 during the simulation but shows it can successfully participate in an established group formation.",
+    ),
+    (
+        "comp_a.cucker-smale-inert",
+        "Results — Comparison study results",
+        "The C-S model does not participate in the motion; given how it is meant to velocity-match all agents, the model may be less applicable when only one agent is being controlled.",
+    ),
+    (
+        "compare.stmr-cohesion",
+        "Results — Comparison study results",
+        "Fig. compare shows the trajectory of agents for the second case where all agents are being controlled by the different swarm models. STMR agents show cohesion and group motion, as expected.",
+    ),
+    (
+        "compare.ma-wfi-no-convergence",
+        "Results — Comparison study results",
+        "MA-WFI (Fig. compare, top) was designed for a single feedback-controlled agent, and does not show convergence when all agents are feedback-controlled.",
+    ),
+    (
+        "compare.vicsek-average-orientation",
+        "Results — Comparison study results",
+        "Vicsek agents (Fig. compare, middle) converge to the average orientation of the group, whereas the C-S agents (Fig. compare, bottom) converge to an equilibrium velocity.",
+    ),
+    (
+        "compare.cucker-smale-equilibrium",
+        "Results — Comparison study results",
+        "Vicsek agents (Fig. compare, middle) converge to the average orientation of the group, whereas the C-S agents (Fig. compare, bottom) converge to an equilibrium velocity.",
+    ),
+    (
+        "connectivity.stmr-lambda2-zero",
+        "Results — Comparison study results",
+        "At each instant in Fig. conn_comp_a, STMR has the lowest connectivity (zero connectivity) since each agent is only connected to one other agent, whereas the other systems are either fully connected (C-S and MA-WFI) or a subset of agents are fully connected (Vicsek).",
+    ),
+    (
+        "connectivity.others-connected",
+        "Results — Comparison study results",
+        "At each instant in Fig. conn_comp_a, STMR has the lowest connectivity (zero connectivity) since each agent is only connected to one other agent, whereas the other systems are either fully connected (C-S and MA-WFI) or a subset of agents are fully connected (Vicsek).",
+    ),
+    (
+        "connectivity.stmr-lowest",
+        "Results — Comparison study results",
+        "At each instant in Fig. conn_comp_a, STMR has the lowest connectivity (zero connectivity) since each agent is only connected to one other agent, whereas the other systems are either fully connected (C-S and MA-WFI) or a subset of agents are fully connected (Vicsek).",
+    ),
+    (
+        "connectivity.stmr-union-rises",
+        "Discussion",
+        "Instead of having very high connectivity at the start of the simulation to prioritize convergence, STMR spreads the attentional workload over time to reach bounded trajectories instead, and shows consensus over group directionality (Fig. conn_comp_b).",
+    ),
+    (
+        "connectivity.attentional-work",
+        "Results — Comparison study results",
+        "The STMR approach achieves similar attentional work as the other approaches with very low instantaneous connectivity.",
+    ),
+    (
+        "connectivity2.vicsek-cs-converge",
+        "Results — Comparison study results",
+        "The Vicsek and C-S agents reach convergence to an arbitrary general swarm heading, resulting in swarm polarisation reaching 1 and orientation variance reaching close to 0.",
+    ),
+    (
+        "connectivity2.ma-wfi-no-convergence",
+        "Results — Comparison study results",
+        "The MA-WFI agents show low polarisation and high orientation variance over time, indicating they do not reach convergence, which may result from all agents being controlled.",
+    ),
+    (
+        "connectivity2.stmr-milling",
+        "Results — Comparison study results",
+        "The STMR agents' swarm polarisation values are continuously variable due to their ‘milling about’ motions, and have a gradually decreasing heading variance, which indicates the agents' convergence towards a time-varying average swarm heading (bulk convection) with bounded individual orientation.",
+    ),
+    (
+        "turtlebot.pursuit-converges",
+        "Results — Experimental results",
+        "The agents converge towards each other for pure pursuit STMR feedback in Fig. STMD_exp (top).",
+    ),
+    (
+        "turtlebot.camouflage-no-collision",
+        "Results — Experimental results",
+        "For the case of using motion camouflage STMR feedback, results shown in Fig. STMD_exp (bottom), the agents do not converge on the same point or collide, and consistently demonstrate low variance in their trajectories across the 15 trials.",
+    ),
+    (
+        "turtlebot.camouflage-less-variance",
+        "Results — Experimental results",
+        "For the case of using motion camouflage STMR feedback, results shown in Fig. STMD_exp (bottom), the agents do not converge on the same point or collide, and consistently demonstrate low variance in their trajectories across the 15 trials.",
+    ),
+    (
+        "turtlebot.camouflage-polarisation",
+        "Results — Experimental results",
+        "The agents' group motion demonstrates higher polarisation and more consistent spatial separation.",
+    ),
+];
+
+/// The source of claim `id` (an as-written criterion's is its revised claim's): (section, quote).
+#[must_use]
+pub fn source(id: &str) -> Option<(&'static str, &'static str)> {
+    let base = id.strip_suffix(".as-written").unwrap_or(id);
+    SOURCES.iter().find(|(i, _, _)| *i == base).map(|(_, s, q)| (*s, *q))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_claim_has_one_plain_text_source() {
+        for (k, (id, section, quote)) in SOURCES.iter().enumerate() {
+            assert!(SOURCES[..k].iter().all(|(other, _, _)| other != id), "{id} twice");
+            assert!(!section.is_empty() && quote.len() > 20, "{id}");
+            // LaTeX turned into text: no commands, math or ties left.
+            assert!(!quote.contains(['\\', '$', '~', '{', '}']), "{id}: {quote}");
+            assert_eq!(source(&format!("{id}.as-written")), Some((*section, *quote)));
+        }
+        assert_eq!(SOURCES.len(), 28);
+        assert_eq!(source("no.such-claim"), None);
+    }
+}

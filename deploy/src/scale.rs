@@ -1,0 +1,182 @@
+//! `stmr bench --scale`: how one process's simulation grows with N.
+//!
+//! Each case is `stmr sim`'s work (the swarm, its run directory and the monitor's metrics) at N
+//! agents with the scenario's density kept (the initial square's side scaled by √(N/N₀)), in a
+//! child process of its own so that its peak memory is its own. The parent collects the cases,
+//! fits the growth exponent and draws time per tick against N.
+
+use std::path::Path;
+use std::time::Instant;
+
+use serde::{Deserialize, Serialize};
+use stmr_config::Scenario;
+use stmr_config::scenario::RenderModel;
+
+use crate::run::{Recorder, RunError};
+use crate::sim::Simulation;
+
+/// One measured case.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ScaleCase {
+    /// `disc` or `point`.
+    pub model: String,
+    pub agents: u32,
+    /// Threads the agents were decided on.
+    pub threads: usize,
+    /// Ticks simulated (observed: one more).
+    pub ticks: u64,
+    /// Side of the initial square (m).
+    pub side: f64,
+    /// Wall time of the run (s), from the first decision to the last row written.
+    pub wall_s: f64,
+    /// CPU time of the process over the run (s, all threads).
+    pub cpu_s: f64,
+    /// Wall time per tick (ms).
+    pub ms_per_tick: f64,
+    /// Simulated seconds per wall second.
+    pub realtime: f64,
+    /// Writing a tick's rows and computing its metrics (λ₂ of G and G∪, the union, polarisation…),
+    /// per tick (ms): mean and largest. It overlaps the next tick's decisions on more than one
+    /// thread.
+    pub record_ms_mean: f64,
+    pub record_ms_max: f64,
+    /// Peak resident memory of the process (MiB).
+    pub peak_mib: f64,
+}
+
+/// The initial square's side that keeps `base`'s density at `agents` agents.
+#[must_use]
+pub fn scaled_side(base: &Scenario, agents: u32) -> f64 {
+    base.initial.side * (f64::from(agents) / f64::from(base.agents)).sqrt()
+}
+
+/// Run one case in this process (the child's side): `scenario` already has its agents, side,
+/// model and duration set; the run directory goes to `dir`.
+///
+/// # Errors
+/// The run directory could not be written, or the run failed.
+pub fn run_case(scenario: &Scenario, threads: usize, dir: &Path) -> Result<ScaleCase, RunError> {
+    let cpu0 = process_cpu_s();
+    let start = Instant::now();
+    let mut recorder = Recorder::create(dir, scenario, None, "stmr bench --scale")?;
+    let mut sim = Simulation::new(scenario).with_threads(threads)?;
+    let threads = sim.threads();
+    let (mut total, mut worst) = (0.0_f64, 0.0_f64);
+    sim.run(|view| -> Result<(), RunError> {
+        let t = Instant::now();
+        recorder.record(view.frame, view.t, view.commands, view.reports)?;
+        let ms = t.elapsed().as_secs_f64() * 1e3;
+        total += ms;
+        worst = worst.max(ms);
+        Ok(())
+    })?;
+    recorder.finish(scenario, start.elapsed().as_secs_f64(), None)?;
+    let wall_s = start.elapsed().as_secs_f64();
+    let ticks = scenario.ticks();
+    let observed = (ticks + 1) as f64;
+    Ok(ScaleCase {
+        model: model_name(scenario.render.model).to_owned(),
+        agents: scenario.agents,
+        threads,
+        ticks,
+        side: scenario.initial.side,
+        wall_s,
+        cpu_s: process_cpu_s() - cpu0,
+        ms_per_tick: wall_s * 1e3 / observed,
+        realtime: ticks as f64 * scenario.dt / wall_s,
+        record_ms_mean: total / observed,
+        record_ms_max: worst,
+        peak_mib: peak_mib(),
+    })
+}
+
+/// The name of a render model, as scenarios spell it.
+#[must_use]
+pub fn model_name(model: RenderModel) -> &'static str {
+    match model {
+        RenderModel::Disc => "disc",
+        RenderModel::Point => "point",
+    }
+}
+
+/// Least-squares slope of ln(ms per tick) against ln N over `cases` (of one model) with
+/// N ≥ `from`: the cost grows as N^slope. `None` with fewer than two such cases.
+#[must_use]
+pub fn growth_exponent(cases: &[&ScaleCase], from: u32) -> Option<f64> {
+    let pts: Vec<(f64, f64)> =
+        cases.iter().filter(|c| c.agents >= from).map(|c| (f64::from(c.agents).ln(), c.ms_per_tick.ln())).collect();
+    if pts.len() < 2 {
+        return None;
+    }
+    let n = pts.len() as f64;
+    let (mx, my) = (pts.iter().map(|p| p.0).sum::<f64>() / n, pts.iter().map(|p| p.1).sum::<f64>() / n);
+    let sxy: f64 = pts.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum();
+    let sxx: f64 = pts.iter().map(|p| (p.0 - mx).powi(2)).sum();
+    (sxx > 0.0).then(|| sxy / sxx)
+}
+
+/// CPU time of this process so far (s): utime + stime of `/proc/self/stat`, 0 where unreadable.
+fn process_cpu_s() -> f64 {
+    let Ok(stat) = std::fs::read_to_string("/proc/self/stat") else { return 0.0 };
+    // Fields after the command name (which may hold spaces) start after the last ')'.
+    let Some(rest) = stat.rfind(')').map(|i| &stat[i + 1..]) else { return 0.0 };
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    // utime and stime are fields 14 and 15 of the line, 12 and 13 after the name and state.
+    let ticks = |k: usize| f.get(k).and_then(|v| v.parse::<f64>().ok()).unwrap_or(0.0);
+    (ticks(11) + ticks(12)) / clock_ticks_per_second()
+}
+
+/// The kernel's USER_HZ, 100 on every Linux this runs on.
+fn clock_ticks_per_second() -> f64 {
+    100.0
+}
+
+/// Peak resident memory of this process (MiB), from `VmHWM` of `/proc/self/status`.
+fn peak_mib() -> f64 {
+    std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("VmHWM:"))
+                .and_then(|l| l.split_whitespace().nth(1).and_then(|v| v.parse::<f64>().ok()))
+        })
+        .map_or(0.0, |kib| kib / 1024.0)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn case(agents: u32, ms: f64) -> ScaleCase {
+        ScaleCase {
+            model: "disc".into(),
+            agents,
+            threads: 1,
+            ticks: 10,
+            side: 1.0,
+            wall_s: 1.0,
+            cpu_s: 1.0,
+            ms_per_tick: ms,
+            realtime: 1.0,
+            record_ms_mean: 0.0,
+            record_ms_max: 0.0,
+            peak_mib: 1.0,
+        }
+    }
+
+    #[test]
+    fn the_exponent_of_a_power_law_is_its_power() {
+        let cases: Vec<ScaleCase> =
+            [100, 300, 1000, 3000].iter().map(|&n| case(n, 0.002 * f64::from(n).powf(1.5))).collect();
+        let refs: Vec<&ScaleCase> = cases.iter().collect();
+        assert!((growth_exponent(&refs, 100).unwrap() - 1.5).abs() < 1e-12);
+        assert_eq!(growth_exponent(&refs, 3000), None);
+    }
+
+    #[test]
+    fn the_side_keeps_the_density() {
+        let base = Scenario::from_toml_str("agents = 20\n[initial]\nside = 3.0\n", "x.toml").unwrap();
+        let side = scaled_side(&base, 2000);
+        assert!((2000.0 / (side * side) - 20.0 / 9.0).abs() < 1e-9);
+    }
+}
