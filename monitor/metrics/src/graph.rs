@@ -332,6 +332,43 @@ pub const SPARSE_MIN_NODES: usize = sparse::MIN_NODES;
 // The dispatcher never sends a graph to the sparse solver that it would refuse.
 const _: () = assert!(SPARSE_THRESHOLD >= SPARSE_MIN_NODES);
 
+/// Whether the graph [`from_reports`] would build is connected (true for at most one node),
+/// found without building it: in O(n + edges), where the graph itself takes O(n²) below
+/// [`DENSE_MAX_NODES`]. `*dropped` counts exactly what [`from_reports`] counts.
+#[must_use]
+pub fn reports_connect(index: &NodeIndex, reports: &[AttentionReport], dropped: &mut usize) -> bool {
+    let n = index.len();
+    let mut parent: Vec<usize> = (0..n).collect();
+    fn root(parent: &mut [usize], mut i: usize) -> usize {
+        while parent[i] != i {
+            parent[i] = parent[parent[i]];
+            i = parent[i];
+        }
+        i
+    }
+    let mut parts = n;
+    for r in reports {
+        let a = index.get(r.agent);
+        for e in &r.edges {
+            match (a, index.get(e.neighbour)) {
+                (Some(i), Some(j)) => {
+                    // What `set_max` ignores joins nothing.
+                    if i == j || !e.weight.is_finite() || e.weight <= 0.0 {
+                        continue;
+                    }
+                    let (ri, rj) = (root(&mut parent, i), root(&mut parent, j));
+                    if ri != rj {
+                        parent[ri] = rj;
+                        parts -= 1;
+                    }
+                }
+                _ => *dropped += 1,
+            }
+        }
+    }
+    parts <= 1
+}
+
 /// Builds the underlying undirected graph of `reports` on the nodes of `index`:
 /// each directed edge agent → neighbour of weight a gives w_ij = max(a_ij, a_ji) (max over
 /// repeats too).
@@ -834,5 +871,37 @@ mod tests {
         assert_eq!(h, g);
         h.set_max(0, 1, 5.0);
         assert_ne!(h, g);
+    }
+
+    #[test]
+    fn connectivity_from_reports_agrees_with_the_graph_and_counts_the_same_drops() {
+        let mut rng = ChaCha8Rng::seed_from_u64(21);
+        let mut seen = [false; 2];
+        for case in 0..300 {
+            let n = rng.random_range(1..40_u32);
+            let ids: Vec<AgentId> = (0..n).map(|i| i * 2).collect();
+            let index = NodeIndex::new(&ids);
+            let reports: Vec<AttentionReport> = (0..n)
+                .map(|a| AttentionReport {
+                    agent: if rng.random_bool(0.05) { 999 } else { a * 2 },
+                    tick: 0,
+                    edges: (0..rng.random_range(0..4))
+                        .map(|_| AttentionEdge {
+                            // Some outside the index (odd ids), some self-edges, some weightless.
+                            neighbour: rng.random_range(0..2 * n + 2),
+                            weight: [1.0, 0.5, 0.0, -1.0, f64::NAN][rng.random_range(0..5)],
+                        })
+                        .collect(),
+                    stmd: None,
+                })
+                .collect();
+            let (mut d1, mut d2) = (0, 0);
+            let g = from_reports(&index, &reports, &mut d1);
+            let connected = reports_connect(&index, &reports, &mut d2);
+            assert_eq!(connected, g.is_connected(), "case {case}");
+            assert_eq!(d1, d2, "case {case}");
+            seen[usize::from(connected)] = true;
+        }
+        assert_eq!(seen, [true, true], "both outcomes were exercised");
     }
 }

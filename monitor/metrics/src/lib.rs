@@ -9,5 +9,5 @@ pub mod graph;
 pub mod metrics;
 pub mod tracker;
 
-pub use graph::{Graph, NodeIndex, from_reports, lambda2};
+pub use graph::{Graph, NodeIndex, from_reports, lambda2, reports_connect};
 pub use tracker::{AgentSummary, MetricsRow, Tracker};

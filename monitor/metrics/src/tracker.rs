@@ -3,7 +3,7 @@
 
 use stmr_proto::{AgentId, AttentionReport, Pose};
 
-use crate::graph::{Graph, NodeIndex, from_reports, lambda2};
+use crate::graph::{Graph, NodeIndex, from_reports, lambda2, reports_connect};
 use crate::metrics;
 
 /// The monitor's quantities at one tick. In JSON a NaN is written as `null` (serde_json's
@@ -109,8 +109,13 @@ impl Tracker {
         let live_ids: Vec<AgentId> = poses.iter().map(|p| p.agent).collect();
         let live = NodeIndex::new(&live_ids);
         let mut dropped_live = 0usize;
-        let g = from_reports(&live, reports, &mut dropped_live);
-        let l2 = lambda2(&g);
+        // Most ticks' graphs are disconnected (an STMR agent attends to one other): then
+        // λ₂(G) = 0 without building G.
+        let l2 = if reports_connect(&live, reports, &mut dropped_live) {
+            lambda2(&from_reports(&live, reports, &mut 0))
+        } else {
+            0.0
+        };
         self.dropped += dropped_live as u64;
 
         // Union: max of every G(t) over the fixed node set, edge by edge (G(t) is the max of
