@@ -966,22 +966,24 @@ fn paper_cmd(args: &PaperArgs) -> anyhow::Result<()> {
         out!("{}", serde_json::to_string_pretty(&out.table)?);
         return Ok(());
     }
-    out!("{:<3} {:<40} measured  ((r): a revised criterion, shown but not counted)", "", "claim");
+    out!("{:<6} {:<40} measured  ((r): a revised criterion, its verdict kept but not counted)", "", "claim");
     for c in &out.table.claims {
         let verdict = match (c.reproduced, c.revised.is_some()) {
-            (_, true) => "(r)",
+            (true, true) => "ok (r)",
+            (false, true) => "NO (r)",
             (true, false) => "ok",
             (false, false) => "NO",
         };
-        out!("{verdict:<3} {:<40} {}", c.id, c.measured);
+        out!("{verdict:<6} {:<40} {}", c.id, c.measured);
     }
     out!();
     out!(
-        "{} of {} claims reproduced ({} under the first criteria, {} of which were revised to the paper's sentences); {} runs and {} figures in {:.1} s",
+        "{} of {} claims reproduced ({} criteria revised to test the paper's sentence as written; under the first criteria: {} of {}); {} runs and {} figures in {:.1} s",
         out.table.reproduced,
         out.table.total,
-        out.table.reproduced_first_criteria,
         out.table.claims.iter().filter(|c| c.revised.is_some()).count(),
+        out.table.reproduced_first_criteria,
+        out.table.total,
         out.runs,
         out.figures.len(),
         out.wall_seconds

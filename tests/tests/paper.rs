@@ -116,6 +116,10 @@ fn the_quick_paper_suite_writes_every_figure_and_a_claims_table_that_agrees_with
             .unwrap()
             .contains("general directional consensus")
     );
+    // Where the failed consensus claim holds: the section, its grid and its figure.
+    assert!(md.contains("## Where the claims hold") && md.contains("| K \\ spread s (rad) |"), "{md}");
+    assert!(md.contains("It holds only at") || md.contains("It holds nowhere in the range tried."), "{md}");
+    assert!(out.join("figures/where-consensus.png").is_file() && out.join("figures/where-consensus.svg").is_file());
     for id in [
         "connectivity.stmr-lambda2-zero",
         "connectivity.others-connected",

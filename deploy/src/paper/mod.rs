@@ -2,7 +2,8 @@
 //! from the runs, and the claims table (`claims.md`, `claims.json`).
 //!
 //! Output directory layout:
-//! - `paper.md`: the figures and the claims table in one page;
+//! - `paper.md`: the figures and the claims table in one page, then "where the claims hold"
+//!   (directional consensus over the pursuit gain × the initial heading spread, [`regions`]);
 //! - `figures/<fig>.png|svg`: one per paper figure;
 //! - `claims.md`, `claims.json`;
 //! - `runs/<set-up>/<run>/`: every run's directory (as `stmr sim` writes it), so any run can be
@@ -11,6 +12,7 @@
 pub mod claims;
 mod figures;
 pub mod measure;
+mod regions;
 pub mod setups;
 mod sources;
 mod verdicts;
@@ -206,16 +208,21 @@ pub fn paper(quick: bool, out: &Path, progress: impl FnMut(&str)) -> Result<Pape
         move |source| PaperError::Io { path, source }
     };
     std::fs::create_dir_all(out).map_err(io(out))?;
-    let runs = run_all(Suite { quick }, out, progress)?;
-    let figures = figures::draw_all(&runs, &out.join("figures"))?;
+    let mut progress = progress;
+    let runs = run_all(Suite { quick }, out, &mut progress)?;
+    let mut figures = figures::draw_all(&runs, &out.join("figures"))?;
     let table = ClaimsTable::new(quick, verdicts::all(&runs));
+    let region = regions::consensus_region(quick, &mut progress)?;
+    let region_figure = region.figure(&out.join("figures"))?;
+    let where_md = region.markdown("figures/where-consensus.png");
     let claims_md = out.join("claims.md");
-    std::fs::write(&claims_md, table.markdown()).map_err(io(&claims_md))?;
+    std::fs::write(&claims_md, table.markdown() + &where_md).map_err(io(&claims_md))?;
     let claims_json = out.join("claims.json");
     let json = serde_json::to_string_pretty(&table)
         .map_err(|e| PaperError::Io { path: claims_json.display().to_string(), source: std::io::Error::other(e) })?;
     std::fs::write(&claims_json, json + "\n").map_err(io(&claims_json))?;
     let page = out.join("paper.md");
-    std::fs::write(&page, figures::page(&figures, &table, out)).map_err(io(&page))?;
+    std::fs::write(&page, figures::page(&figures, &table, out) + &where_md).map_err(io(&page))?;
+    figures.push(region_figure);
     Ok(PaperOutput { table, figures, runs: runs.count(), wall_seconds: start.elapsed().as_secs_f64() })
 }
