@@ -201,6 +201,15 @@ impl Panorama {
     /// point of it. Nothing else changes, and equal ranges go to the earlier pose as in input
     /// order, so the result is bit for bit [`Self::render_plain`]'s.
     pub fn render_in(&mut self, viewer: &Pose, others: &[Pose], scene: Option<&Scene>) {
+        self.render_with(viewer, others, scene, true);
+    }
+
+    /// The reference renderer: every pose, in input order, with no grid and no culling.
+    pub fn render_plain(&mut self, viewer: &Pose, others: &[Pose]) {
+        self.render_with(viewer, others, None, false);
+    }
+
+    fn render_with(&mut self, viewer: &Pose, others: &[Pose], scene: Option<&Scene>, culled: bool) {
         let me = Body::from(viewer);
         self.background = -me.omega;
         self.samples.clear();
@@ -208,7 +217,7 @@ impl Panorama {
             RenderModel::Point => self.render_points(viewer.agent, &me, others),
             RenderModel::Disc => {
                 self.clear_ring();
-                match self.grid(viewer, others, scene) {
+                match if culled { self.grid(viewer, others, scene) } else { None } {
                     Some(grid) => {
                         self.discs_by_ring(viewer.agent, &me, others, grid.scene());
                         self.keep(grid);
@@ -218,23 +227,6 @@ impl Panorama {
                             self.draw_disc(viewer.agent, &me, others, slot, f64::NEG_INFINITY);
                         }
                     }
-                }
-                self.finish_ring(&me, others);
-            }
-        }
-    }
-
-    /// The reference renderer: every pose, in input order, with no grid and no culling.
-    pub fn render_plain(&mut self, viewer: &Pose, others: &[Pose]) {
-        let me = Body::from(viewer);
-        self.background = -me.omega;
-        self.samples.clear();
-        match self.model {
-            RenderModel::Point => self.render_points(viewer.agent, &me, others),
-            RenderModel::Disc => {
-                self.clear_ring();
-                for slot in 0..others.len() {
-                    self.draw_disc(viewer.agent, &me, others, slot, f64::NEG_INFINITY);
                 }
                 self.finish_ring(&me, others);
             }
