@@ -64,3 +64,42 @@ fn bench_reports_steady_state_usage_of_every_process_and_the_floors() {
     assert!(anon <= pss && pss <= rss, "{rt}");
     assert!(out.join("bench.json").is_file());
 }
+
+#[test]
+fn the_scale_benchmark_measures_each_case_in_its_own_process_at_the_scenarios_density() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("scale");
+    let o = std::process::Command::new(stmr_tests::bin("stmr"))
+        .args(["bench", "--scale", "--scale-agents", "20,80", "--scale-models", "point,disc", "--seconds", "0.5"])
+        .args(["--threads", "2", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("scale.json")).unwrap()).unwrap();
+    let cases = report["cases"].as_array().unwrap();
+    assert_eq!(cases.len(), 4, "{stdout}");
+    for c in cases {
+        let (n, side) = (c["agents"].as_f64().unwrap(), c["side"].as_f64().unwrap());
+        // `default` is 20 agents in a 3 m square: the density is kept.
+        assert!((n / (side * side) - 20.0 / 9.0).abs() < 1e-9, "{c}");
+        assert_eq!(c["ticks"], 10, "{c}");
+        // Below 64 agents one thread, from there the ones asked for.
+        assert_eq!(c["threads"].as_u64().unwrap(), if n < 64.0 { 1 } else { 2 }, "{c}");
+        let (wall, per_tick, rt) =
+            (c["wall_s"].as_f64().unwrap(), c["ms_per_tick"].as_f64().unwrap(), c["realtime"].as_f64().unwrap());
+        assert!((per_tick - wall * 1e3 / 11.0).abs() < 1e-9 && (rt - 0.5 / wall).abs() < 1e-9, "{c}");
+        assert!(c["peak_mib"].as_f64().unwrap() > 1.0, "{c}");
+        assert!(c["record_ms_max"].as_f64().unwrap() >= c["record_ms_mean"].as_f64().unwrap(), "{c}");
+    }
+    // The run directories are scratch: removed after each case.
+    assert!(std::fs::read_dir(&out).unwrap().all(|e| !e.unwrap().file_name().to_string_lossy().starts_with("scale-")));
+    for f in ["scale.csv", "scale.png", "scale.svg"] {
+        assert!(out.join(f).is_file(), "{f}");
+    }
+    assert_eq!(std::fs::read_to_string(out.join("scale.csv")).unwrap().lines().count(), 5);
+    // No exponent is fitted from fewer than two cases of N ≥ 100.
+    assert!(!stdout.contains("grows as"), "{stdout}");
+}

@@ -327,7 +327,18 @@ fn a_relay_run_completes_under_the_rendered_access_control() {
         Some(&log("monitor")),
     );
     let status = relay.wait_for(Duration::from_secs(120));
-    assert!(status.is_some_and(|s| s.success()), "relay: {status:?}\n{}\nrouter:\n{}", read("relay"), read("router"));
+    // zenoh-link-tls 1.10.2 sometimes closes a link under load (see below). When it closed the
+    // agent's link often enough that more than 1 % of the agent-ticks were missed, the relay
+    // rightly reports the run degraded (exit status 1, with the reason); anything else fails.
+    let upstream = read("router").contains("TX task failed: handshake not complete");
+    let degraded_by_upstream =
+        upstream && status.is_some_and(|s| s.code() == Some(1)) && read("relay").contains("run degraded: ");
+    assert!(
+        status.is_some_and(|s| s.success()) || degraded_by_upstream,
+        "relay: {status:?}\n{}\nrouter:\n{}",
+        read("relay"),
+        read("router")
+    );
     let status = agent.wait_for(Duration::from_secs(30));
     assert!(status.is_some_and(|s| s.success()), "agent: {status:?}\n{}", read("agent"));
     let status = monitor.wait_for(Duration::from_secs(30));
@@ -341,7 +352,6 @@ fn a_relay_run_completes_under_the_rendered_access_control() {
     // carried meanwhile is lost, and liveliness subscribers see tokens go and come back. Then
     // every robot that was held must have been resumed.
     let events = summary["runtime"]["events"].as_array().unwrap();
-    let upstream = read("router").contains("TX task failed: handshake not complete");
     if upstream {
         eprintln!("zenoh-link-tls closed a link during the run: {events:?}; {}", summary["runtime"]["drops"]);
         let held = events.iter().filter(|e| e["kind"] != "resumed").count();
