@@ -232,3 +232,22 @@ fn non_finite_values_and_small_frames_fall_back_to_the_plain_renderer() {
         assert_eq!(fast.stats().grid_poses, 0);
     }
 }
+
+#[test]
+fn a_viewer_outside_the_frame_is_rendered_as_the_plain_renderer_does() {
+    // Not one of `others`, and far outside their box: the grid starts from the nearest cell.
+    let mut rng = ChaCha8Rng::seed_from_u64(12);
+    let r = render(RenderModel::Disc, 360, 0.1, FlowForm::Physical);
+    let poses = swarm(&mut rng, Shape::Uniform, 300, 0.1);
+    for (x, y) in [(-30.0, 5.0), (5.0, 40.0), (100.0, 100.0)] {
+        let viewer = Pose { agent: 9999, tick: 0, stamp: 0.0, x, y, theta: 0.3, v: 0.1, omega: 0.2 };
+        let (mut fast, mut plain) = (Panorama::new(&r), Panorama::new(&r));
+        fast.render_in(&viewer, &poses, Some(&Scene::new(&poses)));
+        plain.render_plain(&viewer, &poses);
+        let (a, b): (Vec<_>, Vec<_>) =
+            (fast.samples().iter().map(bits).collect(), plain.samples().iter().map(bits).collect());
+        assert!(!b.is_empty());
+        assert_eq!(fast.stats().grid_poses, 300, "the grid was used");
+        assert_eq!(a, b, "viewer at ({x}, {y})");
+    }
+}

@@ -167,9 +167,9 @@ impl Scene {
         Self::axis(y, self.y0, self.h, self.ny) * self.nx + Self::axis(x, self.x0, self.h, self.nx)
     }
 
-    /// The viewer's cell (column, row); a viewer outside the box gets the nearest cell, and
-    /// ring distances from there stay lower bounds only for viewers inside it, which every
-    /// viewer of its own frame is.
+    /// The viewer's cell (column, row). A viewer outside the box gets the cell of its nearest
+    /// point p of the box; ring distances stay lower bounds, since every point of the box is at
+    /// least as far from the viewer as from p (projection onto a convex set).
     pub(crate) fn home(&self, x: f64, y: f64) -> (usize, usize) {
         (Self::axis(x, self.x0, self.h, self.nx), Self::axis(y, self.y0, self.h, self.ny))
     }
