@@ -824,72 +824,10 @@ fn scale_cmd(args: &BenchArgs) -> anyhow::Result<()> {
             cases.push(case);
         }
     }
-    let mut fits = std::collections::BTreeMap::new();
-    let mut series = Vec::new();
-    for model in &args.scale_models {
-        let of: Vec<&scale::ScaleCase> = cases.iter().filter(|c| &c.model == model).collect();
-        if let Some(k) = scale::growth_exponent(&of, 100) {
-            out!("{model}: time per tick grows as N^{k:.2} from N = 100 on");
-            fits.insert(model.clone(), k);
-        }
-        series.push(stmr_monitor::plot::Series {
-            label: format!("{model} model"),
-            points: of.iter().map(|c| (f64::from(c.agents).log10(), c.ms_per_tick.log10())).collect(),
-        });
+    let fits = scale::write_outputs(&args.out, &base, seconds, &cases, &args.scale_models)?;
+    for (model, k) in &fits {
+        out!("{model}: time per tick grows as N^{k:.2} from N = 100 on");
     }
-    let dt_ms = base.dt * 1e3;
-    let (lo, hi) = args
-        .scale_agents
-        .iter()
-        .fold((f64::INFINITY, 0.0_f64), |(a, b), &n| (a.min(f64::from(n)), b.max(f64::from(n))));
-    for (label, ms) in [("real time (dt)", dt_ms), ("2× real time", dt_ms / 2.0)] {
-        series.push(stmr_monitor::plot::Series {
-            label: label.to_owned(),
-            points: vec![(lo.log10(), ms.log10()), (hi.log10(), ms.log10())],
-        });
-    }
-    let plot = stmr_monitor::plot::LinePlot {
-        title: format!(
-            "time per tick against N ({}, {} threads from N = 64)",
-            base.name,
-            cases.iter().map(|c| c.threads).max().unwrap_or(1)
-        ),
-        x_label: "log₁₀ N".to_owned(),
-        y_label: "log₁₀ wall time per tick (ms)".to_owned(),
-        series,
-    };
-    stmr_monitor::plot::line_plot(&plot, &args.out.join("scale.png"), &args.out.join("scale.svg"))?;
-    let mut csv = String::from(
-        "model,agents,threads,ticks,side,wall_s,cpu_s,ms_per_tick,realtime,record_ms_mean,record_ms_max,peak_mib\n",
-    );
-    for c in &cases {
-        csv.push_str(&format!(
-            "{},{},{},{},{},{},{},{},{},{},{},{}\n",
-            c.model,
-            c.agents,
-            c.threads,
-            c.ticks,
-            c.side,
-            c.wall_s,
-            c.cpu_s,
-            c.ms_per_tick,
-            c.realtime,
-            c.record_ms_mean,
-            c.record_ms_max,
-            c.peak_mib
-        ));
-    }
-    std::fs::write(args.out.join("scale.csv"), csv).context("writing scale.csv")?;
-    let report = serde_json::json!({
-        "machine": stmr_deploy::bench::machine(),
-        "cores": std::thread::available_parallelism().map_or(1, std::num::NonZero::get),
-        "scenario": base.name,
-        "seconds": seconds,
-        "cases": cases,
-        "exponents_from_100": fits,
-    });
-    std::fs::write(args.out.join("scale.json"), format!("{}\n", serde_json::to_string_pretty(&report)?))
-        .context("writing scale.json")?;
     out!("machine: {}; wrote {}/scale.{{json,csv,png,svg}}", stmr_deploy::bench::machine(), args.out.display());
     Ok(())
 }

@@ -5,6 +5,7 @@
 //! child process of its own so that its peak memory is its own. The parent collects the cases,
 //! fits the growth exponent and draws time per tick against N.
 
+use std::collections::BTreeMap;
 use std::path::Path;
 use std::time::Instant;
 
@@ -90,6 +91,82 @@ pub fn run_case(scenario: &Scenario, threads: usize, dir: &Path) -> Result<Scale
     })
 }
 
+/// Why the outputs could not be written.
+#[derive(Debug, thiserror::Error)]
+pub enum ScaleError {
+    #[error(transparent)]
+    Plot(#[from] stmr_monitor::plot::PlotError),
+    #[error("writing {path}: {message}")]
+    Write { path: String, message: String },
+}
+
+/// Fit each model's growth exponent (from N = 100 on) and write `scale.{csv,json,png,svg}` into
+/// `out`: `base` is the scenario the cases were made of, `seconds` their simulated length, and
+/// `models` the order of the plot's series. Returns the exponents by model.
+///
+/// # Errors
+/// A file could not be written.
+pub fn write_outputs(
+    out: &Path,
+    base: &Scenario,
+    seconds: f64,
+    cases: &[ScaleCase],
+    models: &[String],
+) -> Result<BTreeMap<String, f64>, ScaleError> {
+    use stmr_monitor::plot::{LinePlot, Series, line_plot};
+    let write = |name: &str, bytes: &[u8]| {
+        let path = out.join(name);
+        std::fs::write(&path, bytes)
+            .map_err(|e| ScaleError::Write { path: path.display().to_string(), message: e.to_string() })
+    };
+    let mut fits = BTreeMap::new();
+    let mut series = Vec::new();
+    for model in models {
+        let of: Vec<&ScaleCase> = cases.iter().filter(|c| &c.model == model).collect();
+        if let Some(k) = growth_exponent(&of, 100) {
+            fits.insert(model.clone(), k);
+        }
+        series.push(Series {
+            label: format!("{model} model"),
+            points: of.iter().map(|c| (f64::from(c.agents).log10(), c.ms_per_tick.log10())).collect(),
+        });
+    }
+    let dt_ms = base.dt * 1e3;
+    let (lo, hi) = cases
+        .iter()
+        .fold((f64::INFINITY, 0.0_f64), |(a, b), c| (a.min(f64::from(c.agents)), b.max(f64::from(c.agents))));
+    for (label, ms) in [("real time (dt)", dt_ms), ("2× real time", dt_ms / 2.0)] {
+        series
+            .push(Series { label: label.to_owned(), points: vec![(lo.log10(), ms.log10()), (hi.log10(), ms.log10())] });
+    }
+    let threads = cases.iter().map(|c| c.threads).max().unwrap_or(1);
+    let plot = LinePlot {
+        title: format!("time per tick against N ({}, {threads} threads from N = 64)", base.name),
+        x_label: "log₁₀ N".to_owned(),
+        y_label: "log₁₀ wall time per tick (ms)".to_owned(),
+        series,
+    };
+    line_plot(&plot, &out.join("scale.png"), &out.join("scale.svg"))?;
+    let mut csv = csv::Writer::from_writer(Vec::new());
+    for c in cases {
+        csv.serialize(c).map_err(|e| ScaleError::Write { path: "scale.csv".into(), message: e.to_string() })?;
+    }
+    let csv = csv.into_inner().map_err(|e| ScaleError::Write { path: "scale.csv".into(), message: e.to_string() })?;
+    write("scale.csv", &csv)?;
+    let report = serde_json::json!({
+        "machine": crate::bench::machine(),
+        "cores": std::thread::available_parallelism().map_or(1, std::num::NonZero::get),
+        "scenario": base.name,
+        "seconds": seconds,
+        "cases": cases,
+        "exponents_from_100": fits,
+    });
+    let text = serde_json::to_string_pretty(&report)
+        .map_err(|e| ScaleError::Write { path: "scale.json".into(), message: e.to_string() })?;
+    write("scale.json", format!("{text}\n").as_bytes())?;
+    Ok(fits)
+}
+
 /// The name of a render model, as scenarios spell it.
 #[must_use]
 pub fn model_name(model: RenderModel) -> &'static str {
@@ -123,13 +200,11 @@ fn process_cpu_s() -> f64 {
     let f: Vec<&str> = rest.split_whitespace().collect();
     // utime and stime are fields 14 and 15 of the line, 12 and 13 after the name and state.
     let ticks = |k: usize| f.get(k).and_then(|v| v.parse::<f64>().ok()).unwrap_or(0.0);
-    (ticks(11) + ticks(12)) / clock_ticks_per_second()
+    (ticks(11) + ticks(12)) / USER_HZ
 }
 
-/// The kernel's USER_HZ, 100 on every Linux this runs on.
-fn clock_ticks_per_second() -> f64 {
-    100.0
-}
+/// The kernel's clock ticks per second in `/proc`, 100 on every Linux this runs on.
+const USER_HZ: f64 = 100.0;
 
 /// Peak resident memory of this process (MiB), from `VmHWM` of `/proc/self/status`.
 fn peak_mib() -> f64 {
