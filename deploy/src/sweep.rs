@@ -236,7 +236,7 @@ pub fn run_one(scenario: &Scenario, dir: Option<&Path>, proximity: f64) -> Resul
     let start = Instant::now();
     let mut recorder = dir.map(|d| Recorder::create(d, scenario, None, "stmr sim")).transpose()?;
     let ids: Vec<AgentId> = (0..scenario.agents).collect();
-    let mut tracker = Tracker::new(&ids);
+    let mut tracker = Tracker::new(&ids, scenario.monitor.weights);
     let (mut first, mut last): (Option<Vec<Pose>>, Vec<Pose>) = (None, Vec::new());
     let (mut late_sum, mut late_n, mut switches) = (0.0, 0u64, 0u64);
     let mut last_row: Option<MetricsRow> = None;

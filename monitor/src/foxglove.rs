@@ -237,9 +237,19 @@ mod tests {
             ],
         };
         let reports = vec![
-            AttentionReport { agent: 0, tick: 3, edges: vec![AttentionEdge { neighbour: 4, weight: 1.0 }], stmd: None },
+            AttentionReport {
+                agent: 0,
+                tick: 3,
+                edges: vec![AttentionEdge { neighbour: 4, weight: 1.0, feedback: 1.0 }],
+                stmd: None,
+            },
             // An edge to an agent not in the frame is not drawn.
-            AttentionReport { agent: 1, tick: 3, edges: vec![AttentionEdge { neighbour: 2, weight: 1.0 }], stmd: None },
+            AttentionReport {
+                agent: 1,
+                tick: 3,
+                edges: vec![AttentionEdge { neighbour: 2, weight: 1.0, feedback: 1.0 }],
+                stmd: None,
+            },
         ];
         let s = scene(&frame, &reports, 0.15);
         let e = &s.entities[0];

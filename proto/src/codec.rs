@@ -12,7 +12,9 @@ use crate::msg::{AttentionReport, ClockTick, CmdMsg, DropCounts, FrameMsg, Pose,
 /// 3: frames, clocks and commands carry their run; a command carries its attention report (one
 /// publication per agent-tick; `attention/<id>` is gone).
 /// 4: scenarios carry `initial.spread` (headings within ±s of a common heading).
-pub const PROTOCOL_VERSION: u8 = 4;
+/// 5: attention edges carry `feedback` (the magnitude of the term taken from the neighbour);
+/// scenarios carry `[monitor]` (which edge weight the graphs use).
+pub const PROTOCOL_VERSION: u8 = 5;
 
 /// Largest payload accepted, version byte included (1 MiB: a pose frame of ~16 000 agents).
 pub const MAX_PAYLOAD: usize = 1 << 20;
@@ -107,8 +109,9 @@ pub const fn max_frame_len(agents: u32) -> usize {
 pub const fn max_cmd_len(agents: u32) -> usize {
     let edges = if agents == 0 { 0 } else { agents as usize - 1 };
     // version, run; agent, tick, v, ω; the report's tag, agent, tick, edge count, edges
-    // (neighbour, weight); the STMD report's tag, peak, bearing, candidate, target, switched, tokens.
-    1 + 9 + (5 + 9 + 8 + 8) + 1 + 5 + 9 + 9 + edges * (5 + 8) + 1 + 8 + 8 + (1 + 5) + (1 + 5) + 1 + 8
+    // (neighbour, weight, feedback); the STMD report's tag, peak, bearing, candidate, target,
+    // switched, tokens.
+    1 + 9 + (5 + 9 + 8 + 8) + 1 + 5 + 9 + 9 + edges * (5 + 8 + 8) + 1 + 8 + 8 + (1 + 5) + (1 + 5) + 1 + 8
 }
 
 /// Encode a message: version byte + bincode.
@@ -186,6 +189,10 @@ impl Message for AttentionReport {
             finite("edges.weight", e.weight)?;
             if e.weight < 0.0 {
                 return Err(Invalid::new("edges.weight", format!("{} is negative", e.weight)));
+            }
+            finite("edges.feedback", e.feedback)?;
+            if e.feedback < 0.0 {
+                return Err(Invalid::new("edges.feedback", format!("{} is negative", e.feedback)));
             }
             if e.neighbour == self.agent {
                 return Err(Invalid::new("edges.neighbour", "an agent cannot attend to itself"));
@@ -283,7 +290,11 @@ mod tests {
     }
 
     fn attention() -> impl Strategy<Value = AttentionReport> {
-        let edge = (any::<u32>(), 0.0..1e6f64).prop_map(|(neighbour, weight)| AttentionEdge { neighbour, weight });
+        let edge = (any::<u32>(), 0.0..1e6f64, 0.0..1e3f64).prop_map(|(neighbour, weight, feedback)| AttentionEdge {
+            neighbour,
+            weight,
+            feedback,
+        });
         let stmd = prop::option::of(
             (
                 finite_f64(),
@@ -317,6 +328,28 @@ mod tests {
         assert_eq!(e.to_string(), "field `pose.x`: NaN is not finite");
         let boxed: Box<dyn std::error::Error> = Box::new(e);
         assert!(boxed.source().is_none());
+    }
+
+    #[test]
+    fn an_edge_weight_or_feedback_that_is_negative_or_not_finite_is_refused_by_name() {
+        let report = |weight, feedback| AttentionReport {
+            agent: 0,
+            tick: 1,
+            edges: vec![AttentionEdge { neighbour: 1, weight, feedback }],
+            stmd: None,
+        };
+        assert!(encode(&report(1.0, 0.0)).is_ok());
+        for (w, f, field) in [
+            (-1.0, 0.5, "edges.weight"),
+            (f64::NAN, 0.5, "edges.weight"),
+            (1.0, -0.5, "edges.feedback"),
+            (1.0, f64::INFINITY, "edges.feedback"),
+        ] {
+            match encode(&report(w, f)) {
+                Err(CodecError::Invalid { field: got, .. }) => assert_eq!(got, field, "{w} {f}"),
+                other => panic!("{w} {f}: {other:?}"),
+            }
+        }
     }
 
     proptest! {
@@ -460,7 +493,8 @@ mod tests {
             let len = encode(&FrameMsg { run: u64::MAX, frame }).unwrap().len();
             assert_eq!(len + 8, max_frame_len(n), "{n} poses");
             let agent = u32::MAX;
-            let edges = (1..n).map(|k| AttentionEdge { neighbour: u32::MAX - k, weight: 1.0 }).collect();
+            let edges =
+                (1..n).map(|k| AttentionEdge { neighbour: u32::MAX - k, weight: 1.0, feedback: 0.25 }).collect();
             let stmd = StmdReport {
                 peak_flow: 1.0,
                 bearing: 0.5,

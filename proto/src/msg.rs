@@ -86,11 +86,68 @@ impl VelocityCommand {
     }
 }
 
-/// One directed attention edge: the reporting agent attended to `neighbour` with `weight` ≥ 0.
+/// One directed attention edge: the reporting agent attended to `neighbour`.
+///
+/// It carries two weights, both ≥ 0, and the monitor builds its graphs from one of them
+/// ([`EdgeWeight`], chosen per run):
+/// - `weight`, the coupling coefficient of the law (1 for Vicsek, MA-WFI and STMR, ψ(r) for
+///   Cucker–Smale): constant while the agents stay within reach of each other;
+/// - `feedback`, the magnitude of the term the law took from that neighbour at that tick (rad/s
+///   of turn rate, or m/s² for Cucker–Smale): it fades as the agents agree.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct AttentionEdge {
     pub neighbour: AgentId,
     pub weight: f64,
+    pub feedback: f64,
+}
+
+impl AttentionEdge {
+    /// The edge's weight under `w`.
+    #[must_use]
+    pub fn weight_under(&self, w: EdgeWeight) -> f64 {
+        match w {
+            EdgeWeight::Coupling => self.weight,
+            EdgeWeight::Feedback => self.feedback,
+        }
+    }
+}
+
+/// Which weight of the attention edges the monitor's graphs use.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum EdgeWeight {
+    /// The law's coupling coefficient ([`AttentionEdge::weight`]).
+    #[default]
+    Coupling,
+    /// The magnitude of the feedback term taken from the neighbour ([`AttentionEdge::feedback`]).
+    Feedback,
+}
+
+impl EdgeWeight {
+    /// Both weightings, coupling first.
+    pub const ALL: [Self; 2] = [Self::Coupling, Self::Feedback];
+
+    /// The name scenarios and the command line use.
+    #[must_use]
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Coupling => "coupling",
+            Self::Feedback => "feedback",
+        }
+    }
+}
+
+impl std::fmt::Display for EdgeWeight {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl std::str::FromStr for EdgeWeight {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        Self::ALL.into_iter().find(|w| w.name() == s).ok_or_else(|| format!("`{s}`: expected coupling or feedback"))
+    }
 }
 
 /// What an STMD-based controller saw and decided this tick.
@@ -192,7 +249,8 @@ mod tests {
     use super::*;
 
     fn report(agent: AgentId, neighbours: &[AgentId]) -> AttentionReport {
-        let edges = neighbours.iter().map(|&neighbour| AttentionEdge { neighbour, weight: 1.0 }).collect();
+        let edges =
+            neighbours.iter().map(|&neighbour| AttentionEdge { neighbour, weight: 1.0, feedback: 0.5 }).collect();
         AttentionReport { agent, tick: 0, edges, stmd: None }
     }
 

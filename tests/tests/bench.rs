@@ -47,10 +47,14 @@ fn bench_reports_steady_state_usage_of_every_process_and_the_floors() {
         assert!(all > 0.0, "{mode}: {s}");
         let want = groups * 1e6 / s["agent_ticks"].as_f64().unwrap();
         assert!((all - want).abs() <= 1e-6 * want, "{mode}: {all} vs {want}");
-        // In lockstep each agent process wakes at least once per tick, for that tick's frame.
-        if mode == "lockstep" {
-            assert!(s["agent_switches_per_agent_tick"].as_f64().unwrap() >= 1.0, "{mode}: {s}");
-        }
+        // The agents' switches per agent-tick are their group's switches over the window's
+        // agent-ticks. (Not at least one per tick: an agent still busy with its tick when the
+        // next frame arrives reads it without ever waiting, which a loaded 2-core machine shows.)
+        let agent = &by["stmr-agent"];
+        let switches = agent["voluntary_switches"].as_f64().unwrap() + agent["involuntary_switches"].as_f64().unwrap();
+        let per = s["agent_switches_per_agent_tick"].as_f64().unwrap();
+        assert!(switches > 0.0, "{mode}: {s}");
+        assert!((per - switches / s["agent_ticks"].as_f64().unwrap()).abs() <= 1e-9, "{mode}: {s}");
     }
     let rt = &report["realtime"][0];
     // Resident memory counts the shared pages of the executable in full, the proportional set

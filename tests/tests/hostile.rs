@@ -99,7 +99,7 @@ async fn garbage_on_every_key_is_counted_and_changes_nothing() {
         attention: Some(AttentionReport {
             agent: 1,
             tick: 0,
-            edges: vec![AttentionEdge { neighbour: 999, weight: 1.0 }],
+            edges: vec![AttentionEdge { neighbour: 999, weight: 1.0, feedback: 1.0 }],
             stmd: None,
         }),
     })

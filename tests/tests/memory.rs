@@ -64,8 +64,10 @@ async fn burst(session: &zenoh::Session, swarm: &Swarm, run: u64, tick: u64, age
                 _ => tick + 1,
             };
             let run = if k % 3 == 2 { run ^ 0xbeef } else { run };
-            let edges =
-                (0..agents).filter(|&n| n != agent).map(|n| AttentionEdge { neighbour: n, weight: 1.0 }).collect();
+            let edges = (0..agents)
+                .filter(|&n| n != agent)
+                .map(|n| AttentionEdge { neighbour: n, weight: 1.0, feedback: 1.0 })
+                .collect();
             let msg = CmdMsg {
                 run,
                 command: VelocityCommand { agent, tick: t, v: 1e3, omega: -1e3 },

@@ -1,11 +1,14 @@
 //! `ma-wfi`: wide-field integration of the whole flow ring, ω = K_w·a₁ with a₁ its first cosine
-//! harmonic; one edge per neighbour seen on the ring.
+//! harmonic; one edge per neighbour seen on the ring, of coupling 1 and feedback that
+//! neighbour's share of ω: K_w·|(Δγ/π) Σₖ (Q̇ₖ − Q̇_bg) cos γₖ| over the pixels that see it (the
+//! shares and the background's term, which is 0 on a whole ring, sum to ω).
 
 use stmr_config::Scenario;
 use stmr_config::scenario::{Controller, RenderModel};
 use stmr_proto::AgentId;
 
-use super::{ControlLaw, Steer, Tick, attend};
+use super::{ControlLaw, Steer, Tick, edge};
+use crate::perception::Sample;
 
 #[derive(Debug, Clone)]
 pub struct MaWfi {
@@ -36,11 +39,32 @@ impl ControlLaw for MaWfi {
                 sum * 2.0 / f64::from(self.pixels)
             }
         };
-        let mut seen: Vec<AgentId> = panorama.samples().iter().map(|s| s.neighbour).collect();
-        seen.sort_unstable();
-        seen.dedup();
-        Steer::new(self.speed, self.gain * a1, attend(seen))
+        let shares = wfi_shares(panorama.samples(), panorama.background_flow(), self.pixels);
+        let edges = shares.into_iter().map(|(j, share)| edge(j, 1.0, self.gain * share)).collect();
+        Steer::new(self.speed, self.gain * a1, edges)
     }
+}
+
+/// Each seen neighbour's term of a₁, (Δγ/π) Σ (Q̇ₖ − Q̇_bg) cos γₖ over its samples (Δγ/π =
+/// 2/P), signed, in id order; each neighbour's samples summed in pixel order.
+#[must_use]
+pub fn wfi_shares(samples: &[Sample], background: f64, pixels: u32) -> Vec<(AgentId, f64)> {
+    let scale = 2.0 / f64::from(pixels.max(1));
+    let mut order: Vec<usize> = (0..samples.len()).collect();
+    order.sort_by_key(|&k| samples[k].neighbour); // stable: pixel order within a neighbour
+    let mut shares: Vec<(AgentId, f64)> = Vec::new();
+    for k in order {
+        let s = &samples[k];
+        let term = (s.flow - background) * s.gamma.cos();
+        match shares.last_mut() {
+            Some((j, sum)) if *j == s.neighbour => *sum += term,
+            _ => shares.push((s.neighbour, term)),
+        }
+    }
+    for (_, sum) in &mut shares {
+        *sum *= scale;
+    }
+    shares
 }
 
 /// The first cosine harmonic of the flow ring, a₁ = (Δγ/π) Σₖ Q̇ₖ cos γₖ, given as the ring's

@@ -29,7 +29,7 @@ use crate::dwell::DwellGate;
 use crate::perception::{Panorama, Sample, Scene, stmd};
 
 pub use cucker_smale::{CuckerSmale, cucker_smale, reach_velocity};
-pub use ma_wfi::{MaWfi, wfi_a1};
+pub use ma_wfi::{MaWfi, wfi_a1, wfi_shares};
 pub use none::NonReactive;
 pub use stmr::{Stmr, TargetLaw, TargetView};
 pub use stmr_camouflage::Camouflage;
@@ -148,9 +148,12 @@ impl Steer {
     }
 }
 
-/// One edge of weight 1 to each of `neighbours`, in their order.
-pub fn attend(neighbours: impl IntoIterator<Item = AgentId>) -> Vec<AttentionEdge> {
-    neighbours.into_iter().map(|neighbour| AttentionEdge { neighbour, weight: 1.0 }).collect()
+/// An edge to `neighbour` with coupling `weight` and the feedback term `term` the law took
+/// from it, as a magnitude. A non-finite term (a degenerate law's, which the agent's command
+/// saturation zeroes too) is reported as 0: no feedback, and a report the codec accepts.
+#[must_use]
+pub fn edge(neighbour: AgentId, weight: f64, term: f64) -> AttentionEdge {
+    AttentionEdge { neighbour, weight, feedback: if term.is_finite() { term.abs() } else { 0.0 } }
 }
 
 /// Cloning a boxed law; implemented for every `Clone` law, nothing to write.

@@ -3,9 +3,9 @@
 
 use stmr_config::Scenario;
 use stmr_config::scenario::{Controller, FlowForm};
-use stmr_proto::{AttentionEdge, StmdReport, wrap_angle};
+use stmr_proto::{StmdReport, wrap_angle};
 
-use super::{ControlLaw, Steer, Tick};
+use super::{ControlLaw, Steer, Tick, edge};
 use crate::dwell::DwellGate;
 use crate::perception::{Body, point_flow, strongest_on};
 
@@ -67,7 +67,8 @@ impl<L: TargetLaw> ControlLaw for Stmr<L> {
             }),
         });
         let omega = view.map_or(0.0, |t| self.law.turn_rate(self.gain, t, me.omega));
-        let edges = gate.target.map(|t| AttentionEdge { neighbour: t, weight: 1.0 }).into_iter().collect();
+        // The tracked target's term is the whole law: feedback |ω|.
+        let edges = gate.target.map(|t| edge(t, 1.0, omega)).into_iter().collect();
         let stmd = StmdReport {
             peak_flow: peak.map_or(0.0, |s| s.flow.abs()),
             bearing: peak.map_or(0.0, |s| s.gamma),

@@ -28,7 +28,7 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use stmr_metrics::graph::{SPARSE_THRESHOLD, lambda2_dense, lambda2_sparse};
 use stmr_metrics::{Graph, Tracker, lambda2};
-use stmr_proto::{AgentId, AttentionEdge, AttentionReport, Pose};
+use stmr_proto::{AgentId, AttentionEdge, AttentionReport, EdgeWeight, Pose};
 
 const UNION_TICKS: usize = 200;
 
@@ -139,7 +139,7 @@ fn reports(rng: &mut ChaCha8Rng, n: usize, tick: u64) -> Vec<AttentionReport> {
         .map(|(i, j, weight)| AttentionReport {
             agent: i as AgentId,
             tick,
-            edges: vec![AttentionEdge { neighbour: j as AgentId, weight }],
+            edges: vec![AttentionEdge { neighbour: j as AgentId, weight, feedback: weight }],
             stmd: None,
         })
         .collect()
@@ -162,7 +162,7 @@ fn tracker_observe(c: &mut Criterion) {
             omega: 0.0,
         })
         .collect();
-    let mut tracker = Tracker::new(&ids);
+    let mut tracker = Tracker::new(&ids, EdgeWeight::Coupling);
     let mut tick = 0u64;
     for _ in 0..UNION_TICKS {
         let r = reports(&mut rng, N, tick);

@@ -3,7 +3,7 @@
 use std::collections::HashMap;
 
 use nalgebra::DMatrix;
-use stmr_proto::{AgentId, AttentionReport};
+use stmr_proto::{AgentId, AttentionReport, EdgeWeight};
 
 mod sparse;
 
@@ -336,7 +336,7 @@ const _: () = assert!(SPARSE_THRESHOLD >= SPARSE_MIN_NODES);
 /// found without building it: in O(n + edges), where the graph itself takes O(n²) below
 /// [`DENSE_MAX_NODES`]. `*dropped` counts exactly what [`from_reports`] counts.
 #[must_use]
-pub fn reports_connect(index: &NodeIndex, reports: &[AttentionReport], dropped: &mut usize) -> bool {
+pub fn reports_connect(index: &NodeIndex, reports: &[AttentionReport], w: EdgeWeight, dropped: &mut usize) -> bool {
     let n = index.len();
     let mut parent: Vec<usize> = (0..n).collect();
     fn root(parent: &mut [usize], mut i: usize) -> usize {
@@ -353,7 +353,8 @@ pub fn reports_connect(index: &NodeIndex, reports: &[AttentionReport], dropped: 
             match (a, index.get(e.neighbour)) {
                 (Some(i), Some(j)) => {
                     // What `set_max` ignores joins nothing.
-                    if i == j || !e.weight.is_finite() || e.weight <= 0.0 {
+                    let weight = e.weight_under(w);
+                    if i == j || !weight.is_finite() || weight <= 0.0 {
                         continue;
                     }
                     let (ri, rj) = (root(&mut parent, i), root(&mut parent, j));
@@ -369,21 +370,21 @@ pub fn reports_connect(index: &NodeIndex, reports: &[AttentionReport], dropped: 
     parts <= 1
 }
 
-/// Builds the underlying undirected graph of `reports` on the nodes of `index`:
-/// each directed edge agent → neighbour of weight a gives w_ij = max(a_ij, a_ji) (max over
-/// repeats too).
+/// Builds the underlying undirected graph of `reports` on the nodes of `index`, under the edge
+/// weight `w`: each directed edge agent → neighbour of weight a gives w_ij = max(a_ij, a_ji)
+/// (max over repeats too).
 ///
 /// Edges whose reporting agent or neighbour is not in `index` are ignored and added to
 /// `*dropped` (one per directed edge). Self-edges and non-finite or non-positive weights add
 /// nothing and are not counted.
 #[must_use]
-pub fn from_reports(index: &NodeIndex, reports: &[AttentionReport], dropped: &mut usize) -> Graph {
+pub fn from_reports(index: &NodeIndex, reports: &[AttentionReport], w: EdgeWeight, dropped: &mut usize) -> Graph {
     let mut g = Graph::new(index.len());
     for r in reports {
         let a = index.get(r.agent);
         for e in &r.edges {
             match (a, index.get(e.neighbour)) {
-                (Some(i), Some(j)) => g.set_max(i, j, e.weight),
+                (Some(i), Some(j)) => g.set_max(i, j, e.weight_under(w)),
                 _ => *dropped += 1,
             }
         }
@@ -802,7 +803,11 @@ mod tests {
         AttentionReport {
             agent,
             tick: 0,
-            edges: edges.iter().map(|&(neighbour, weight)| AttentionEdge { neighbour, weight }).collect(),
+            // The feedback, where a test looks at it, is a tenth of the coupling.
+            edges: edges
+                .iter()
+                .map(|&(neighbour, weight)| AttentionEdge { neighbour, weight, feedback: weight / 10.0 })
+                .collect(),
             stmd: None,
         }
     }
@@ -820,11 +825,14 @@ mod tests {
             report(5, &[(5, 4.0)]),
         ];
         let mut dropped = 0;
-        let g = from_reports(&index, &reports, &mut dropped);
+        let g = from_reports(&index, &reports, EdgeWeight::Coupling, &mut dropped);
         assert_eq!(dropped, 3);
         assert_eq!(g.n(), 3);
         assert_eq!(g.weight(0, 2), 0.7);
         assert_eq!(g.weight(2, 0), 0.7);
+        // Under the feedback weighting the same edges carry their feedback, max over directions.
+        let f = from_reports(&index, &reports, EdgeWeight::Feedback, &mut 0);
+        assert_eq!((f.weight(0, 2), f.weight(2, 0), f.edge_count()), (0.7 / 10.0, 0.7 / 10.0, 1));
         assert_eq!(g.weight(0, 1), 0.0);
         assert_eq!(g.weight(1, 1), 0.0);
         assert_eq!(g.weight(1, 2), 0.0);
@@ -890,17 +898,20 @@ mod tests {
                             // Some outside the index (odd ids), some self-edges, some weightless.
                             neighbour: rng.random_range(0..2 * n + 2),
                             weight: [1.0, 0.5, 0.0, -1.0, f64::NAN][rng.random_range(0..5)],
+                            feedback: [1.0, 0.5, 0.0, -1.0, f64::INFINITY][rng.random_range(0..5)],
                         })
                         .collect(),
                     stmd: None,
                 })
                 .collect();
-            let (mut d1, mut d2) = (0, 0);
-            let g = from_reports(&index, &reports, &mut d1);
-            let connected = reports_connect(&index, &reports, &mut d2);
-            assert_eq!(connected, g.is_connected(), "case {case}");
-            assert_eq!(d1, d2, "case {case}");
-            seen[usize::from(connected)] = true;
+            for w in EdgeWeight::ALL {
+                let (mut d1, mut d2) = (0, 0);
+                let g = from_reports(&index, &reports, w, &mut d1);
+                let connected = reports_connect(&index, &reports, w, &mut d2);
+                assert_eq!(connected, g.is_connected(), "case {case} {w}");
+                assert_eq!(d1, d2, "case {case} {w}");
+                seen[usize::from(connected)] = true;
+            }
         }
         assert_eq!(seen, [true, true], "both outcomes were exercised");
     }

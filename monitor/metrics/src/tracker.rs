@@ -1,7 +1,7 @@
 //! Per-tick monitor state: instantaneous and union graphs, λ₂, attentional work, swarm
 //! metrics and per-agent switching statistics.
 
-use stmr_proto::{AgentId, AttentionReport, Pose};
+use stmr_proto::{AgentId, AttentionReport, EdgeWeight, Pose};
 
 use crate::graph::{Graph, NodeIndex, from_reports, lambda2, reports_connect};
 use crate::metrics;
@@ -68,6 +68,8 @@ struct SwitchState {
 #[derive(Debug, Clone)]
 pub struct Tracker {
     index: NodeIndex,
+    /// Which weight of the report edges the graphs use.
+    weights: EdgeWeight,
     union: Graph,
     /// The union graph's components, kept as its edges arrive: while it has more than one,
     /// λ₂(G∪) = 0 without looking at the graph.
@@ -81,13 +83,15 @@ pub struct Tracker {
 }
 
 impl Tracker {
-    /// A tracker whose union graph has the fixed node set `agents` (sorted, deduplicated).
+    /// A tracker whose union graph has the fixed node set `agents` (sorted, deduplicated), and
+    /// whose graphs weigh each reported edge by `weights`.
     #[must_use]
-    pub fn new(agents: &[AgentId]) -> Self {
+    pub fn new(agents: &[AgentId], weights: EdgeWeight) -> Self {
         let index = NodeIndex::new(agents);
         let n = index.len();
         Self {
             index,
+            weights,
             union: Graph::new(n),
             parts: UnionFind::new(n),
             lambda2_union: 0.0,
@@ -111,8 +115,9 @@ impl Tracker {
         let mut dropped_live = 0usize;
         // Most ticks' graphs are disconnected (an STMR agent attends to one other): then
         // λ₂(G) = 0 without building G.
-        let l2 = if reports_connect(&live, reports, &mut dropped_live) {
-            lambda2(&from_reports(&live, reports, &mut 0))
+        let w = self.weights;
+        let l2 = if reports_connect(&live, reports, w, &mut dropped_live) {
+            lambda2(&from_reports(&live, reports, w, &mut 0))
         } else {
             0.0
         };
@@ -135,7 +140,7 @@ impl Tracker {
                 }
                 match (a, self.index.get(e.neighbour)) {
                     (Some(i), Some(j)) => {
-                        if self.union.raise(i, j, e.weight) {
+                        if self.union.raise(i, j, e.weight_under(w)) {
                             changed = true;
                             self.parts.join(i, j);
                         }
@@ -187,6 +192,12 @@ impl Tracker {
                 final_target: st.target,
             })
             .collect()
+    }
+
+    /// Which edge weight the graphs use.
+    #[must_use]
+    pub fn weights(&self) -> EdgeWeight {
+        self.weights
     }
 
     /// The union graph G∪ over the fixed node set (node k is the k-th smallest id).
@@ -254,7 +265,35 @@ mod tests {
     }
 
     fn edge_report(agent: AgentId, tick: u64, neighbour: AgentId, weight: f64) -> AttentionReport {
-        AttentionReport { agent, tick, edges: vec![AttentionEdge { neighbour, weight }], stmd: None }
+        AttentionReport { agent, tick, edges: vec![AttentionEdge { neighbour, weight, feedback: weight }], stmd: None }
+    }
+
+    #[test]
+    fn under_the_feedback_weighting_the_graphs_fade_as_the_feedback_does() {
+        // Two agents coupled with weight 1 while the term each takes from the other falls to 0,
+        // as two aligning Vicsek agents'. A two-node graph of weight w has λ₂ = 2w.
+        let feedback = [1.0, 0.5, 0.25, 0.0];
+        let mut tracks = EdgeWeight::ALL.map(|w| (w, Tracker::new(&[0, 1], w), Vec::new()));
+        for (tick, &f) in feedback.iter().enumerate() {
+            let tick = tick as u64;
+            let poses = [pose(0, tick, 0.0), pose(1, tick, 0.0)];
+            let edge = AttentionEdge { neighbour: 1, weight: 1.0, feedback: f };
+            let reports = [AttentionReport { agent: 0, tick, edges: vec![edge], stmd: None }];
+            for (_, tr, rows) in &mut tracks {
+                rows.push(tr.observe(tick, tick as f64, &poses, &reports));
+            }
+        }
+        let [(_, coupling, c), (_, fed, f)] = &tracks;
+        assert_eq!((coupling.weights(), fed.weights()), (EdgeWeight::Coupling, EdgeWeight::Feedback));
+        let l2 = |rows: &[MetricsRow]| rows.iter().map(|r| r.lambda2).collect::<Vec<_>>();
+        let l2u = |rows: &[MetricsRow]| rows.iter().map(|r| r.lambda2_union).collect::<Vec<_>>();
+        let close = |got: Vec<f64>, want: [f64; 4]| got.iter().zip(want).all(|(g, w)| (g - w).abs() < 1e-12);
+        assert!(close(l2(c), [2.0; 4]), "{:?}", l2(c));
+        assert!(close(l2u(c), [2.0; 4]), "{:?}", l2u(c));
+        assert!(close(l2(f), [2.0, 1.0, 0.5, 0.0]), "{:?}", l2(f));
+        // The union keeps each edge's largest weight: it does not fade.
+        assert!(close(l2u(f), [2.0; 4]), "{:?}", l2u(f));
+        assert!((f[3].attentional_work - 6.0).abs() < 1e-12, "{}", f[3].attentional_work);
     }
 
     #[test]
@@ -262,7 +301,7 @@ mod tests {
         const N: u32 = 12;
         let ids: Vec<AgentId> = (0..N).collect();
         let mut rng = ChaCha8Rng::seed_from_u64(0x5eed);
-        let mut tr = Tracker::new(&ids);
+        let mut tr = Tracker::new(&ids, EdgeWeight::Coupling);
         let mut rows = Vec::new();
         let mut t = 0.0;
         let mut all_live_ticks = 0;
@@ -318,7 +357,7 @@ mod tests {
 
     #[test]
     fn rows_carry_heading_metrics_and_union_ignores_outsiders() {
-        let mut tr = Tracker::new(&[1, 2, 3]);
+        let mut tr = Tracker::new(&[1, 2, 3], EdgeWeight::Coupling);
         let poses = [pose(1, 0, 0.5), pose(2, 0, 0.5), pose(9, 0, 0.5)];
         let reports = [edge_report(1, 0, 2, 1.0), edge_report(9, 0, 1, 1.0)];
         let row = tr.observe(0, 0.0, &poses, &reports);
@@ -340,7 +379,7 @@ mod tests {
         };
         let rep =
             |agent: AgentId, tick: u64, s: Option<StmdReport>| AttentionReport { agent, tick, edges: vec![], stmd: s };
-        let mut tr = Tracker::new(&[3, 1, 2]);
+        let mut tr = Tracker::new(&[3, 1, 2], EdgeWeight::Coupling);
         let poses = [pose(1, 0, 0.0), pose(2, 0, 0.0), pose(3, 0, 0.0)];
         // (t, reports): agent 1 switches at t = 1 and t = 3; agent 2 never (last target 3);
         // agent 3 switches once at t = 2 then reports no STMD (target unchanged).
@@ -370,7 +409,7 @@ mod tests {
         let mut rng = ChaCha8Rng::seed_from_u64(5);
         let n = 300;
         let ids: Vec<AgentId> = (0..n).collect();
-        let mut tr = Tracker::new(&ids);
+        let mut tr = Tracker::new(&ids, EdgeWeight::Coupling);
         let poses: Vec<Pose> = ids.iter().map(|&a| pose(a, 0, 0.0)).collect();
         let mut connected_at = None;
         for tick in 0..400 {

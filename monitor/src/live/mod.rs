@@ -236,7 +236,7 @@ pub async fn run(
         () = &mut shutdown => return Ok(None),
     };
     let ids: Vec<AgentId> = (0..scenario.agents).collect();
-    let mut tracker = Tracker::new(&ids);
+    let mut tracker = Tracker::new(&ids, scenario.monitor.weights);
     let drops = SharedDrops::default();
     let (tx, mut rx) = tokio::sync::mpsc::channel::<Item>(65_536);
     let d = drops.clone();

@@ -52,6 +52,19 @@ pub struct Scenario {
     /// Imperfect perception (noise and latency); off by default.
     #[serde(default)]
     pub sensing: Sensing,
+    /// What the monitor's graphs are built from.
+    #[serde(default)]
+    pub monitor: Monitor,
+}
+
+/// What the monitor (and every report of the run) computes its graphs from.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Monitor {
+    /// Which weight of the attention edges G(t), G∪ and the attentional work use: `coupling`
+    /// (the law's coupling coefficient, the default) or `feedback` (the magnitude of the term
+    /// each agent took from that neighbour at that tick).
+    pub weights: stmr_proto::EdgeWeight,
 }
 
 fn default_seed() -> u64 {
@@ -934,5 +947,26 @@ pub(crate) mod tests {
         )
         .unwrap();
         assert_eq!((s.initial.headings, s.initial.spread), (Headings::Spread, 1.0));
+    }
+
+    #[test]
+    fn the_monitors_edge_weights_default_to_coupling_and_are_named_as_in_files() {
+        use stmr_proto::EdgeWeight;
+        assert_eq!(Scenario::from_toml_str(MINIMAL, "w.toml").unwrap().monitor.weights, EdgeWeight::Coupling);
+        for w in EdgeWeight::ALL {
+            let text = format!("{MINIMAL}[monitor]\nweights = \"{w}\"\n");
+            assert_eq!(Scenario::from_toml_str(&text, "w.toml").unwrap().monitor.weights, w);
+            let set = Scenario::from_toml_with_overrides(MINIMAL, "w.toml", &[format!("monitor.weights={w}")]);
+            assert_eq!(set.unwrap().monitor.weights, w);
+        }
+        let e =
+            Scenario::from_toml_str(&format!("{MINIMAL}[monitor]\nweights = \"strength\"\n"), "w.toml").unwrap_err();
+        assert_eq!((e.line, e.field.as_deref()), (Some(7), Some("monitor.weights")), "{e}");
+        assert!(e.message.contains("`coupling`") && e.message.contains("`feedback`"), "{e}");
+        // It travels with the scenario: a run's reports recompute the graphs it was run with.
+        let text = format!("{MINIMAL}[monitor]\nweights = \"feedback\"\n");
+        let s = Scenario::from_toml_str(&text, "w.toml").unwrap();
+        let back: Scenario = stmr_proto::decode(&stmr_proto::encode(&s).unwrap()).unwrap();
+        assert_eq!(back.monitor.weights, EdgeWeight::Feedback);
     }
 }

@@ -262,7 +262,7 @@ impl Recorder {
             traj,
             metrics,
             log,
-            tracker: Tracker::new(&ids),
+            tracker: Tracker::new(&ids, scenario.monitor.weights),
             last: None,
         })
     }

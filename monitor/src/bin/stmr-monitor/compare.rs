@@ -41,7 +41,7 @@ fn load(dir: &std::path::Path) -> anyhow::Result<Recomputed> {
     if let Some(e) = &log.error {
         eprintln!("warning: {}: damaged at {e}; comparing the records before it", path.display());
     }
-    recompute(log.records, 0)
+    recompute(log.records, 0, None)
 }
 
 /// Every leaf of a JSON value as `dotted.key` → value.

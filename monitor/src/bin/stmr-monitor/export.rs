@@ -56,7 +56,7 @@ fn export(args: &ExportArgs) -> anyhow::Result<()> {
         ))
         .with_context(|| format!("starting {}", args.mcap.display()))?;
     let ids: Vec<AgentId> = (0..scenario.agents).collect();
-    let mut tracker = Tracker::new(&ids);
+    let mut tracker = Tracker::new(&ids, scenario.monitor.weights);
     let (mut ticks, mut events) = (0u64, 0u64);
     for r in records {
         match r {

@@ -14,7 +14,7 @@ use anyhow::Context;
 use stmr_config::Scenario;
 use stmr_metrics::{MetricsRow, Tracker};
 use stmr_monitor::plot::{LinePlot, PlotError, Series, Trajectory, line_plot, step_plot, trajectory_plot};
-use stmr_proto::AgentId;
+use stmr_proto::{AgentId, EdgeWeight};
 use stmr_rundir::metrics_csv::MetricsWriter;
 use stmr_rundir::runlog::{LogError, Record, read_log};
 
@@ -31,6 +31,11 @@ pub struct ReportArgs {
     /// The agent whose switching signal is detailed.
     #[arg(long, default_value_t = 0)]
     agent: AgentId,
+    /// Which weight of the attention edges the graphs (λ₂, G∪, attentional work) use:
+    /// `coupling` (the laws' coupling coefficients) or `feedback` (the magnitude of the term
+    /// each agent took from each neighbour) [default: the run's `[monitor] weights`].
+    #[arg(long, value_name = "WEIGHTS")]
+    weights: Option<EdgeWeight>,
 }
 
 /// Exit code of a report made from a damaged log (everything before the damage is reported).
@@ -69,13 +74,19 @@ pub(crate) struct Recomputed {
     ended: bool,
 }
 
-pub(crate) fn recompute(records: Vec<Record>, agent: AgentId) -> anyhow::Result<Recomputed> {
+/// The monitor's quantities of a recorded run, recomputed from its log, with the graphs weighted
+/// by `weights` (the run's own weighting when `None`).
+pub(crate) fn recompute(
+    records: Vec<Record>,
+    agent: AgentId,
+    weights: Option<EdgeWeight>,
+) -> anyhow::Result<Recomputed> {
     let mut it = records.into_iter();
     let Some(Record::Header { scenario, .. }) = it.next() else { anyhow::bail!("run.log has no header record") };
     let scenario = *scenario;
     let ids: Vec<AgentId> = (0..scenario.agents).collect();
     let mut out = Recomputed {
-        tracker: Tracker::new(&ids),
+        tracker: Tracker::new(&ids, weights.unwrap_or(scenario.monitor.weights)),
         paths: vec![Vec::new(); scenario.agents as usize],
         scenario,
         rows: Vec::new(),
@@ -122,7 +133,7 @@ fn report(args: &ReportArgs) -> anyhow::Result<Option<LogError>> {
     let path = args.run_dir.join("run.log");
     let file = File::open(&path).with_context(|| format!("opening {}", path.display()))?;
     let log = read_log(file).with_context(|| format!("reading {}", path.display()))?;
-    let r = recompute(log.records, args.agent)?;
+    let r = recompute(log.records, args.agent, args.weights)?;
     let out = args.out.clone().unwrap_or_else(|| args.run_dir.join("report"));
     std::fs::create_dir_all(&out).with_context(|| out.display().to_string())?;
     write_metrics(&out.join("metrics.csv"), &r.rows)?;
@@ -227,7 +238,8 @@ fn plots(r: &Recomputed, agent: AgentId, dir: &Path) -> Result<Vec<(String, Stri
         None,
     )?;
     let lambda = vec![series("λ₂(G)", &|m| m.lambda2), series("λ₂(G∪)", &|m| m.lambda2_union)];
-    save("lambda2", "Algebraic connectivity", Kind::Line, Some(&line("Algebraic connectivity", "λ₂", lambda)), None)?;
+    let title = format!("Algebraic connectivity ({} weights)", r.tracker.weights());
+    save("lambda2", "Algebraic connectivity", Kind::Line, Some(&line(&title, "λ₂", lambda)), None)?;
     for (stem, title, y, f) in [
         (
             "attentional_work",
@@ -277,11 +289,15 @@ fn markdown(r: &Recomputed, args: &ReportArgs, damage: Option<&LogError>) -> Str
     }
     let _ = writeln!(
         md,
-        "\n{} agents, controller `{}`, dt = {} s, {} ticks recorded.\n",
+        "\n{} agents, controller `{}`, dt = {} s, {} ticks recorded. Graph edges weighted by {}.\n",
         s.agents,
         s.controller.kind.name(),
         s.dt,
-        r.rows.len()
+        r.rows.len(),
+        match r.tracker.weights() {
+            EdgeWeight::Coupling => "the laws' coupling coefficients (`coupling`)",
+            EdgeWeight::Feedback => "the magnitude of each neighbour's feedback term (`feedback`)",
+        }
     );
     if let Some(m) = r.rows.last() {
         let _ = writeln!(md, "| final metric (t = {} s) | value |\n|---|---|", m.t);
@@ -342,6 +358,7 @@ fn json(r: &Recomputed, damage: Option<&LogError>) -> String {
         "seed": r.scenario.seed,
         "ticks": r.rows.len(),
         "ended": r.ended,
+        "weights": r.tracker.weights(),
         "damage": damage.map(|e| json!({"record": e.record, "offset": e.offset, "reason": e.reason})),
         "final_metrics": last.map(|m| json!({
             "tick": m.tick, "t": m.t, "lambda2": m.lambda2, "lambda2_union": m.lambda2_union,
