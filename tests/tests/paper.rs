@@ -71,6 +71,7 @@ fn the_quick_paper_suite_writes_every_figure_and_a_claims_table_that_agrees_with
         "comp_a-single-controlled",
         "compare-all-controlled",
         "connectivity-lambda2",
+        "connectivity-lambda2-feedback",
         "connectivity2-headings",
         "turtlebot-trials",
     ] {
@@ -89,7 +90,8 @@ fn the_quick_paper_suite_writes_every_figure_and_a_claims_table_that_agrees_with
     // verdict) but counted by the as-written criterion that replaces it, right below it.
     let current: Vec<&Value> = claims.iter().filter(|c| c["revised"].is_null()).collect();
     assert_eq!(table["total"].as_u64().unwrap() as usize, current.len());
-    assert_eq!(current.len(), 28, "the paper's claims");
+    // 29 claims, and the 6 about the interaction graphs once more under the feedback weighting.
+    assert_eq!(current.len(), 29 + 6, "the paper's claims");
     let reproduced = current.iter().filter(|c| c["reproduced"] == true).count();
     assert_eq!(table["reproduced"].as_u64().unwrap() as usize, reproduced);
     let first = claims.iter().filter(|c| c["replaces"].is_null()).filter(|c| c["reproduced"] == true).count();
@@ -125,6 +127,14 @@ fn the_quick_paper_suite_writes_every_figure_and_a_claims_table_that_agrees_with
         "connectivity.others-connected",
         "connectivity.stmr-union-rises",
         "connectivity.attentional-work",
+        "connectivity.conventional-fades",
+        "connectivity.stmr-lambda2-zero.feedback",
+        "connectivity.others-connected.feedback",
+        "connectivity.others-connected.feedback.as-written",
+        "connectivity.stmr-lowest.feedback",
+        "connectivity.stmr-union-rises.feedback",
+        "connectivity.attentional-work.feedback",
+        "connectivity.conventional-fades.feedback",
         "connectivity2.vicsek-cs-converge",
         "connectivity2.ma-wfi-no-convergence",
         "sim1.dwell-bound",
@@ -182,6 +192,28 @@ fn the_quick_paper_suite_writes_every_figure_and_a_claims_table_that_agrees_with
         let dir = runs.join("connectivity").join(format!("connectivity-50-{kind}-1"));
         let recorded = last_metric(&dir, "attentional_work");
         assert!((w["values"][label].as_f64().unwrap() - recorded).abs() <= 1e-9 * recorded.max(1.0), "{label}");
+    }
+    // The same under the feedback weighting, recomputed from each run's log by the report.
+    let w = claim(&table, "connectivity.attentional-work.feedback");
+    assert_eq!(w["quote"], claim(&table, "connectivity.attentional-work")["quote"]);
+    for (label, kind) in
+        [("STMR", "stmr-pursuit"), ("MA-WFI", "ma-wfi"), ("Vicsek", "vicsek"), ("Cucker–Smale", "cucker-smale")]
+    {
+        let dir = runs.join("connectivity").join(format!("connectivity-50-{kind}-1"));
+        let o = Command::new(bin("stmr-monitor"))
+            .arg("report")
+            .arg(&dir)
+            .args(["--weights", "feedback", "--json", "--out"])
+            .arg(tmp.path().join(format!("report-{kind}")))
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let report: Value = serde_json::from_slice(&o.stdout).unwrap();
+        assert_eq!(report["weights"], "feedback");
+        let recomputed = report["final_metrics"]["attentional_work"].as_f64().unwrap();
+        assert!((w["values"][label].as_f64().unwrap() - recomputed).abs() <= 1e-9 * recomputed.max(1.0), "{label}");
+        // A weighting of its own: not the recorded (coupling) work.
+        assert_ne!(recomputed, last_metric(&dir, "attentional_work"), "{label}");
     }
     // λ₂ of STMR's instantaneous graph, the largest recorded value.
     let text = std::fs::read_to_string(runs.join("connectivity/connectivity-50-stmr-pursuit-1/metrics.csv")).unwrap();

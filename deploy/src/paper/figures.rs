@@ -5,6 +5,7 @@ use std::path::{Path, PathBuf};
 
 use stmr_metrics::MetricsRow;
 use stmr_monitor::plot::{LinePlot, Panel, PlotError, Series, Trajectory, grid_plot};
+use stmr_proto::EdgeWeight;
 
 use super::claims::ClaimsTable;
 use super::measure::{average_dwell_series, centroid, switch_ticks, trial_spread, unwrap};
@@ -152,29 +153,39 @@ pub fn draw_all(runs: &Runs, dir: &Path) -> Result<Vec<PathBuf>, PlotError> {
     )?;
 
     type Field = fn(&MetricsRow) -> f64;
-    let metric = |title: &str, y: &str, f: Field| {
+    let metric_under = |w: EdgeWeight, title: &str, y: &str, f: Field| {
         let series = COMPARED
             .iter()
             .zip(&runs.connectivity)
             .map(|(k, r)| Series {
                 label: label(*k).to_owned(),
-                points: r.metrics.iter().map(|m| (m.t, f(m))).collect(),
+                points: r.under(w).iter().map(|m| (m.t, f(m))).collect(),
             })
             .collect();
         Panel::Line(line(title, y, series))
     };
+    let metric = |title: &str, y: &str, f: Field| metric_under(EdgeWeight::Coupling, title, y, f);
     let n = runs.connectivity.first().map_or(0, RunData::agents);
-    let panels = [
-        metric("Instantaneous graph", "λ₂(G)", |m| m.lambda2),
-        metric("Union graph over time", "λ₂(G∪)", |m| m.lambda2_union),
-        metric("Attentional work", "W = ∫ λ₂(G∪) dt (s)", |m| m.attentional_work),
-    ];
-    save(
-        "connectivity-lambda2",
-        &format!("Fig. connectivity — algebraic connectivity of the interaction graphs, N = {n}"),
-        &panels,
-        3,
-    )?;
+    for (w, stem, weights) in [
+        (EdgeWeight::Coupling, "connectivity-lambda2", "edges weighted by the laws' coupling coefficients"),
+        (
+            EdgeWeight::Feedback,
+            "connectivity-lambda2-feedback",
+            "edges weighted by the magnitude of each neighbour's feedback term",
+        ),
+    ] {
+        let panels = [
+            metric_under(w, "Instantaneous graph", "λ₂(G)", |m| m.lambda2),
+            metric_under(w, "Union graph over time", "λ₂(G∪)", |m| m.lambda2_union),
+            metric_under(w, "Attentional work", "W = ∫ λ₂(G∪) dt (s)", |m| m.attentional_work),
+        ];
+        save(
+            stem,
+            &format!("Fig. connectivity — algebraic connectivity of the interaction graphs, N = {n}, {weights}"),
+            &panels,
+            3,
+        )?;
+    }
     let panels = [
         metric("Polarisation", "polarisation", |m| m.polarisation),
         metric("Mean heading", "mean heading (rad)", |m| m.mean_heading),

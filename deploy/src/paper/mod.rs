@@ -22,9 +22,9 @@ use std::time::Instant;
 
 use stmr_config::Scenario;
 use stmr_config::scenario::ControllerKind;
-use stmr_metrics::MetricsRow;
+use stmr_metrics::{MetricsRow, Tracker};
 use stmr_monitor::plot::PlotError;
-use stmr_proto::{AgentId, Pose};
+use stmr_proto::{AgentId, AttentionReport, EdgeWeight, Pose};
 
 use crate::run::{Recorder, RunDirError, RunError};
 use crate::scenarios::LoadError;
@@ -71,8 +71,13 @@ pub struct RunData {
     pub poses: Vec<Vec<Pose>>,
     /// Every tick's tracked target of every agent (STMD controllers).
     pub targets: Vec<Vec<Option<AgentId>>>,
-    /// The monitor's metrics of every tick.
+    /// The monitor's metrics of every tick, as the run recorded them (its `[monitor] weights`).
     pub metrics: Vec<MetricsRow>,
+    /// The same with the graphs under the other edge weighting.
+    pub other: Vec<MetricsRow>,
+    /// Every tick's number of agents with an attention edge of positive weight (either way),
+    /// under each weighting ([`EdgeWeight::ALL`] order).
+    pub interacting: [Vec<u32>; 2],
 }
 
 impl RunData {
@@ -111,6 +116,18 @@ impl RunData {
         self.scenario.agents as usize
     }
 
+    /// The metrics of every tick with the graphs weighted by `w`.
+    #[must_use]
+    pub fn under(&self, w: EdgeWeight) -> &[MetricsRow] {
+        if w == self.scenario.monitor.weights { &self.metrics } else { &self.other }
+    }
+
+    /// Every tick's number of agents interacting under `w` (an edge of positive weight).
+    #[must_use]
+    pub fn interacting(&self, w: EdgeWeight) -> &[u32] {
+        &self.interacting[weight_index(w)]
+    }
+
     /// The metrics of the first and of the last tick.
     #[must_use]
     pub fn first_last(&self) -> (MetricsRow, MetricsRow) {
@@ -129,17 +146,52 @@ pub fn simulate(scenario: &Scenario, dir: &Path) -> Result<RunData, PaperError> 
         poses: Vec::new(),
         targets: Vec::new(),
         metrics: Vec::new(),
+        other: Vec::new(),
+        interacting: [Vec::new(), Vec::new()],
     };
+    let ids: Vec<AgentId> = (0..scenario.agents).collect();
+    let other_weights = match scenario.monitor.weights {
+        EdgeWeight::Coupling => EdgeWeight::Feedback,
+        EdgeWeight::Feedback => EdgeWeight::Coupling,
+    };
+    let mut other = Tracker::new(&ids, other_weights);
     Simulation::new(scenario).run(|view| -> Result<(), RunError> {
         let row = recorder.record(view.frame, view.t, view.commands, view.reports)?;
         data.t.push(view.t);
         data.poses.push(view.frame.poses.clone());
         data.targets.push((0..scenario.agents).map(|id| view.target(id)).collect());
         data.metrics.push(row);
+        data.other.push(other.observe(view.frame.tick, view.t, &view.frame.poses, view.reports));
+        for w in EdgeWeight::ALL {
+            data.interacting[weight_index(w)].push(interacting(scenario.agents, view.reports, w));
+        }
         Ok(())
     })?;
     recorder.finish(scenario, start.elapsed().as_secs_f64(), None)?;
     Ok(data)
+}
+
+fn weight_index(w: EdgeWeight) -> usize {
+    match w {
+        EdgeWeight::Coupling => 0,
+        EdgeWeight::Feedback => 1,
+    }
+}
+
+/// How many of `agents` agents have an attention edge of positive weight under `w`, reported
+/// by them or by another agent.
+fn interacting(agents: u32, reports: &[AttentionReport], w: EdgeWeight) -> u32 {
+    let mut touched = vec![false; agents as usize];
+    for r in reports {
+        for e in r.edges.iter().filter(|e| e.weight_under(w) > 0.0 && e.neighbour != r.agent) {
+            for a in [r.agent, e.neighbour] {
+                if let Some(t) = touched.get_mut(a as usize) {
+                    *t = true;
+                }
+            }
+        }
+    }
+    touched.iter().map(|&t| u32::from(t)).sum()
 }
 
 /// All runs of the suite.

@@ -1,6 +1,8 @@
 //! The sentence of the paper each claim comes from, quoted (LaTeX markup turned into text), with
 //! where it stands. A claim whose criterion reads more into its sentence than it says has a
-//! second, as-written criterion next to it (`<id>.as-written`), which quotes the same sentence.
+//! second, as-written criterion next to it (`<id>.as-written`), which quotes the same sentence;
+//! so does a connectivity claim's twin tested with the graphs under the feedback weighting
+//! (`<id>.feedback`).
 
 /// (claim id, section, quote), in the order of the claims.
 pub const SOURCES: &[(&str, &str, &str)] = &[
@@ -100,6 +102,11 @@ pub const SOURCES: &[(&str, &str, &str)] = &[
         "At each instant in Fig. conn_comp_a, STMR has the lowest connectivity (zero connectivity) since each agent is only connected to one other agent, whereas the other systems are either fully connected (C-S and MA-WFI) or a subset of agents are fully connected (Vicsek).",
     ),
     (
+        "connectivity.conventional-fades",
+        "Discussion",
+        "Since the information shared in conventional approaches is to provide convergence, the connectivity is much higher at the start of the simulation and decreases over time as agents converge to an alignment consensus (Fig. conn_comp_a).",
+    ),
+    (
         "connectivity.stmr-union-rises",
         "Discussion",
         "Instead of having very high connectivity at the start of the simulation to prioritize convergence, STMR spreads the attentional workload over time to reach bounded trajectories instead, and shows consensus over group directionality (Fig. conn_comp_b).",
@@ -150,6 +157,8 @@ pub const SOURCES: &[(&str, &str, &str)] = &[
 #[must_use]
 pub fn source(id: &str) -> Option<(&'static str, &'static str)> {
     let base = id.strip_suffix(".as-written").unwrap_or(id);
+    // A connectivity claim tested with the graphs under the feedback weighting.
+    let base = base.strip_suffix(".feedback").unwrap_or(base);
     SOURCES.iter().find(|(i, _, _)| *i == base).map(|(_, s, q)| (*s, *q))
 }
 
@@ -165,8 +174,9 @@ mod tests {
             // LaTeX turned into text: no commands, math or ties left.
             assert!(!quote.contains(['\\', '$', '~', '{', '}']), "{id}: {quote}");
             assert_eq!(source(&format!("{id}.as-written")), Some((*section, *quote)));
+            assert_eq!(source(&format!("{id}.feedback.as-written")), Some((*section, *quote)));
         }
-        assert_eq!(SOURCES.len(), 28);
+        assert_eq!(SOURCES.len(), 29);
         assert_eq!(source("no.such-claim"), None);
     }
 }

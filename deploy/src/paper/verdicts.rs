@@ -1,7 +1,7 @@
 //! Each claim of the paper's results section, measured on the suite's runs and judged by a
 //! criterion fixed in advance (written next to it here and in the table).
 
-use stmr_proto::wrap_angle;
+use stmr_proto::{EdgeWeight, wrap_angle};
 
 use super::claims::Claim;
 use super::measure::{
@@ -410,38 +410,58 @@ fn compare(runs: &Runs) -> Vec<Claim> {
     out
 }
 
+/// The connectivity claims under both edge weightings, each claim's feedback twin
+/// (`<id>.feedback`) right after it, then the heading claims of Fig. connectivity2.
 fn connectivity(runs: &Runs) -> Vec<Claim> {
+    let [coupling, feedback] = EdgeWeight::ALL.map(|w| connectivity_graphs(runs, w));
+    let mut out: Vec<Claim> = coupling.into_iter().zip(feedback).flat_map(|(a, b)| a.into_iter().chain(b)).collect();
+    out.extend(connectivity_headings(runs));
+    out
+}
+
+/// The claims about the interaction graphs, with the graphs weighted by `w`: one group per
+/// claim (a revised criterion and its as-written one form one group).
+#[allow(clippy::too_many_lines)]
+fn connectivity_graphs(runs: &Runs, w: EdgeWeight) -> Vec<Vec<Claim>> {
     use stmr_config::scenario::ControllerKind as K;
-    let fig = "Fig. connectivity";
+    let (suffix, fig, fig_union) = match w {
+        EdgeWeight::Coupling => ("", "Fig. connectivity", "Fig. connectivity (union)"),
+        EdgeWeight::Feedback => {
+            (".feedback", "Fig. connectivity (feedback weights)", "Fig. connectivity (union, feedback weights)")
+        }
+    };
+    let id = |base: &str| format!("{base}{suffix}");
     let rs = &runs.connectivity;
     let Some(stmr) = by_kind(rs, K::StmrPursuit) else {
         return Vec::new();
     };
+    let m = stmr.under(w);
     let n = stmr.agents();
-    let max_l2 = stmr.metrics.iter().map(|m| m.lambda2).fold(0.0, f64::max);
-    let mut out = vec![Claim::new(
-        "connectivity.stmr-lambda2-zero",
+    let max_l2 = m.iter().map(|m| m.lambda2).fold(0.0, f64::max);
+    let mut out = vec![vec![Claim::new(
+        &id("connectivity.stmr-lambda2-zero"),
         fig,
         "STMR's instantaneous algebraic connectivity λ₂(G) is zero at every instant (each agent attends to one other).",
         "max over ticks of λ₂(G) ≤ 1e-9",
-        format!("N = {n}: max λ₂(G) = {max_l2:.2e} over {} ticks", stmr.metrics.len()),
+        format!("N = {n}: max λ₂(G) = {max_l2:.2e} over {} ticks", m.len()),
         &[("max_lambda2", max_l2)],
         max_l2 <= ZERO,
-    )];
+    )]];
     let others: Vec<(&str, f64, f64)> = COMPARED
         .iter()
         .zip(rs)
         .filter(|(k, _)| **k != K::StmrPursuit)
         .map(|(k, r)| {
-            let connected =
-                r.metrics.iter().filter(|m| m.lambda2 > ZERO).count() as f64 / r.metrics.len().max(1) as f64;
-            let min = r.metrics.iter().map(|m| m.lambda2).fold(f64::INFINITY, f64::min);
+            let m = r.under(w);
+            let connected = m.iter().filter(|m| m.lambda2 > ZERO).count() as f64 / m.len().max(1) as f64;
+            let min = m.iter().map(|m| m.lambda2).fold(f64::INFINITY, f64::min);
             (label(*k), connected, min)
         })
         .collect();
     let all_connected = others.iter().all(|(_, c, _)| *c >= 1.0);
     // As written: C-S and MA-WFI connected at every tick, Vicsek with some agents interacting
-    // (two or more within its radius: a group, fewer groups than agents) at every tick.
+    // (an edge of positive weight, which under coupling weights is two agents within its
+    // radius) at every tick.
     let fully: Vec<(&str, f64)> = others
         .iter()
         .zip(COMPARED.iter().filter(|k| **k != K::StmrPursuit))
@@ -449,14 +469,12 @@ fn connectivity(runs: &Runs) -> Vec<Claim> {
         .map(|((l, c, _), _)| (*l, *c))
         .collect();
     let vicsek_grouped = by_kind(rs, K::Vicsek).map_or(0.0, |r| {
-        let radius = r.scenario.controller.radius;
-        let grouped =
-            (0..r.poses.len()).filter(|&k| Graph::proximity(&r.positions(k), radius).components() < r.agents()).count();
-        grouped as f64 / r.poses.len().max(1) as f64
+        let ticks = r.interacting(w);
+        ticks.iter().filter(|&&a| a >= 2).count() as f64 / ticks.len().max(1) as f64
     });
-    out.extend(
+    out.push(
         Claim::new(
-            "connectivity.others-connected",
+            &id("connectivity.others-connected"),
             fig,
             "The other models are connected at every instant (C-S and MA-WFI fully, Vicsek in subsets).",
             "λ₂(G) > 1e-9 at every tick for each of MA-WFI, Vicsek, Cucker–Smale",
@@ -474,7 +492,7 @@ fn connectivity(runs: &Runs) -> Vec<Claim> {
                 "",
                 "",
                 "",
-                "λ₂(G) > 1e-9 at every tick for MA-WFI and Cucker–Smale; Vicsek: at every tick some agents interact (fewer groups within its radius than agents)",
+                "λ₂(G) > 1e-9 at every tick for MA-WFI and Cucker–Smale; Vicsek: at every tick some agents interact (an edge of positive weight between two of them)",
                 format!(
                     "{}; Vicsek: agents interacting on {:.1} % of ticks",
                     fully.iter().map(|(l, c)| format!("{l}: connected on {:.1} % of ticks", c * 100.0)).collect::<Vec<_>>().join("; "),
@@ -483,48 +501,85 @@ fn connectivity(runs: &Runs) -> Vec<Claim> {
                 &[fully.as_slice(), &[("vicsek_interacting", vicsek_grouped)]].concat(),
                 fully.iter().all(|(_, c)| *c >= 1.0) && vicsek_grouped >= 1.0,
             ),
-        ),
+        )
+        .to_vec(),
     );
     let lowest = rs
         .iter()
         .zip(COMPARED)
         .filter(|(_, k)| *k != K::StmrPursuit)
-        .all(|(r, _)| stmr.metrics.iter().zip(&r.metrics).all(|(a, b)| a.lambda2 <= b.lambda2 + ZERO));
-    out.push(Claim::new(
-        "connectivity.stmr-lowest",
+        .all(|(r, _)| m.iter().zip(r.under(w)).all(|(a, b)| a.lambda2 <= b.lambda2 + ZERO));
+    out.push(vec![Claim::new(
+        &id("connectivity.stmr-lowest"),
         fig,
         "At each instant STMR has the lowest connectivity of the four.",
         "λ₂_STMR(t) ≤ λ₂_X(t) at every tick, for every other model X",
         (if lowest { "holds at every tick" } else { "fails on some tick" }).to_owned(),
         &[("holds", f64::from(u8::from(lowest)))],
         lowest,
-    ));
-    let (s0, s1) = stmr.first_last();
-    out.push(Claim::new(
-        "connectivity.stmr-union-rises",
-        "Fig. connectivity (union)",
+    )]);
+    // Conventional models: connectivity high at the start, lower as they align.
+    let fades: Vec<(&str, f64, f64)> = COMPARED
+        .iter()
+        .zip(rs)
+        .filter(|(k, _)| **k != K::StmrPursuit)
+        .map(|(k, r)| {
+            let m = r.under(w);
+            let tenth = (m.len() / 10).max(1).min(m.len());
+            let avg = |rows: &[stmr_metrics::MetricsRow]| mean(&rows.iter().map(|x| x.lambda2).collect::<Vec<_>>());
+            (label(*k), avg(&m[..tenth]), avg(&m[m.len() - tenth..]))
+        })
+        .collect();
+    out.push(vec![Claim::new(
+        &id("connectivity.conventional-fades"),
+        fig,
+        "The conventional models' connectivity is much higher at the start and decreases as the agents converge.",
+        "for each of MA-WFI, Vicsek and Cucker–Smale, mean λ₂(G) over the last tenth of the run ≤ half its mean over the first tenth",
+        fades.iter().map(|(l, a, b)| format!("{l}: mean λ₂(G) {a:.3} → {b:.3}")).collect::<Vec<_>>().join("; "),
+        &fades.iter().flat_map(|(l, a, b)| [(*l, *a), (*l, *b)]).collect::<Vec<_>>(),
+        fades.iter().all(|(_, a, b)| *b <= 0.5 * a && *a > ZERO),
+    )]);
+    let (s0, s1) = (m.first().copied().unwrap_or_default(), m.last().copied().unwrap_or_default());
+    out.push(vec![Claim::new(
+        &id("connectivity.stmr-union-rises"),
+        fig_union,
         "STMR's union-graph connectivity λ₂(G∪) rises over time.",
         "λ₂(G∪) at the end > 0 and > its value at the first tick (it never decreases: checked by the monitor's tests)",
         format!("λ₂(G∪) from {:.4} to {:.4}", s0.lambda2_union, s1.lambda2_union),
         &[("initial", s0.lambda2_union), ("final", s1.lambda2_union)],
         s1.lambda2_union > ZERO && s1.lambda2_union > s0.lambda2_union,
-    ));
-    let works: Vec<(&str, f64)> =
-        COMPARED.iter().zip(rs).map(|(k, r)| (label(*k), r.first_last().1.attentional_work)).collect();
+    )]);
+    let works: Vec<(&str, f64)> = COMPARED
+        .iter()
+        .zip(rs)
+        .map(|(k, r)| (label(*k), r.under(w).last().map_or(0.0, |m| m.attentional_work)))
+        .collect();
     let w_stmr = works.first().map_or(0.0, |w| w.1);
     let same_order = works.iter().skip(1).all(|(_, w)| {
         let ratio = w_stmr / w.max(1e-12);
         (0.1..=10.0).contains(&ratio)
     });
-    out.push(Claim::new(
-        "connectivity.attentional-work",
-        "Fig. connectivity (union)",
+    out.push(vec![Claim::new(
+        &id("connectivity.attentional-work"),
+        fig_union,
         "STMR achieves attentional work similar to the other approaches with very low instantaneous connectivity.",
         "W_STMR / W_X within [0.1, 10] for every other model X",
         works.iter().map(|(l, w)| format!("{l} W = {w:.2} s")).collect::<Vec<_>>().join("; "),
         &works,
         same_order,
-    ));
+    )]);
+    out
+}
+
+/// The heading claims of Fig. connectivity2 (no graph in them).
+fn connectivity_headings(runs: &Runs) -> Vec<Claim> {
+    use stmr_config::scenario::ControllerKind as K;
+    let rs = &runs.connectivity;
+    let Some(stmr) = by_kind(rs, K::StmrPursuit) else {
+        return Vec::new();
+    };
+    let (s0, s1) = stmr.first_last();
+    let mut out = Vec::new();
     let fig2 = "Fig. connectivity2";
     let finals = |k| by_kind(rs, k).map(|r| r.first_last().1);
     if let (Some(v), Some(c)) = (finals(K::Vicsek), finals(K::CuckerSmale)) {

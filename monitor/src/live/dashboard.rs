@@ -133,6 +133,7 @@ pub fn render(view: &View, logs: &[String], area: Rect, buf: &mut Buffer) {
     // The numbers: connectivity on the left, headings on the right.
     let [left, right] = Layout::horizontal([Constraint::Percentage(50), Constraint::Percentage(50)]).areas(numbers);
     Paragraph::new(vec![
+        Line::from(vec![label("edge weights"), value(view.weights.name().to_owned())]),
         Line::from(vec![label("λ₂(G)"), value(or_dash(r.map(|r| r.lambda2), |x| format!("{x:.4}")))]),
         Line::from(vec![label("λ₂(G∪)"), value(or_dash(r.map(|r| r.lambda2_union), |x| format!("{x:.4}")))]),
         Line::from(vec![

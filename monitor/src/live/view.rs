@@ -61,6 +61,8 @@ pub struct View {
     /// The first tick this monitor saw: the union graph, the attentional work and the switch
     /// counts cover the run from there on (a monitor that joined late says so).
     pub since_tick: Option<u64>,
+    /// Which weight of the attention edges the graphs use (the run's `[monitor] weights`).
+    pub weights: stmr_proto::EdgeWeight,
 }
 
 impl View {
@@ -79,6 +81,7 @@ impl View {
             history: History::new(600),
             finished: false,
             since_tick: None,
+            weights: scenario.monitor.weights,
         }
     }
 
@@ -126,6 +129,7 @@ impl View {
             "dropped": self.dropped_total(),
             "drops": self.drops,
             "since_tick": self.since_tick,
+            "weights": self.weights,
         })
     }
 
@@ -153,7 +157,11 @@ impl View {
                 .since_tick
                 .filter(|&t| t > 0)
                 .map(|t| format!("  (union and work since tick {t}: joined late)"))
-                .unwrap_or_default(),
+                .unwrap_or_default()
+                + match self.weights {
+                    stmr_proto::EdgeWeight::Coupling => "",
+                    stmr_proto::EdgeWeight::Feedback => "  (graphs: feedback weights)",
+                },
         )
     }
 }
@@ -212,5 +220,11 @@ pub(crate) mod tests {
         for part in ["tick      7", "live    3/4", "lambda2_union   0.7500", "mean_heading   90.00 deg", "drops 5"] {
             assert!(line.contains(part), "{part:?} not in {line}");
         }
+        // Which weighting the graphs use: in the snapshot always, on the line when not the default.
+        assert_eq!(j["weights"], "coupling");
+        assert!(!line.contains("weights"), "{line}");
+        v.weights = stmr_proto::EdgeWeight::Feedback;
+        assert_eq!(v.json()["weights"], "feedback");
+        assert!(v.line().unwrap().ends_with("(graphs: feedback weights)"), "{:?}", v.line());
     }
 }
