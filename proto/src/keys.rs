@@ -208,7 +208,7 @@ impl Key {
                 "CmdMsg",
                 &[Agent],
                 &[World, Monitor],
-                "the run, the velocity command of tick k and its attention report (tracked target, STMD peak, bearing, switch flag, dwell tokens): **one message per agent per tick**",
+                "the run, the velocity command of tick k and its attention report (edges, each with its coupling and feedback weight; tracked target, STMD peak, bearing, switch flag, dwell tokens): **one message per agent per tick**",
             ),
             Self::Clock => (
                 Self::Clock,

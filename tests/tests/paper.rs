@@ -118,10 +118,26 @@ fn the_quick_paper_suite_writes_every_figure_and_a_claims_table_that_agrees_with
             .unwrap()
             .contains("general directional consensus")
     );
-    // Where the failed consensus claim holds: the section, its grid and its figure.
-    assert!(md.contains("## Where the claims hold") && md.contains("| K \\ spread s (rad) |"), "{md}");
-    assert!(md.contains("It holds only at") || md.contains("It holds nowhere in the range tried."), "{md}");
-    assert!(out.join("figures/where-consensus.png").is_file() && out.join("figures/where-consensus.svg").is_file());
+    // Where the failed claims hold: the section, each sweep's grid, verdict and figure.
+    assert!(md.contains("## Where the claims hold"), "{md}");
+    let section = md.split_once("## Where the claims hold").unwrap().1;
+    for (stem, corner) in [
+        ("where-consensus", "| pursuit gain K \\ initial heading spread s (rad) |"),
+        ("where-consensus-dwell", "| dwell bound N̄ₐ (s) \\ speed v (m/s) |"),
+        ("where-bounded", "| pursuit gain K \\ agents N |"),
+    ] {
+        assert!(section.contains(corner), "{stem}: {section}");
+        assert!(section.contains(&format!("(figures/{stem}.png)")), "{stem}: {section}");
+        for ext in ["png", "svg"] {
+            assert!(out.join(format!("figures/{stem}.{ext}")).is_file(), "{stem}.{ext}");
+        }
+    }
+    let verdicts =
+        ["It holds only at", "It holds nowhere in the range tried", "It holds everywhere in the range tried"]
+            .iter()
+            .map(|v| section.matches(v).count())
+            .sum::<usize>();
+    assert_eq!(verdicts, 3, "{section}");
     for id in [
         "connectivity.stmr-lambda2-zero",
         "connectivity.others-connected",

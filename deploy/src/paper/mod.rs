@@ -3,7 +3,8 @@
 //!
 //! Output directory layout:
 //! - `paper.md`: the figures and the claims table in one page, then "where the claims hold"
-//!   (directional consensus over the pursuit gain × the initial heading spread, [`regions`]);
+//!   (directional consensus over the pursuit gain × the initial heading spread and over the
+//!   dwell bound × the speed, bounded states over the gain × N: [`regions`]);
 //! - `figures/<fig>.png|svg`: one per paper figure;
 //! - `claims.md`, `claims.json`;
 //! - `runs/<set-up>/<run>/`: every run's directory (as `stmr sim` writes it), so any run can be
@@ -264,9 +265,9 @@ pub fn paper(quick: bool, out: &Path, progress: impl FnMut(&str)) -> Result<Pape
     let runs = run_all(Suite { quick }, out, &mut progress)?;
     let mut figures = figures::draw_all(&runs, &out.join("figures"))?;
     let table = ClaimsTable::new(quick, verdicts::all(&runs));
-    let region = regions::consensus_region(quick, &mut progress)?;
-    let region_figure = region.figure(&out.join("figures"))?;
-    let where_md = region.markdown("figures/where-consensus.png");
+    let regions = regions::regions(quick, &mut progress)?;
+    let region_figures = regions.iter().map(|r| r.figure(&out.join("figures"))).collect::<Result<Vec<_>, _>>()?;
+    let where_md = regions::markdown(&regions);
     let claims_md = out.join("claims.md");
     std::fs::write(&claims_md, table.markdown() + &where_md).map_err(io(&claims_md))?;
     let claims_json = out.join("claims.json");
@@ -275,6 +276,6 @@ pub fn paper(quick: bool, out: &Path, progress: impl FnMut(&str)) -> Result<Pape
     std::fs::write(&claims_json, json + "\n").map_err(io(&claims_json))?;
     let page = out.join("paper.md");
     std::fs::write(&page, figures::page(&figures, &table, out) + &where_md).map_err(io(&page))?;
-    figures.push(region_figure);
+    figures.extend(region_figures);
     Ok(PaperOutput { table, figures, runs: runs.count(), wall_seconds: start.elapsed().as_secs_f64() })
 }

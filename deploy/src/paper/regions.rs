@@ -1,8 +1,12 @@
-//! "Where the claims hold": the claim that fails at the paper's set-up, directional consensus
-//! (the first criterion of `sim1.directional-consensus`, polarisation ≥ 0.8), swept over the
-//! pursuit gain K and the spread of the initial headings around one heading, at the paper's
-//! N = 20 and density. The README's sweeps (`stmr sweep`) go further: speed, the dwell bound,
-//! sensing noise and N up to 1,000.
+//! "Where the claims hold": the claims that fail at the paper's set-up, swept in process over the
+//! parameters they plausibly depend on, at the paper's N = 20 and density unless N is swept:
+//! - directional consensus (the first criterion of `sim1.directional-consensus`, late
+//!   polarisation ≥ 0.8) over the pursuit gain K × the spread of the initial headings around one
+//!   heading, and over the dwell bound N̄ₐ × the speed;
+//! - bounded states (`sim1.bounded-states`, `compare.stmr-cohesion`: the swarm ends within twice
+//!   its initial radius) over K × N at constant density.
+//!
+//! The README's sweeps (`stmr sweep`) go further: sensing noise and N up to 1,000.
 
 use std::f64::consts::PI;
 use std::fmt::Write as _;
@@ -13,132 +17,283 @@ use stmr_monitor::plot::{HeatMap, heat_map};
 use super::PaperError;
 use super::verdicts::GROUP_LINK;
 use crate::scenarios;
-use crate::sweep::{run_one, stats};
+use crate::sweep::{Measures, run_one, stats};
 
 /// Polarisation at or above this is directional consensus (the first criterion).
 pub const CONSENSUS: f64 = 0.8;
+/// Final over initial RMS radius at or below this is a bounded swarm.
+pub const BOUNDED: f64 = 2.0;
 
-/// The late polarisation (mean over the second half of each run, then over the seeds) of
-/// `paper-sim-20` over K × initial heading spread.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Region {
-    pub gains: Vec<f64>,
-    /// Half-widths s (rad): headings uniform in [θ − s, θ + s].
-    pub spreads: Vec<f64>,
-    /// `late[gain][spread]`.
-    pub late: Vec<Vec<f64>>,
-    pub seeds: Vec<u64>,
-    pub seconds: f64,
+/// What a cell is judged by: the claim holds where the measure is at least, or at most, a level.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Holds {
+    AtLeast(f64),
+    AtMost(f64),
 }
 
-/// Run the grid (the quick suite: a coarser grid, one seed, 20 s runs).
+impl Holds {
+    fn test(self, x: f64) -> bool {
+        match self {
+            Self::AtLeast(l) => x >= l,
+            Self::AtMost(l) => x <= l,
+        }
+    }
+
+    fn words(self) -> String {
+        match self {
+            Self::AtLeast(l) => format!("≥ {l}"),
+            Self::AtMost(l) => format!("≤ {l}"),
+        }
+    }
+}
+
+/// One axis of a grid: the scenario overrides of each value.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Axis {
+    /// As in the table's corner and on the figure.
+    pub label: String,
+    pub values: Vec<f64>,
+    /// Decimals of the values in the table.
+    pub decimals: usize,
+}
+
+/// One sweep of `paper-sim-20` and its outcome.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Region {
+    /// File stem of the figure (`where-consensus`, …).
+    pub stem: &'static str,
+    /// The claims it is about.
+    pub claims: &'static str,
+    /// The sentence that introduces it.
+    pub intro: String,
+    /// The measure in each cell, in words.
+    pub measure: &'static str,
+    pub holds: Holds,
+    /// Columns and rows.
+    pub x: Axis,
+    pub y: Axis,
+    /// `cells[row][column]`: the measure averaged over the seeds.
+    pub cells: Vec<Vec<f64>>,
+    pub seeds: Vec<u64>,
+    pub seconds: f64,
+    /// A column of `x` whose value is the paper's own (e.g. uniform headings), for a remark
+    /// when the claim never holds there.
+    pub paper_column: Option<(usize, &'static str)>,
+}
+
+/// How one sweep is set up: its axes, and the overrides of a cell.
+struct Plan {
+    stem: &'static str,
+    claims: &'static str,
+    intro: &'static str,
+    measure: &'static str,
+    holds: Holds,
+    x: Axis,
+    y: Axis,
+    of: fn(&Measures) -> f64,
+    overrides: fn(f64, f64) -> Vec<String>,
+    paper_column: Option<(usize, &'static str)>,
+}
+
+fn axis(label: &str, values: Vec<f64>, decimals: usize) -> Axis {
+    Axis { label: label.to_owned(), values, decimals }
+}
+
+fn plans(quick: bool) -> Vec<Plan> {
+    let pick = |q: Vec<f64>, full: Vec<f64>| if quick { q } else { full };
+    let spreads = pick(vec![0.0, 1.0, PI], vec![0.0, 0.5, 1.0, 2.0, PI]);
+    let uniform = spreads.len() - 1;
+    vec![
+        Plan {
+            stem: "where-consensus",
+            claims: "`sim1.directional-consensus` (first criterion)",
+            intro: "Directional consensus (late polarisation ≥ 0.8) over the pursuit gain K and the initial headings' spread: uniform within ±s of one heading (s = π: uniform, as in the paper).",
+            measure: "late polarisation",
+            holds: Holds::AtLeast(CONSENSUS),
+            x: axis("initial heading spread s (rad)", spreads, 2),
+            y: axis("pursuit gain K", pick(vec![0.01, 0.1, 1.0], vec![0.01, 0.03, 0.1, 0.3, 1.0]), 2),
+            of: |m| m.late_polarisation,
+            overrides: |s, k| {
+                vec![
+                    format!("controller.gain={k}"),
+                    "initial.headings=\"spread\"".to_owned(),
+                    format!("initial.spread={s}"),
+                ]
+            },
+            paper_column: Some((uniform, "uniform initial headings")),
+        },
+        Plan {
+            stem: "where-consensus-dwell",
+            claims: "`sim1.directional-consensus` (first criterion)",
+            intro: "Directional consensus (late polarisation ≥ 0.8) over the dwell bound N̄ₐ (the average dwell time the gate enforces; the paper's is 3.29 s) and the forward speed.",
+            measure: "late polarisation",
+            holds: Holds::AtLeast(CONSENSUS),
+            x: axis("speed v (m/s)", pick(vec![0.1], vec![0.05, 0.1, 0.2]), 2),
+            y: axis("dwell bound N̄ₐ (s)", pick(vec![0.5, 3.0], vec![0.5, 1.5, 3.0, 6.0]), 1),
+            of: |m| m.late_polarisation,
+            overrides: |v, na| vec![format!("speed={v}"), format!("dwell.na={na}")],
+            paper_column: None,
+        },
+        Plan {
+            stem: "where-bounded",
+            claims: "`sim1.bounded-states`, `compare.stmr-cohesion`",
+            intro: "Bounded states (the swarm ends within twice its initial radius: final over initial RMS distance from the centroid ≤ 2) over the pursuit gain K and the swarm size N, at the density of 20 agents in the paper's 3 m square (side 3·√(N/20) m).",
+            measure: "final / initial RMS radius",
+            holds: Holds::AtMost(BOUNDED),
+            x: axis("agents N", pick(vec![20.0, 50.0], vec![20.0, 50.0, 100.0]), 0),
+            y: axis("pursuit gain K", pick(vec![0.1, 1.0], vec![0.03, 0.1, 0.3, 1.0]), 2),
+            of: |m| m.cohesion,
+            overrides: |n, k| {
+                vec![
+                    format!("agents={n}"),
+                    format!("initial.side={}", 3.0 * (n / 20.0).sqrt()),
+                    format!("controller.gain={k}"),
+                ]
+            },
+            paper_column: Some((0, "the paper's N = 20")),
+        },
+    ]
+}
+
+/// Run every sweep (the quick suite: coarser grids, one seed, 20 s runs).
 ///
 /// # Errors
 /// A run failed.
-pub fn consensus_region(quick: bool, mut progress: impl FnMut(&str)) -> Result<Region, PaperError> {
-    let (gains, spreads, seeds, seconds): (Vec<f64>, Vec<f64>, Vec<u64>, f64) = if quick {
-        (vec![0.01, 0.1, 1.0], vec![0.0, 1.0, PI], vec![1], 20.0)
-    } else {
-        (vec![0.01, 0.03, 0.1, 0.3, 1.0], vec![0.0, 0.5, 1.0, 2.0, PI], vec![1, 2, 3], 100.0)
-    };
-    let mut late = Vec::new();
-    for &k in &gains {
-        let mut row = Vec::new();
-        for &s in &spreads {
-            progress(&format!("where the claims hold: K = {k}, spread {s:.2} rad"));
-            let overrides = [
-                format!("controller.gain={k}"),
-                "initial.headings=\"spread\"".to_owned(),
-                format!("initial.spread={s}"),
-                format!("duration={seconds}"),
-            ];
-            let mut values = Vec::new();
-            for &seed in &seeds {
-                let scenario = scenarios::load(Some("paper-sim-20"), &overrides, Some(seed))?;
-                values.push(run_one(&scenario, None, GROUP_LINK)?.late_polarisation);
+pub fn regions(quick: bool, mut progress: impl FnMut(&str)) -> Result<Vec<Region>, PaperError> {
+    let (seeds, seconds): (Vec<u64>, f64) = if quick { (vec![1], 20.0) } else { (vec![1, 2, 3], 100.0) };
+    let mut out = Vec::new();
+    for plan in plans(quick) {
+        let mut cells = Vec::new();
+        for &y in &plan.y.values {
+            let mut row = Vec::new();
+            for &x in &plan.x.values {
+                progress(&format!("where the claims hold: {} = {y}, {} = {x}", plan.y.label, plan.x.label));
+                let mut overrides = (plan.overrides)(x, y);
+                overrides.push(format!("duration={seconds}"));
+                let mut values = Vec::new();
+                for &seed in &seeds {
+                    let scenario = scenarios::load(Some("paper-sim-20"), &overrides, Some(seed))?;
+                    values.push((plan.of)(&run_one(&scenario, None, GROUP_LINK)?));
+                }
+                row.push(stats(&values).0);
             }
-            row.push(stats(&values).0);
+            cells.push(row);
         }
-        late.push(row);
+        out.push(Region {
+            stem: plan.stem,
+            claims: plan.claims,
+            intro: plan.intro.to_owned(),
+            measure: plan.measure,
+            holds: plan.holds,
+            x: plan.x,
+            y: plan.y,
+            cells,
+            seeds: seeds.clone(),
+            seconds,
+            paper_column: plan.paper_column,
+        });
     }
-    Ok(Region { gains, spreads, late, seeds, seconds })
+    Ok(out)
+}
+
+/// The section of `claims.md` and `paper.md`: every region, each with its figure
+/// (`figures/<stem>.png`).
+#[must_use]
+pub fn markdown(regions: &[Region]) -> String {
+    let mut md = String::from("\n## Where the claims hold\n\n");
+    md.push_str("The claims that fail at the paper's set-up, swept over what they plausibly depend on. `paper-sim-20` (pursuit, disc model), each cell averaged over the seeds.\n");
+    for r in regions {
+        md.push_str(&r.markdown(&format!("figures/{}.png", r.stem)));
+    }
+    md
 }
 
 impl Region {
-    /// The (K, spread) cells where consensus holds.
+    /// The (x, y) cells where the claim holds.
     #[must_use]
     pub fn holding(&self) -> Vec<(f64, f64)> {
         let mut out = Vec::new();
-        for (k, row) in self.gains.iter().zip(&self.late) {
-            for (s, p) in self.spreads.iter().zip(row) {
-                if *p >= CONSENSUS {
-                    out.push((*k, *s));
+        for (y, row) in self.y.values.iter().zip(&self.cells) {
+            for (x, v) in self.x.values.iter().zip(row) {
+                if self.holds.test(*v) {
+                    out.push((*x, *y));
                 }
             }
         }
         out
     }
 
-    /// The section of `claims.md` and `paper.md`.
+    /// This region's part of the section.
     #[must_use]
     pub fn markdown(&self, figure: &str) -> String {
-        let mut md = String::from("\n## Where the claims hold\n\n");
+        let mut md = String::new();
         let _ = writeln!(
             md,
-            "Directional consensus (polarisation ≥ {CONSENSUS}) fails at the paper's set-up. Here it is swept over the pursuit gain K and the initial headings' spread: uniform within ±s of one heading (s = π: uniform, as in the paper). `paper-sim-20`, {} s runs, seeds {:?}; each cell is the late polarisation (mean over the second half of the run), averaged over the seeds.\n",
-            self.seconds, self.seeds
+            "\n### {}\n\n{} {} s runs, seeds {:?}; each cell is the {}.\n",
+            self.claims, self.intro, self.seconds, self.seeds, self.measure
         );
-        md.push_str("| K \\ spread s (rad) |");
-        for s in &self.spreads {
-            let _ = write!(md, " {s:.2} |");
+        let (xd, yd) = (self.x.decimals, self.y.decimals);
+        let _ = write!(md, "| {} \\ {} |", self.y.label, self.x.label);
+        for x in &self.x.values {
+            let _ = write!(md, " {x:.xd$} |");
         }
         md.push_str("\n|---|");
-        md.push_str(&"---|".repeat(self.spreads.len()));
+        md.push_str(&"---|".repeat(self.x.values.len()));
         md.push('\n');
-        for (k, row) in self.gains.iter().zip(&self.late) {
-            let _ = write!(md, "| {k} |");
-            for p in row {
-                let mark = if *p >= CONSENSUS { " **" } else { " " };
-                let _ = write!(md, "{mark}{p:.2}{} |", mark.trim());
+        for (y, row) in self.y.values.iter().zip(&self.cells) {
+            let _ = write!(md, "| {y:.yd$} |");
+            for v in row {
+                let mark = if self.holds.test(*v) { " **" } else { " " };
+                let _ = write!(md, "{mark}{v:.2}{} |", mark.trim());
             }
             md.push('\n');
         }
         let holding = self.holding();
-        let uniform = self.spreads.iter().position(|s| (*s - PI).abs() < 1e-12);
         md.push('\n');
+        let total = self.x.values.len() * self.y.values.len();
         if holding.is_empty() {
-            md.push_str("It holds nowhere in the range tried.\n");
+            let _ = writeln!(md, "It holds nowhere in the range tried ({} {}).", self.measure, self.holds.words());
+        } else if holding.len() == total {
+            let _ = writeln!(md, "It holds everywhere in the range tried ({} {}).", self.measure, self.holds.words());
         } else {
-            let cells: Vec<String> = holding.iter().map(|(k, s)| format!("K = {k}, s = {s:.2}")).collect();
-            let _ = writeln!(md, "It holds only at {} (bold).", cells.join("; "));
-            if let Some(u) = uniform.filter(|&u| holding.iter().all(|(_, s)| (*s - self.spreads[u]).abs() > 1e-12)) {
-                let _ = writeln!(
-                    md,
-                    "It never holds from uniform initial headings (s = {:.2}): where it holds, the alignment was there at the start and the gain was too weak to undo it.",
-                    self.spreads[u]
-                );
+            let cells: Vec<String> = holding
+                .iter()
+                .map(|(x, y)| format!("{} = {y:.yd$}, {} = {x:.xd$}", self.y.label, self.x.label))
+                .collect();
+            let _ =
+                writeln!(md, "It holds only at {} (bold: {} {}).", cells.join("; "), self.measure, self.holds.words());
+            if let Some((column, name)) = self.paper_column
+                && let Some(&at) = self.x.values.get(column)
+                && holding.iter().all(|(x, _)| (*x - at).abs() > 1e-12)
+            {
+                let _ = writeln!(md, "It never holds with {name} ({} = {at:.xd$}).", self.x.label);
             }
         }
-        let _ = writeln!(md, "\n![late polarisation over K × initial heading spread]({figure})");
+        let _ = writeln!(md, "\n![{} over {} × {}]({figure})", self.measure, self.y.label, self.x.label);
         md
     }
 
-    /// The heat map, as `dir/where-consensus.{png,svg}`; returns the PNG's path.
+    /// The heat map, as `dir/<stem>.{png,svg}`; returns the PNG's path.
     ///
     /// # Errors
     /// The figure could not be drawn.
     pub fn figure(&self, dir: &Path) -> Result<PathBuf, PaperError> {
-        let png = dir.join("where-consensus.png");
-        let map = HeatMap {
-            title: format!("late polarisation (≥ {CONSENSUS}: directional consensus)"),
-            x_label: "initial heading spread s (rad)".to_owned(),
-            y_label: "pursuit gain K".to_owned(),
-            xs: self.spreads.iter().map(|s| format!("{s:.2}")).collect(),
-            ys: self.gains.iter().map(ToString::to_string).collect(),
-            values: self.late.clone(),
-            range: Some((0.0, 1.0)),
+        let png = dir.join(format!("{}.png", self.stem));
+        let (xd, yd) = (self.x.decimals, self.y.decimals);
+        let range = match self.holds {
+            Holds::AtLeast(_) => Some((0.0, 1.0)),
+            Holds::AtMost(_) => None,
         };
-        heat_map(&map, &png, &dir.join("where-consensus.svg"))?;
+        let map = HeatMap {
+            title: format!("{} ({}: {})", self.measure, self.holds.words(), self.claims.replace('`', "")),
+            x_label: self.x.label.clone(),
+            y_label: self.y.label.clone(),
+            xs: self.x.values.iter().map(|x| format!("{x:.xd$}")).collect(),
+            ys: self.y.values.iter().map(|y| format!("{y:.yd$}")).collect(),
+            values: self.cells.clone(),
+            range,
+        };
+        heat_map(&map, &png, &dir.join(format!("{}.svg", self.stem)))?;
         Ok(png)
     }
 }
@@ -147,21 +302,55 @@ impl Region {
 mod tests {
     use super::*;
 
-    #[test]
-    fn the_section_names_the_cells_that_hold_and_says_when_none_starts_uniform() {
-        let r = Region {
-            gains: vec![0.01, 0.1],
-            spreads: vec![0.0, PI],
-            late: vec![vec![0.95, 0.3], vec![0.2, 0.1]],
+    fn region(cells: Vec<Vec<f64>>, holds: Holds) -> Region {
+        Region {
+            stem: "where-x",
+            claims: "`c`",
+            intro: "Swept.".to_owned(),
+            measure: "late polarisation",
+            holds,
+            x: axis("spread s (rad)", vec![0.0, PI], 2),
+            y: axis("K", vec![0.01, 0.1], 2),
+            cells,
             seeds: vec![1],
             seconds: 20.0,
-        };
-        assert_eq!(r.holding(), vec![(0.01, 0.0)]);
-        let md = r.markdown("figures/where-consensus.png");
+            paper_column: Some((1, "uniform initial headings")),
+        }
+    }
+
+    #[test]
+    fn the_section_names_the_cells_that_hold_and_says_when_none_is_at_the_papers_value() {
+        let r = region(vec![vec![0.95, 0.3], vec![0.2, 0.1]], Holds::AtLeast(0.8));
+        assert_eq!(r.holding(), vec![(0.0, 0.01)]);
+        let md = r.markdown("figures/where-x.png");
+        assert!(md.contains("| K \\ spread s (rad) | 0.00 | 3.14 |"), "{md}");
         assert!(md.contains("| 0.01 | **0.95** | 0.30 |"), "{md}");
-        assert!(md.contains("It holds only at K = 0.01, s = 0.00"), "{md}");
-        assert!(md.contains("never holds from uniform initial headings"), "{md}");
-        let none = Region { late: vec![vec![0.5, 0.3], vec![0.2, 0.1]], ..r };
-        assert!(none.markdown("f.png").contains("It holds nowhere in the range tried."));
+        assert!(md.contains("It holds only at K = 0.01, spread s (rad) = 0.00"), "{md}");
+        assert!(md.contains("It never holds with uniform initial headings (spread s (rad) = 3.14)"), "{md}");
+        assert!(md.contains("![late polarisation over K × spread s (rad)](figures/where-x.png)"), "{md}");
+        let none = region(vec![vec![0.5, 0.3], vec![0.2, 0.1]], Holds::AtLeast(0.8));
+        assert!(none.markdown("f.png").contains("It holds nowhere in the range tried (late polarisation ≥ 0.8)."));
+        // An upper bound: the cells at or below it hold, and one of them is at the paper's value.
+        let below = region(vec![vec![2.5, 1.5], vec![2.0, 3.0]], Holds::AtMost(2.0));
+        assert_eq!(below.holding(), vec![(PI, 0.01), (0.0, 0.1)]);
+        assert!(!below.markdown("f.png").contains("never holds"));
+        let all = region(vec![vec![1.0, 1.5], vec![2.0, 0.5]], Holds::AtMost(2.0));
+        assert!(all.markdown("f.png").contains("It holds everywhere in the range tried (late polarisation ≤ 2)."));
+    }
+
+    #[test]
+    fn every_sweep_sets_keys_a_scenario_accepts() {
+        for quick in [true, false] {
+            for plan in plans(quick) {
+                for &x in &plan.x.values {
+                    for &y in &plan.y.values {
+                        let mut o = (plan.overrides)(x, y);
+                        o.push("duration=1".to_owned());
+                        let s = scenarios::load(Some("paper-sim-20"), &o, Some(1));
+                        assert!(s.is_ok(), "{}: {o:?}: {:?}", plan.stem, s.err());
+                    }
+                }
+            }
+        }
     }
 }

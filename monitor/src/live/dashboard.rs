@@ -133,7 +133,6 @@ pub fn render(view: &View, logs: &[String], area: Rect, buf: &mut Buffer) {
     // The numbers: connectivity on the left, headings on the right.
     let [left, right] = Layout::horizontal([Constraint::Percentage(50), Constraint::Percentage(50)]).areas(numbers);
     Paragraph::new(vec![
-        Line::from(vec![label("edge weights"), value(view.weights.name().to_owned())]),
         Line::from(vec![label("λ₂(G)"), value(or_dash(r.map(|r| r.lambda2), |x| format!("{x:.4}")))]),
         Line::from(vec![label("λ₂(G∪)"), value(or_dash(r.map(|r| r.lambda2_union), |x| format!("{x:.4}")))]),
         Line::from(vec![
@@ -142,7 +141,7 @@ pub fn render(view: &View, logs: &[String], area: Rect, buf: &mut Buffer) {
         ]),
         Line::from(vec![label("switches per second"), value(format!("{:.1}", view.switches_per_second))]),
     ])
-    .block(Block::bordered().title(" connectivity "))
+    .block(Block::bordered().title(format!(" connectivity · {} weights ", view.weights)))
     .render(left, buf);
     Paragraph::new(vec![
         Line::from(vec![label("polarisation"), value(or_dash(r.map(|r| r.polarisation), |x| format!("{x:.3}")))]),
@@ -356,6 +355,7 @@ mod tests {
             "frame/decode",
             "WARN dropped a sample",
             "q, Esc or Ctrl-C: quit",
+            "connectivity · coupling weights",
         ] {
             assert!(all.contains(needle), "{needle:?} not on the dashboard:\n{all}");
         }
