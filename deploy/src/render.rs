@@ -280,15 +280,36 @@ fn bridge_config(fleet: &Fleet, r: &Robot, tls: Option<&Tls>) -> String {
     )
 }
 
+/// The ROS 2 distribution a robot runs, as the fleet says it: its `cmd_vel` type (a Humble
+/// Turtlebot3 takes `Twist`, a Jazzy one `TwistStamped`).
+fn ros_distro(r: &Robot) -> &'static str {
+    match r.cmd_vel {
+        CmdVelType::Twist => "humble",
+        CmdVelType::TwistStamped => "jazzy",
+    }
+}
+
 fn bridge_unit(r: &Robot) -> String {
+    // zenoh-bridge-ros2dds routes only the topics of nodes announced on `ros_discovery_info`,
+    // whose GIDs are 24 bytes before Iron and 16 since. Without ROS_DISTRO (a systemd unit has
+    // no ROS environment) it assumes Iron and routes nothing from a Humble robot (found by
+    // tests/tests/ros2dds_bridge.rs against the real bridge).
     format!(
         "[Unit]\nDescription=zenoh-bridge-ros2dds for robot {id} ({ns})\nAfter=network-online.target\n\
          Wants=network-online.target\n\n[Service]\nEnvironment=ROS_DOMAIN_ID={domain}\n\
+         # The robot's ROS 2 distribution, from the fleet's cmd_vel ({cmd}): the bridge reads the robot's\n\
+         # ros_discovery_info by it (before Iron its GIDs are 24 bytes), and routes nothing if it is wrong.\n\
+         Environment=ROS_DISTRO={distro}\n\
          ExecStart=/usr/bin/zenoh-bridge-ros2dds -c {ETC}/zenoh-bridge-ros2dds.json5\nRestart=always\nRestartSec=1\n\n\
          [Install]\nWantedBy=multi-user.target\n",
         id = r.id,
         ns = r.ros_namespace(),
-        domain = r.domain_id
+        domain = r.domain_id,
+        cmd = match r.cmd_vel {
+            CmdVelType::Twist => "twist",
+            CmdVelType::TwistStamped => "twist-stamped",
+        },
+        distro = ros_distro(r)
     )
 }
 
@@ -446,6 +467,11 @@ mod tests {
             let value: Value = serde_json::from_str(&json).unwrap_or_else(|e| panic!("{e}: {bridge}"));
             assert_eq!(value["plugins"]["ros2dds"]["namespace"], format!("/tb{id}"), "{bridge}");
             assert!(bridge.contains("\"tcp/192.168.1.10:7447\""));
+            // The bridge must know the robot's ROS 2 distribution (Humble: cmd_vel Twist).
+            let unit = get(&format!("robot-{id}/zenoh-bridge-ros2dds.service")).unwrap();
+            assert!(
+                unit.contains("\nEnvironment=ROS_DOMAIN_ID=0\n") && unit.contains("\nEnvironment=ROS_DISTRO=humble\n")
+            );
             assert!(
                 get(&format!("robot-{id}/stmr-agent.service")).unwrap().contains("ExecStart=/usr/local/bin/stmr-agent")
             );

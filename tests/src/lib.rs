@@ -31,7 +31,8 @@ pub fn bin(name: &str) -> PathBuf {
 }
 
 /// The workspace's `target/` directory (of the running test executable).
-fn target_dir() -> PathBuf {
+#[must_use]
+pub fn target_dir() -> PathBuf {
     let exe = std::env::current_exe().expect("test executable path");
     // target/<profile>/deps/<test> → target
     exe.ancestors().nth(3).expect("target directory").to_path_buf()
@@ -47,18 +48,30 @@ fn target_dir() -> PathBuf {
 /// pip's own output. Tests that need Python fail then; they never pass silently.
 #[must_use]
 pub fn python() -> PathBuf {
-    let requirements_path = Path::new(env!("CARGO_MANIFEST_DIR")).join("python/requirements.txt");
-    let requirements = std::fs::read_to_string(&requirements_path).expect("tests/python/requirements.txt");
+    python_env("requirements.txt", "pyenv")
+}
+
+/// [`python`] for another requirements file of `tests/python/`, in its own virtual environment
+/// `target/<env>/` (made, locked and reused the same way).
+///
+/// # Panics
+/// As [`python`].
+#[must_use]
+pub fn python_env(requirements: &str, env: &str) -> PathBuf {
+    let requirements_path = Path::new(env!("CARGO_MANIFEST_DIR")).join("python").join(requirements);
+    let text =
+        std::fs::read_to_string(&requirements_path).unwrap_or_else(|e| panic!("{}: {e}", requirements_path.display()));
     let target = target_dir();
-    let env = target.join("pyenv");
-    let python = env.join("bin/python3");
-    let stamp = env.join("stmr-requirements.txt");
-    let lock = std::fs::File::create(target.join("pyenv.lock")).expect("creating target/pyenv.lock");
-    lock.lock().expect("locking target/pyenv.lock");
-    if python.is_file() && std::fs::read_to_string(&stamp).is_ok_and(|s| s == requirements) {
+    let dir = target.join(env);
+    let python = dir.join("bin/python3");
+    let stamp = dir.join("stmr-requirements.txt");
+    let lock_path = target.join(format!("{env}.lock"));
+    let lock = std::fs::File::create(&lock_path).unwrap_or_else(|e| panic!("creating {}: {e}", lock_path.display()));
+    lock.lock().unwrap_or_else(|e| panic!("locking {}: {e}", lock_path.display()));
+    if python.is_file() && std::fs::read_to_string(&stamp).is_ok_and(|s| s == text) {
         return python;
     }
-    let _ = std::fs::remove_dir_all(&env);
+    let _ = std::fs::remove_dir_all(&dir);
     let run = |cmd: &mut Command, what: &str| {
         let o = cmd.output().unwrap_or_else(|e| panic!("{what}: cannot run it: {e}"));
         assert!(
@@ -70,16 +83,16 @@ pub fn python() -> PathBuf {
         );
     };
     run(
-        Command::new("python3").arg("-m").arg("venv").arg(&env),
-        "python3 -m venv target/pyenv (on Debian or Ubuntu, `apt install python3-venv`)",
+        Command::new("python3").arg("-m").arg("venv").arg(&dir),
+        &format!("python3 -m venv target/{env} (on Debian or Ubuntu, `apt install python3-venv`)"),
     );
     run(
         Command::new(&python)
             .args(["-m", "pip", "install", "--quiet", "--disable-pip-version-check", "-r"])
             .arg(&requirements_path),
-        "installing tests/python/requirements.txt into target/pyenv",
+        &format!("installing tests/python/{requirements} into target/{env}"),
     );
-    std::fs::write(&stamp, requirements).expect("writing target/pyenv/stmr-requirements.txt");
+    std::fs::write(&stamp, text).unwrap_or_else(|e| panic!("writing {}: {e}", stamp.display()));
     python
 }
 
