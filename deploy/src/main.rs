@@ -459,6 +459,9 @@ fn docs(args: &DocsArgs) -> anyhow::Result<()> {
 fn render(args: &RenderArgs) -> anyhow::Result<()> {
     let text = std::fs::read_to_string(&args.fleet).with_context(|| format!("reading {}", args.fleet.display()))?;
     let fleet = stmr_config::fleet::Fleet::from_toml_str(&text, &args.fleet.display().to_string())?;
+    for w in stmr_deploy::render::warnings(&fleet) {
+        eprintln!("stmr deploy render: warning: {}: {w}", args.fleet.display());
+    }
     let tls = args.site.credentials(&args.out, &fleet)?;
     let files = stmr_deploy::render::render(&fleet, &text, tls.as_ref())?;
     for f in &files {
@@ -485,6 +488,9 @@ fn bundle(args: &BundleArgs) -> anyhow::Result<()> {
     use stmr_deploy::bundle;
     let text = std::fs::read_to_string(&args.fleet).with_context(|| format!("reading {}", args.fleet.display()))?;
     let fleet = stmr_config::fleet::Fleet::from_toml_str(&text, &args.fleet.display().to_string())?;
+    for w in stmr_deploy::render::warnings(&fleet) {
+        eprintln!("stmr deploy bundle: warning: {}: {w}", args.fleet.display());
+    }
     let tls = args.site.credentials(&args.out, &fleet)?;
     let rendered = stmr_deploy::render::render(&fleet, &text, tls.as_ref())?;
     // The site CA stays here, with its key, for the next render or bundle.

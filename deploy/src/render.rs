@@ -391,6 +391,29 @@ fn credential_files(dir: &std::path::Path, c: &Credential) -> [Rendered; 2] {
     ]
 }
 
+/// What a fleet may get wrong without being invalid, one sentence each, for the user to read
+/// before deploying: robots bridged by zenoh-bridge-ros2dds on one DDS domain (their topics are
+/// un-namespaced, so each bridge that hears another robot's DDS traffic routes that robot's
+/// `/odom` as its own robot's: a test against the real bridge saw it).
+#[must_use]
+pub fn warnings(fleet: &Fleet) -> Vec<String> {
+    let mut by_domain: std::collections::BTreeMap<u32, Vec<u32>> = std::collections::BTreeMap::new();
+    for r in fleet.robots.iter().filter(|r| r.mapping == KeyMapping::Ros2dds) {
+        by_domain.entry(r.domain_id).or_default().push(r.id);
+    }
+    by_domain
+        .into_iter()
+        .filter(|(_, ids)| ids.len() > 1)
+        .map(|(domain, ids)| {
+            let ids: Vec<String> = ids.iter().map(ToString::to_string).collect();
+            format!(
+                "robots {} share DDS domain {domain}: where their DDS traffic can reach each other (one Wi-Fi), each bridge also routes the other robots' /odom as its own robot's. Give each robot its own `domain_id` (and the same ROS_DOMAIN_ID on the robot), or keep each robot's DDS on the robot (ROS_LOCALHOST_ONLY=1 on Humble, ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST on Jazzy, for its nodes and its bridge)",
+                ids.join(", ")
+            )
+        })
+        .collect()
+}
+
 /// Every file of the deployment of `fleet` (whose file text is `fleet_text`), secured when `tls`
 /// is given; an error when the fleet's router is not an endpoint `proto/host:port`.
 pub fn render(fleet: &Fleet, fleet_text: &str, tls: Option<&Tls>) -> Result<Vec<Rendered>, TlsError> {
@@ -450,6 +473,22 @@ mod tests {
     }
 
     #[test]
+    fn robots_bridged_on_one_dds_domain_are_warned_about_and_the_paper_fleet_has_none() {
+        let (f, text) = fleet();
+        assert_eq!(warnings(&f), Vec::<String>::new());
+        assert_eq!(f.robots.iter().map(|r| r.domain_id).collect::<Vec<_>>(), [1, 2, 3, 4, 5]);
+        // The same fleet with every robot on the fleet-wide domain 0.
+        let shared: String = text.lines().filter(|l| !l.starts_with("domain_id = ")).collect::<Vec<_>>().join("\n");
+        let w = warnings(&Fleet::from_toml_str(&shared, "shared.toml").unwrap());
+        assert_eq!(w.len(), 1, "{w:?}");
+        assert!(w[0].starts_with("robots 0, 1, 2, 3, 4 share DDS domain 0"), "{w:?}");
+        // rmw_zenoh's keys carry the domain and the namespace: nothing to warn about.
+        let rmw = shared.replace("mapping = \"ros2dds\"", "mapping = \"rmw-zenoh\"");
+        assert!(rmw != shared);
+        assert_eq!(warnings(&Fleet::from_toml_str(&rmw, "rmw.toml").unwrap()), Vec::<String>::new());
+    }
+
+    #[test]
     fn the_paper_fleet_renders_every_robot_and_the_base_station() {
         let (f, text) = fleet();
         let files = render(&f, &text, None).unwrap();
@@ -467,11 +506,12 @@ mod tests {
             let value: Value = serde_json::from_str(&json).unwrap_or_else(|e| panic!("{e}: {bridge}"));
             assert_eq!(value["plugins"]["ros2dds"]["namespace"], format!("/tb{id}"), "{bridge}");
             assert!(bridge.contains("\"tcp/192.168.1.10:7447\""));
-            // The bridge must know the robot's ROS 2 distribution (Humble: cmd_vel Twist).
+            // The bridge must know the robot's ROS 2 distribution (Humble: cmd_vel Twist) and
+            // its own DDS domain.
             let unit = get(&format!("robot-{id}/zenoh-bridge-ros2dds.service")).unwrap();
-            assert!(
-                unit.contains("\nEnvironment=ROS_DOMAIN_ID=0\n") && unit.contains("\nEnvironment=ROS_DISTRO=humble\n")
-            );
+            assert!(unit.contains(&format!("\nEnvironment=ROS_DOMAIN_ID={}\n", id + 1)), "{unit}");
+            assert!(unit.contains("\nEnvironment=ROS_DISTRO=humble\n"), "{unit}");
+            assert_eq!(value["plugins"]["ros2dds"]["domain"], id + 1, "{bridge}");
             assert!(
                 get(&format!("robot-{id}/stmr-agent.service")).unwrap().contains("ExecStart=/usr/local/bin/stmr-agent")
             );

@@ -14,7 +14,7 @@ use stmr_config::Scenario;
 use stmr_proto::codec::PROTOCOL_VERSION;
 use stmr_proto::keys::Key;
 use stmr_rundir::metrics_csv::MetricsWriter;
-use stmr_tests::assert_same_run;
+use stmr_tests::{assert_same_run, serial};
 use stmr_world::runtime::Clock;
 
 mod common;
@@ -35,8 +35,14 @@ fn simulate(scenario: &Scenario, dir: &Path) -> PathBuf {
     dir.to_path_buf()
 }
 
+// The guard serialises whole tests, each on a runtime of its own: no task of this runtime
+// ever waits for it.
+#[allow(clippy::await_holding_lock)]
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_lockstep_swarm_in_one_process_is_bit_identical_to_the_simulator() {
+    // Its 72-agent case takes both cores of a small machine for seconds: no real-time swarm
+    // may run beside it.
+    let _serial = serial();
     let tmp = tempfile::tempdir().unwrap();
     // The Turtlebot case perceives through noise and latency too, which must be as deterministic
     // over Zenoh as in the simulator.
@@ -64,8 +70,13 @@ async fn a_lockstep_swarm_in_one_process_is_bit_identical_to_the_simulator() {
     }
 }
 
+// The guard serialises whole tests, each on a runtime of its own: no task of this runtime
+// ever waits for it.
+#[allow(clippy::await_holding_lock)]
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn an_agent_that_leaves_is_stopped_and_one_that_comes_back_rejoins() {
+    // A real-time run: its ticks must not wait for another test's swarm.
+    let _serial = serial();
     let tmp = tempfile::tempdir().unwrap();
     let net = Net::new().await;
     let s = scenario("turtlebot-5", &["duration=6"]);
