@@ -96,6 +96,14 @@ pub fn python_env(requirements: &str, env: &str) -> PathBuf {
     python
 }
 
+/// Whether the pose (x, y, θ) is one of `samples` (x, y, θ), to 1e-9 m and rad (θ compared
+/// modulo a turn): a recorded pose that must be exactly one of a robot's odometry samples, mapped.
+#[must_use]
+pub fn pose_is_one_of(x: f64, y: f64, theta: f64, samples: &[(f64, f64, f64)]) -> bool {
+    let wrap = |a: f64| (a + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI;
+    samples.iter().any(|m| (m.0 - x).abs() < 1e-9 && (m.1 - y).abs() < 1e-9 && wrap(m.2 - theta).abs() < 1e-9)
+}
+
 /// Serialises the tests that run whole swarms: on a 2-core machine, several swarms at once would
 /// measure the scheduler rather than the swarm. Hold the guard for the whole test.
 pub fn serial() -> std::sync::MutexGuard<'static, ()> {

@@ -157,15 +157,15 @@ fn agents_steer_fake_turtlebots_through_the_relay_and_the_record_matches_their_o
                 (o.x + c * s[2] - sn * s[3], o.y + sn * s[2] + c * s[3], o.theta + s[4])
             })
             .collect();
-        let wrap = |a: f64| (a + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI;
         for t in &mine {
-            let hit = mapped
-                .iter()
-                .any(|m| (m.0 - t[3]).abs() < 1e-9 && (m.1 - t[4]).abs() < 1e-9 && wrap(m.2 - t[5]).abs() < 1e-9);
             assert!(
-                hit,
+                stmr_tests::pose_is_one_of(t[3], t[4], t[5], &mapped),
                 "robot {} tick {}: ({}, {}, {}) is none of its odometry samples",
-                r.id, t[0], t[3], t[4], t[5]
+                r.id,
+                t[0],
+                t[3],
+                t[4],
+                t[5]
             );
             // …and lies on the robot's true path, within the odometry noise.
             let near = truth

@@ -493,15 +493,15 @@ fn check(run: &Run) {
         let (a, b) = (mine[0], mine[mine.len() - 1]);
         let travelled = (b[3] - a[3]).hypot(b[4] - a[4]);
         assert!(travelled > 0.3, "robot {} moved {travelled} m", r.id);
-        let wrap = |a: f64| (a + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI;
         for t in &mine {
-            let hit = odom
-                .iter()
-                .any(|m| (m.0 - t[3]).abs() < 1e-9 && (m.1 - t[4]).abs() < 1e-9 && wrap(m.2 - t[5]).abs() < 1e-9);
             assert!(
-                hit,
+                stmr_tests::pose_is_one_of(t[3], t[4], t[5], &odom),
                 "robot {} tick {}: ({}, {}, {}) is none of its odometry samples",
-                r.id, t[0], t[3], t[4], t[5]
+                r.id,
+                t[0],
+                t[3],
+                t[4],
+                t[5]
             );
         }
     }
