@@ -6,6 +6,7 @@
 //! Q̇ = −θ̇_a + μ·e⊥(β)·(v_q − v_a), with β the world bearing of the imaged point q, μ = 1/|q − p_a|,
 //! e⊥(β) = (−sin β, cos β) and v_q = v_b + θ̇_b·(q − p_b)⊥ the velocity of that material point.
 
+pub mod camera;
 pub mod scene;
 
 use std::f64::consts::{FRAC_PI_2, FRAC_PI_4, PI, TAU};
