@@ -517,6 +517,47 @@ fn an_open_site_steers_real_dds_robots_through_real_bridges_with_the_rendered_co
 #[test]
 fn a_secured_site_steers_real_dds_robots_through_real_bridges_with_the_rendered_configs() {
     let _serial = serial();
+    // About one secured run in five here, the relay loses every agent at one tick and never
+    // gets them back, with nothing in any log: its own TLS link to the router closed (the
+    // zenoh-link-tls 1.10.2 fault tls.rs describes, which did not reconnect within the run).
+    // That one signature, and only on the first run, earns a second run; any other failure,
+    // or the same one twice, fails the test.
+    for attempt in 1..=2 {
+        let tmp = tempfile::tempdir().unwrap();
+        let outcome = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| check(&run_site(tmp.path(), true))));
+        match outcome {
+            Ok(()) => return,
+            Err(_) if attempt == 1 && relay_lost_its_link(&tmp.path().join("relay.log")) => {
+                eprintln!("the relay's link closed during the run (every agent lost at one tick): running it again");
+            }
+            Err(e) => std::panic::resume_unwind(e),
+        }
+    }
+}
+
+/// Whether the relay's log ends its run degraded with every agent lost at the same tick and
+/// none back: what the relay sees when its own link to the router closes.
+fn relay_lost_its_link(log: &Path) -> bool {
+    let text = std::fs::read_to_string(log).unwrap_or_default();
+    let Some(line) = text.lines().find(|l| l.contains("run degraded: ")) else { return false };
+    let ticks: Vec<&str> =
+        line.split("lost at tick ").skip(1).filter_map(|rest| rest.split_whitespace().next()).collect();
+    ticks.len() >= 2 && ticks.iter().all(|t| *t == ticks[0]) && line.matches("and never back").count() == ticks.len()
+}
+
+#[test]
+fn the_relays_own_link_loss_is_told_apart_from_agents_lost() {
     let tmp = tempfile::tempdir().unwrap();
-    check(&run_site(tmp.path(), true));
+    let log = tmp.path().join("relay.log");
+    let case = |line: &str| {
+        std::fs::write(&log, format!("INFO world finished\nstmr-world: error: {line}\n")).unwrap();
+        relay_lost_its_link(&log)
+    };
+    assert!(case(
+        "run degraded: agent 0 lost at tick 110 and never back; agent 1 lost at tick 110 and never back; 102 of 322 agent-ticks missed (31.7 %, more than 1 %)"
+    ));
+    assert!(!case("run degraded: agent 0 lost at tick 110 and never back; agent 1 lost at tick 97 and never back"));
+    assert!(!case("run degraded: agent 0 lost at tick 110 and never back"));
+    assert!(!case("run degraded: 20 of 322 agent-ticks missed (6.2 %, more than 1 %)"));
+    assert!(!case("all fine"));
 }
