@@ -77,5 +77,62 @@ fn agent_step(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, agent_step);
+/// The camera pipeline (`render.flow = "image"`) per agent-step at the robots' settings (640
+/// pixels, 4 rays a pixel, blur and noise, Farnebäck 3 levels / window 15, a frame every tick)
+/// and at 1440 pixels; then its two stages alone at 640 pixels: the line render of 19
+/// neighbours, and each image method on a pair of lines.
+fn camera(c: &mut Criterion) {
+    let mut group = c.benchmark_group("camera");
+    group.sample_size(20).warm_up_time(Duration::from_millis(500)).measurement_time(Duration::from_secs(2));
+    let n = 20;
+    for (algorithm, pixels) in [("farneback", 640), ("lucas-kanade", 640), ("farneback", 1440)] {
+        let text = format!(
+            "name = \"bench\"\nagents = {n}\ndt = {DT}\nduration = 1.0\nspeed = {SPEED}\n[controller]\nkind = \"stmr-pursuit\"\n\
+             [render]\nmodel = \"disc\"\nradius = 0.1\nflow = \"image\"\n[camera]\npixels = {pixels}\nalgorithm = \"{algorithm}\"\n"
+        );
+        let scenario = Scenario::from_toml_str(&text, "camera bench").unwrap();
+        let mut agents: Vec<Agent> = (0..n).map(|id| Agent::new(id, &scenario)).collect();
+        let mut frame = random_frame(n, 0x4341_4d45);
+        let mut tick = 0_u64;
+        group.throughput(Throughput::Elements(u64::from(n)));
+        group.bench_function(BenchmarkId::new(format!("agent_step/{algorithm}"), pixels), |b| {
+            b.iter(|| {
+                tick += 1;
+                frame.tick = tick;
+                for agent in &mut agents {
+                    black_box(agent.decide(black_box(&frame)).unwrap());
+                }
+            });
+        });
+    }
+    let scenario = Scenario::from_toml_str(
+        &format!("name = \"bench\"\nagents = {n}\n[render]\nflow = \"image\"\n"),
+        "camera bench",
+    )
+    .unwrap();
+    let eye = stmr_agent::perception::camera::Eye::new(0, &scenario).unwrap();
+    let camera = eye.camera().clone();
+    let frame = random_frame(n, 0x4341_4d45);
+    let mut rng = ChaCha8Rng::seed_from_u64(1);
+    let look = |_| stmr_agent::perception::camera::Look { level: 0.3, stripes: 0.1, cycles: 6.0 };
+    group.throughput(Throughput::Elements(1));
+    group.bench_function("render/640", |b| {
+        b.iter(|| black_box(camera.render(&frame.poses[0], black_box(&frame.poses), look, &mut rng)));
+    });
+    let a = camera.render(&frame.poses[0], &frame.poses, look, &mut rng);
+    let b2 = camera.render(&frame.poses[0], &frame.poses, look, &mut rng);
+    use stmr_agent::perception::camera::{LkParams, lucas_kanade};
+    use stmr_agent::perception::farneback::{FarnebackParams, farneback};
+    group.bench_function("farneback/640", |b| {
+        b.iter(|| black_box(farneback(black_box(&a), &b2, FarnebackParams::default())));
+    });
+    group.bench_function("lucas-kanade/640", |b| {
+        b.iter(|| {
+            black_box(lucas_kanade(black_box(&a), &b2, LkParams { window: 3.75, levels: 4, ..LkParams::default() }))
+        });
+    });
+    group.finish();
+}
+
+criterion_group!(benches, agent_step, camera);
 criterion_main!(benches);

@@ -15,11 +15,12 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use stmr_config::Scenario;
 use stmr_config::random::{Stream, stream_seed};
-use stmr_config::scenario::Limits;
+use stmr_config::scenario::{FlowForm, Limits, Render};
 use stmr_proto::{AgentId, AttentionReport, PoseFrame, VelocityCommand};
 
 use controllers::{ControlLaw, Tick};
 use dwell::DwellGate;
+use perception::camera::Eye;
 use perception::{Panorama, Scene};
 use sensing::Sensor;
 
@@ -48,6 +49,8 @@ pub struct Agent {
     dt: f64,
     limits: Limits,
     panorama: Panorama,
+    /// The camera, when the scenario measures flow on images (`render.flow = "image"`).
+    eye: Option<Eye>,
     /// The controller's noise stream, seeded from the scenario seed and the agent id.
     rng: ChaCha8Rng,
     /// Imperfect perception, when the scenario asks for it.
@@ -65,11 +68,28 @@ impl Agent {
             law: controllers::build(scenario.controller_of(id), scenario),
             dt: scenario.dt,
             limits: scenario.limits.clone(),
-            panorama: Panorama::new(&scenario.render),
+            panorama: Panorama::new(&Self::retina(scenario)),
+            eye: Eye::new(id, scenario),
             rng: ChaCha8Rng::seed_from_u64(stream),
             sensor: Sensor::new(id, scenario),
             last_tick: None,
         }
+    }
+
+    /// The geometry the panorama is rendered with: the scenario's, at the camera's pixels when
+    /// the flow is measured on images.
+    fn retina(scenario: &Scenario) -> Render {
+        let mut render = scenario.render.clone();
+        if render.flow == FlowForm::Image {
+            render.pixels = scenario.camera.pixels;
+        }
+        render
+    }
+
+    /// The camera, when the scenario measures flow on images.
+    #[must_use]
+    pub fn eye(&self) -> Option<&Eye> {
+        self.eye.as_ref()
     }
 
     #[must_use]
@@ -124,7 +144,8 @@ impl Agent {
         };
         let me = frame.get(self.id).ok_or(AgentError::MissingSelf { agent: self.id, tick: frame.tick })?;
         let scene = if self.sensor.is_some() { None } else { scene };
-        let mut tick = Tick::new(me, frame, self.dt, elapsed, &mut self.rng, &mut self.panorama, scene);
+        let eye = self.eye.as_mut();
+        let mut tick = Tick::new(me, frame, self.dt, elapsed, &mut self.rng, &mut self.panorama, eye, scene);
         let steer = self.law.decide(&mut tick);
         let (v, omega) = self.limits.saturate(steer.v, steer.omega);
         Ok(Decision {

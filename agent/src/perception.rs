@@ -7,6 +7,7 @@
 //! e⊥(β) = (−sin β, cos β) and v_q = v_b + θ̇_b·(q − p_b)⊥ the velocity of that material point.
 
 pub mod camera;
+pub mod farneback;
 pub mod scene;
 
 use std::f64::consts::{FRAC_PI_2, FRAC_PI_4, PI, TAU};
@@ -74,7 +75,7 @@ fn flow_with(form: FlowForm, viewer: &Body, va: (f64, f64), target: &Body, vb: (
     let (vax, vay) = va;
     let (vbx, vby) = vb;
     match form {
-        FlowForm::Physical => {
+        FlowForm::Physical | FlowForm::Image => {
             // Material point velocity includes the target's spin about its centre.
             let vqx = vbx - target.omega * (qy - target.y);
             let vqy = vby + target.omega * (qx - target.x);
@@ -609,6 +610,29 @@ impl Panorama {
                 qy: self.qy[k],
             });
         }
+    }
+
+    /// Put measured flow (rad/s, one per pixel; `NaN` where not measured) in place of the
+    /// analytic flow of the last render: the ring takes it (0 where not measured), each sample
+    /// takes its pixel's, and a sample whose pixel was not measured is dropped (all of them when
+    /// `flow` is empty, before a camera's second frame). `background` is the flow a wall pixel
+    /// has.
+    pub fn measured(&mut self, flow: &[f64], background: f64) {
+        let p = self.gamma.len();
+        self.background = background;
+        if flow.len() != p {
+            self.samples.clear();
+            self.flow.fill(0.0);
+            return;
+        }
+        for (ring, &f) in self.flow.iter_mut().zip(flow) {
+            *ring = if f.is_finite() { f } else { 0.0 };
+        }
+        self.samples.retain_mut(|s| {
+            let f = flow[pixel_of(s.gamma, p)];
+            s.flow = f;
+            f.is_finite()
+        });
     }
 
     /// Everything that sees a neighbour, in pixel (disc) or input (point) order.

@@ -1150,7 +1150,14 @@ fn print_table(s: &Summary, dir: &std::path::Path) {
     let mode = s.runtime.as_ref().map_or("in-process".to_owned(), |rt| json_name(&rt.mode));
     out!("run        {} (seed {}), {} agents, {ticks} ticks of {dt} s, {mode}", sc.name, s.seed, s.n);
     let gain = json_name(&sc.controller.gain);
-    out!("controller {} (gain {gain}), render {}", json_name(&sc.controller.kind), json_name(&sc.render.model));
+    let flow = match sc.render.flow {
+        stmr_config::scenario::FlowForm::Image => {
+            let c = &sc.camera;
+            format!("flow measured on images ({}, {} px, {} Hz)", json_name(&c.algorithm), c.pixels, c.rate)
+        }
+        form => format!("{} flow", json_name(&form)),
+    };
+    out!("controller {} (gain {gain}), render {}, {flow}", json_name(&sc.controller.kind), json_name(&sc.render.model));
     out!("wall       {wall:.3} s for {sim_seconds} s simulated ({} real time)", speed_up(sim_seconds / wall.max(1e-9)));
     out!();
     out!("{:<28} {:>12}", "final metric", "value");

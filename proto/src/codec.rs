@@ -14,7 +14,8 @@ use crate::msg::{AttentionReport, ClockTick, CmdMsg, DropCounts, FrameMsg, Pose,
 /// 4: scenarios carry `initial.spread` (headings within ±s of a common heading).
 /// 5: attention edges carry `feedback` (the magnitude of the term taken from the neighbour);
 /// scenarios carry `[monitor]` (which edge weight the graphs use).
-pub const PROTOCOL_VERSION: u8 = 5;
+/// 6: scenarios carry `[camera]` and `render.flow` may be `image` (flow measured on images).
+pub const PROTOCOL_VERSION: u8 = 6;
 
 /// Largest payload accepted, version byte included (1 MiB: a pose frame of ~16 000 agents).
 pub const MAX_PAYLOAD: usize = 1 << 20;

@@ -74,6 +74,8 @@ fn the_quick_paper_suite_writes_every_figure_and_a_claims_table_that_agrees_with
         "connectivity-lambda2-feedback",
         "connectivity2-headings",
         "turtlebot-trials",
+        "turtlebot-camera-trials",
+        "camera-flow",
     ] {
         let png = std::fs::read(out.join("figures").join(format!("{stem}.png"))).unwrap();
         assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n", "{stem}.png");
@@ -90,8 +92,9 @@ fn the_quick_paper_suite_writes_every_figure_and_a_claims_table_that_agrees_with
     // verdict) but counted by the as-written criterion that replaces it, right below it.
     let current: Vec<&Value> = claims.iter().filter(|c| c["revised"].is_null()).collect();
     assert_eq!(table["total"].as_u64().unwrap() as usize, current.len());
-    // 29 claims, and the 6 about the interaction graphs once more under the feedback weighting.
-    assert_eq!(current.len(), 29 + 6, "the paper's claims");
+    // 29 claims, the 6 about the interaction graphs once more under the feedback weighting, and
+    // the 4 about the Turtlebots once more on the trials with camera perception.
+    assert_eq!(current.len(), 29 + 6 + 4, "the paper's claims");
     let reproduced = current.iter().filter(|c| c["reproduced"] == true).count();
     assert_eq!(table["reproduced"].as_u64().unwrap() as usize, reproduced);
     let first = claims.iter().filter(|c| c["replaces"].is_null()).filter(|c| c["reproduced"] == true).count();
@@ -161,9 +164,30 @@ fn the_quick_paper_suite_writes_every_figure_and_a_claims_table_that_agrees_with
         "comp_a.stmr-rejoins",
         "comp_a.cucker-smale-inert",
         "turtlebot.camouflage-less-variance",
+        "turtlebot.pursuit-converges.camera",
+        "turtlebot.camouflage-no-collision.camera",
+        "turtlebot.camouflage-less-variance.camera",
+        "turtlebot.camouflage-less-variance.camera.as-written",
+        "turtlebot.camouflage-polarisation.camera",
     ] {
         claim(&table, id);
     }
+    // Each camera twin right after its analytic claim, quoting the same sentence.
+    for (k, c) in claims.iter().enumerate() {
+        if let Some(base) = c["id"].as_str().unwrap().strip_suffix(".camera") {
+            let before = &claims[k - 1];
+            assert!(before["id"] == base || before["id"] == format!("{base}.as-written"), "{} after {}", c["id"], before["id"]);
+            assert_eq!(c["quote"], before["quote"]);
+        }
+    }
+    // Camera perception: the agreement table over the quick grid, and its figure.
+    let section = md.split_once("## Camera perception").expect("a camera section").1;
+    assert!(section.contains("| noise σ \\ pixels P | 90 | 640 |"), "{section}");
+    let row = section.lines().find(|l| l.starts_with("| 0.01 |")).expect("the robots' noise row");
+    let shares: Vec<f64> =
+        row.split('|').filter_map(|c| c.trim().strip_suffix(" %")).map(|c| c.parse().unwrap()).collect();
+    assert_eq!(shares.len(), 2, "{row}");
+    assert!(shares.iter().all(|s| (0.0..=100.0).contains(s)) && shares[0] < shares[1], "{row}");
 
     // The gate guarantees the dwell bound: the claim must hold, and it does on the recorded
     // targets of every run with dwell time, checked here over every window.
@@ -238,13 +262,22 @@ fn the_quick_paper_suite_writes_every_figure_and_a_claims_table_that_agrees_with
     assert_eq!(z["values"]["max_lambda2"].as_f64().unwrap(), max_l2);
     assert_eq!(z["reproduced"], max_l2 <= 1e-9);
 
-    // Every run directory can be re-reported from its log alone (it is a normal run directory).
+    // Every run directory can be re-reported from its log alone (it is a normal run directory);
+    // a camera trial's log says how its agents perceived.
     let o = Command::new(bin("stmr-monitor"))
         .arg("report")
         .arg(runs.join("turtlebot/turtlebot-5-stmr-camouflage-trial1-1"))
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    for trial in 1..=4 {
+        for kind in ["stmr-pursuit", "stmr-camouflage"] {
+            let dir = runs.join(format!("turtlebot-camera/turtlebot-5-camera-{kind}-trial{trial}-1"));
+            let summary: Value = serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
+            assert_eq!(summary["scenario"]["render"]["flow"], "image", "{}", dir.display());
+            assert_eq!(summary["scenario"]["camera"]["seed"], trial, "{}", dir.display());
+        }
+    }
 
     // Deterministic: the same suite again gives the same table, byte for byte.
     let again = tmp.path().join("b");

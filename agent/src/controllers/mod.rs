@@ -26,6 +26,7 @@ use stmr_config::scenario::{Controller, ControllerKind};
 use stmr_proto::{AgentId, AttentionEdge, Pose, PoseFrame, StmdReport};
 
 use crate::dwell::DwellGate;
+use crate::perception::camera::Eye;
 use crate::perception::{Panorama, Sample, Scene, stmd};
 
 pub use cucker_smale::{CuckerSmale, cucker_smale, reach_velocity};
@@ -79,6 +80,9 @@ pub struct Tick<'a> {
     /// (`Stream::Controller`); draw from it only when the law is noisy.
     pub rng: &'a mut ChaCha8Rng,
     panorama: &'a mut Panorama,
+    /// The agent's camera, when its flow is measured on images: the panorama is then only
+    /// refreshed on the ticks that take a frame.
+    eye: Option<&'a mut Eye>,
     /// A grid over `frame`'s poses shared by every agent deciding on it, if the caller has one.
     scene: Option<&'a Scene>,
     rendered: bool,
@@ -94,15 +98,26 @@ impl<'a> Tick<'a> {
         elapsed: f64,
         rng: &'a mut ChaCha8Rng,
         panorama: &'a mut Panorama,
+        eye: Option<&'a mut Eye>,
         scene: Option<&'a Scene>,
     ) -> Self {
-        Self { me, frame, dt, elapsed, rng, panorama, scene, rendered: false, peak: None }
+        Self { me, frame, dt, elapsed, rng, panorama, eye, scene, rendered: false, peak: None }
     }
 
-    /// The panorama seen from `me` this tick, rendered on the first call.
+    /// The panorama seen from `me` this tick, rendered on the first call; with a camera, the
+    /// flow it measured at its last frame (taken now if this tick starts a frame period).
     pub fn panorama(&mut self) -> &Panorama {
         if !self.rendered {
-            self.panorama.render_in(self.me, &self.frame.poses, self.scene);
+            let poses = &self.frame.poses;
+            match self.eye.as_deref_mut() {
+                Some(eye) => {
+                    if eye.due(self.frame.tick) {
+                        self.panorama.render_in(self.me, poses, self.scene);
+                        eye.capture(self.frame.tick, self.me, poses, self.panorama);
+                    }
+                }
+                None => self.panorama.render_in(self.me, poses, self.scene),
+            }
             self.rendered = true;
         }
         self.panorama
@@ -117,8 +132,8 @@ impl<'a> Tick<'a> {
         if let Some(peak) = self.peak {
             return peak;
         }
-        let peak = if self.rendered {
-            stmd(self.panorama.samples()).copied()
+        let peak = if self.rendered || self.eye.is_some() {
+            stmd(self.panorama().samples()).copied()
         } else {
             self.rendered = true;
             self.panorama.peak_in(self.me, &self.frame.poses, self.scene)

@@ -18,11 +18,15 @@
 
 use std::f64::consts::TAU;
 
-use rand::{Rng, RngExt};
-use stmr_config::random::gaussian;
-use stmr_proto::Pose;
+use rand::{Rng, RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use stmr_config::Scenario;
+use stmr_config::random::{Stream, gaussian, stream_seed};
+use stmr_config::scenario::{FlowAlgorithm, FlowForm, RenderModel};
+use stmr_proto::{AgentId, Pose, PoseFrame};
 
-use super::pixel_azimuth;
+use super::farneback::{FarnebackParams, farneback};
+use super::{Panorama, pixel_azimuth};
 
 /// The walls' texture: a few seeded sinusoids over the world azimuth α, plus the mean level.
 #[derive(Debug, Clone, PartialEq)]
@@ -91,6 +95,19 @@ impl LineCamera {
         look: impl Fn(u32) -> Look,
         rng: &mut R,
     ) -> Vec<f64> {
+        self.render_with(viewer, others, look, rng, true)
+    }
+
+    /// [`Self::render`]; `bucketed`: test each ray only against the discs whose angular
+    /// interval holds its pixel (else against every disc, the reference).
+    fn render_with<R: Rng + ?Sized>(
+        &self,
+        viewer: &Pose,
+        others: &[Pose],
+        look: impl Fn(u32) -> Look,
+        rng: &mut R,
+        bucketed: bool,
+    ) -> Vec<f64> {
         let p = self.pixels.max(1);
         let s = self.oversample.max(1);
         let width = TAU / p as f64;
@@ -102,6 +119,20 @@ impl LineCamera {
             .filter(|o| (o.x - viewer.x).powi(2) + (o.y - viewer.y).powi(2) > rho2)
             .map(|o| (o, look(o.agent)))
             .collect();
+        // The discs each pixel's rays can meet: a disc at range d subtends ±asin(ρ/d) about its
+        // bearing; each is listed on the pixels of that interval, one pixel of margin each side.
+        let mut bucket: Vec<Vec<usize>> = vec![Vec::new(); p];
+        for (i, &(o, _)) in discs.iter().enumerate() {
+            let (dx, dy) = (o.x - viewer.x, o.y - viewer.y);
+            let half = (self.radius / dx.hypot(dy)).clamp(0.0, 1.0).asin();
+            let centre = dy.atan2(dx) - viewer.theta;
+            #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)] // 0 ≤ span ≤ p
+            let span = ((2.0 * half / width).ceil() as usize + 3).min(p);
+            let first = super::pixel_of(centre - half, p) + p - 1;
+            for j in 0..if bucketed { span } else { p } {
+                bucket[(first + j) % p].push(i);
+            }
+        }
         let mut image = vec![0.0; p];
         for (k, px) in image.iter_mut().enumerate() {
             let start = pixel_azimuth(k, p) - width / 2.0;
@@ -112,7 +143,7 @@ impl LineCamera {
                 let (ux, uy) = (alpha.cos(), alpha.sin());
                 // Nearest hit along the ray.
                 let mut best: Option<(f64, &Pose, Look)> = None;
-                for &(o, l) in &discs {
+                for &(o, l) in bucket[k].iter().map(|&i| &discs[i]) {
                     let (dx, dy) = (o.x - viewer.x, o.y - viewer.y);
                     let along = dx * ux + dy * uy;
                     if along <= 0.0 {
@@ -193,7 +224,7 @@ impl Default for LkParams {
 }
 
 /// Sample of the ring `image` at the fractional pixel `x` (linear interpolation, wrapping).
-fn sample(image: &[f64], x: f64) -> f64 {
+pub(super) fn sample(image: &[f64], x: f64) -> f64 {
     let n = image.len() as f64;
     let x = x.rem_euclid(n);
     #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)] // 0 ≤ x < n
@@ -203,7 +234,7 @@ fn sample(image: &[f64], x: f64) -> f64 {
 }
 
 /// Half resolution: blur by ½-1-½ (wrapping), then every second pixel.
-fn downsample(image: &[f64]) -> Vec<f64> {
+pub(super) fn downsample(image: &[f64]) -> Vec<f64> {
     let n = image.len();
     (0..n / 2)
         .map(|k| {
@@ -293,6 +324,215 @@ pub fn peak(flow: &[f64]) -> Option<(usize, f64, f64)> {
     best.map(|(k, f)| (k, pixel_azimuth(k, flow.len()), f))
 }
 
+/// The image method an [`Eye`] measures flow with.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Method {
+    Farneback(FarnebackParams),
+    LucasKanade(LkParams),
+}
+
+impl Method {
+    /// Flow in pixels per frame from `prev` to `next`.
+    #[must_use]
+    pub fn flow(&self, prev: &[f64], next: &[f64]) -> Vec<f64> {
+        match self {
+            Self::Farneback(p) => farneback(prev, next, *p),
+            Self::LucasKanade(p) => lucas_kanade(prev, next, *p),
+        }
+    }
+}
+
+/// One agent's camera (`render.flow = "image"`): it takes a frame at the first tick of each
+/// frame period (`camera.rate`), measures the flow from the previous frame to it, and writes that
+/// flow into the agent's [`Panorama`] in place of the analytic one, where it stays until the
+/// next frame.
+///
+/// Which neighbour each pixel sees comes from the geometric render of the same frame (the
+/// panorama's owners at the pixel centres), standing in for the segmentation that dark robots
+/// against white walls make easy; wall pixels are never STMD candidates (the STMD's background
+/// suppression). A pixel whose flow could not be measured (a window without texture) is no
+/// candidate either, and counts as no flow on the ring.
+#[derive(Debug, Clone)]
+pub struct Eye {
+    camera: LineCamera,
+    look: Look,
+    method: Method,
+    /// Frames per tick, rate·dt (≤ 1).
+    frames_per_tick: f64,
+    dt: f64,
+    derotate: bool,
+    /// The sensor noise stream (`Stream::Camera` of the agent).
+    rng: ChaCha8Rng,
+    /// The last frame: its frame number, its tick and its image.
+    last: Option<(u64, u64, Vec<f64>)>,
+    /// Flow (rad/s) measured at the last frame; empty before the second.
+    measured: Vec<f64>,
+}
+
+impl Eye {
+    /// Agent `id`'s camera in `scenario`, if its flow is measured on images.
+    #[must_use]
+    pub fn new(id: AgentId, scenario: &Scenario) -> Option<Self> {
+        if scenario.render.flow != FlowForm::Image {
+            return None;
+        }
+        let c = &scenario.camera;
+        let seed = c.seed.unwrap_or(scenario.seed);
+        let mut walls = ChaCha8Rng::seed_from_u64(stream_seed(seed, Stream::Walls, 0));
+        let method = match c.algorithm {
+            FlowAlgorithm::Farneback => Method::Farneback(FarnebackParams {
+                levels: c.levels as usize,
+                window: c.window as usize,
+                iterations: c.iterations as usize,
+                poly_n: c.poly_n as usize,
+                poly_sigma: c.poly_sigma,
+            }),
+            FlowAlgorithm::LucasKanade => Method::LucasKanade(LkParams {
+                window: f64::from(c.window) / 4.0,
+                levels: c.levels as usize + 1,
+                iterations: c.iterations as usize,
+                ..LkParams::default()
+            }),
+        };
+        Some(Self {
+            camera: LineCamera {
+                pixels: c.pixels as usize,
+                oversample: c.oversample as usize,
+                radius: scenario.render.radius,
+                walls: Texture::seeded(c.wall, c.texture, 6, 24, &mut walls),
+                blur: c.blur,
+                noise: c.noise,
+            },
+            look: Look { level: c.wall - c.contrast, stripes: c.stripes, cycles: 6.0 },
+            method,
+            frames_per_tick: c.rate * scenario.dt,
+            dt: scenario.dt,
+            derotate: c.derotate,
+            rng: ChaCha8Rng::seed_from_u64(stream_seed(seed, Stream::Camera, id)),
+            last: None,
+            measured: Vec::new(),
+        })
+    }
+
+    /// The frame period tick `tick` falls in.
+    fn frame_of(&self, tick: u64) -> u64 {
+        // tick·rate·dt is below 2⁶³ for any run's tick; the small offset keeps an exact
+        // multiple from rounding down.
+        #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
+        let f = (tick as f64 * self.frames_per_tick + 1e-9).floor() as u64;
+        f
+    }
+
+    /// Whether tick `tick` takes a frame: the first tick of a frame period.
+    #[must_use]
+    pub fn due(&self, tick: u64) -> bool {
+        self.last.as_ref().is_none_or(|(f, t, _)| tick > *t && self.frame_of(tick) > *f)
+    }
+
+    /// The camera.
+    #[must_use]
+    pub fn camera(&self) -> &LineCamera {
+        &self.camera
+    }
+
+    /// The flow (rad/s) measured at the last frame, one per pixel (`NaN`: not measured);
+    /// empty until two frames were taken.
+    #[must_use]
+    pub fn measured(&self) -> &[f64] {
+        &self.measured
+    }
+
+    /// Take tick `tick`'s frame of `others` seen from `viewer` and measure the flow since the
+    /// previous frame into `panorama`, which must hold the geometric render of this same view
+    /// at the camera's pixels.
+    pub fn capture(&mut self, tick: u64, viewer: &Pose, others: &[Pose], panorama: &mut Panorama) {
+        let look = self.look;
+        let image = self.camera.render(viewer, others, |_| look, &mut self.rng);
+        self.measured = match &self.last {
+            Some((_, t0, prev)) => {
+                let seconds = (tick - t0) as f64 * self.dt;
+                let turn = if self.derotate { viewer.omega } else { 0.0 };
+                let per_pixel = TAU / image.len() as f64 / seconds;
+                self.method.flow(prev, &image).iter().map(|u| u * per_pixel + turn).collect()
+            }
+            None => Vec::new(),
+        };
+        let frame = self.frame_of(tick);
+        self.last = Some((frame, tick, image));
+        let background = if self.derotate { 0.0 } else { -viewer.omega };
+        panorama.measured(&self.measured, background);
+    }
+}
+
+/// How often the STMD on measured flow picks the neighbour the STMD on the analytic flow
+/// picks, frame by frame, for every agent of a swarm: the camera of `scenario` against the
+/// physical flow of the same disc geometry at the camera's pixels, on the same poses.
+#[derive(Debug, Clone)]
+pub struct StmdAgreement {
+    /// Per agent: its camera, its camera's panorama, its analytic panorama.
+    agents: Vec<(AgentId, Eye, Panorama, Panorama)>,
+    /// Agent-frames at which the analytic STMD had a candidate and the camera a measured flow.
+    pub compared: u64,
+    /// Of those, how many picked the same neighbour.
+    pub agreed: u64,
+    /// Of those, how many the camera saw no candidate at (no measured pixel on any neighbour).
+    pub unseen: u64,
+}
+
+impl StmdAgreement {
+    /// Every agent of `scenario`, whose `[camera]` is used whatever its `render.flow`, with its
+    /// neighbours as discs of `render.radius` (0.10 m if it gives none) whatever its
+    /// `render.model`.
+    #[must_use]
+    pub fn new(scenario: &Scenario) -> Self {
+        let mut camera = scenario.clone();
+        camera.render.flow = FlowForm::Image;
+        camera.render.model = RenderModel::Disc;
+        if camera.render.radius <= 0.0 {
+            camera.render.radius = 0.10;
+        }
+        camera.render.pixels = scenario.camera.pixels;
+        let mut analytic = camera.render.clone();
+        analytic.flow = FlowForm::Physical;
+        let agents = (0..scenario.agents)
+            .filter_map(|id| {
+                let eye = Eye::new(id, &camera)?;
+                Some((id, eye, Panorama::new(&camera.render), Panorama::new(&analytic)))
+            })
+            .collect();
+        Self { agents, compared: 0, agreed: 0, unseen: 0 }
+    }
+
+    /// Compare on one frame (the frames in tick order).
+    pub fn observe(&mut self, frame: &PoseFrame) {
+        for (id, eye, seen, truth) in &mut self.agents {
+            let Some(me) = frame.get(*id) else { continue };
+            if !eye.due(frame.tick) {
+                continue;
+            }
+            seen.render(me, &frame.poses);
+            eye.capture(frame.tick, me, &frame.poses, seen);
+            if eye.measured().is_empty() {
+                continue;
+            }
+            truth.render(me, &frame.poses);
+            let Some(want) = super::stmd(truth.samples()).map(|s| s.neighbour) else { continue };
+            self.compared += 1;
+            match super::stmd(seen.samples()) {
+                Some(got) if got.neighbour == want => self.agreed += 1,
+                Some(_) => {}
+                None => self.unseen += 1,
+            }
+        }
+    }
+
+    /// `agreed / compared` (`NaN` before anything was compared).
+    #[must_use]
+    pub fn fraction(&self) -> f64 {
+        self.agreed as f64 / self.compared as f64
+    }
+}
+
 #[cfg(test)]
 mod tests {
     #![allow(clippy::unwrap_used)] // test code: a failed unwrap is a failed test
@@ -341,11 +581,15 @@ mod tests {
 
     /// The image two frames apart at `rate`, and the measured flow in rad/s.
     fn measure(cam: &LineCamera, at: &[Pose], rate: f64, params: LkParams) -> Vec<f64> {
+        measure_with(cam, at, rate, |a, b| lucas_kanade(a, b, params))
+    }
+
+    fn measure_with(cam: &LineCamera, at: &[Pose], rate: f64, method: impl Fn(&[f64], &[f64]) -> Vec<f64>) -> Vec<f64> {
         let mut rng = ChaCha8Rng::seed_from_u64(1);
         let later: Vec<Pose> = at.iter().map(|p| advance(p, 1.0 / rate)).collect();
         let a = cam.render(&at[0], at, striped, &mut rng);
         let b = cam.render(&later[0], &later, striped, &mut rng);
-        flow_rad_s(&lucas_kanade(&a, &b, params), rate)
+        flow_rad_s(&method(&a, &b), rate)
     }
 
     #[test]
@@ -363,15 +607,32 @@ mod tests {
     }
 
     #[test]
-    fn a_moving_disc_is_measured_at_its_analytic_flow() {
-        // A still viewer; one neighbour 1 m ahead crossing to the left at 0.1 m/s, turning a
-        // little: its analytic flow near its centre is about +0.1 rad/s, the walls' 0.
+    fn a_moving_disc_is_measured_at_its_analytic_flow_by_lucas_kanade() {
+        let lk = LkParams::default();
+        let reach = 3.0 * lk.window * f64::from(1 << (lk.levels - 1));
+        crossing_disc(|a, b| lucas_kanade(a, b, lk), reach, 0.05);
+    }
+
+    #[test]
+    fn a_moving_disc_is_measured_at_its_analytic_flow_by_farneback() {
+        let fb = FarnebackParams::default();
+        let reach = (fb.window / 2 + fb.poly_n) as f64 * f64::from(1 << fb.levels);
+        crossing_disc(|a, b| farneback(a, b, fb), reach, 0.08);
+    }
+
+    /// A still viewer; one neighbour 1 m ahead crossing to the left at 0.1 m/s, turning a
+    /// little: its analytic flow near its centre is about +0.1 rad/s, the walls' 0. The flow
+    /// `method` measures on the disc's central pixels is within a relative error of the
+    /// analytic flow of `coarse` on average (15 % at worst) at P = 360 and 720, and of 1.5 % on
+    /// average (5 % at worst) at P = 1440, where the disc spans 46 pixels; the STMD's peak is
+    /// within `reach` pixels of the disc.
+    fn crossing_disc(method: impl Fn(&[f64], &[f64]) -> Vec<f64>, reach: f64, coarse: f64) {
         let viewer = pose(0, 0.0, 0.0, 0.0, 0.0, 0.0);
         let other = pose(1, 1.0, 0.0, PI / 2.0, 0.1, 0.05);
         let rate = 20.0;
         for pixels in [360, 720, 1440] {
             let cam = camera(pixels);
-            let flow = measure(&cam, &[viewer, other], rate, LkParams::default());
+            let flow = measure_with(&cam, &[viewer, other], rate, &method);
             // The disc's pixels, away from its edges (a window there sees two motions): the
             // analytic flow of the material point each pixel's central ray hits, half a frame on.
             let mid = advance(&other, 0.5 / rate);
@@ -395,15 +656,39 @@ mod tests {
             assert!(errors.len() >= pixels / 200, "P = {pixels}: {} pixels compared", errors.len());
             let worst = errors.iter().copied().fold(0.0, f64::max);
             let mean = errors.iter().sum::<f64>() / errors.len() as f64;
-            assert!(mean < 0.05 && worst < 0.15, "P = {pixels}: relative error mean {mean:.4}, worst {worst:.4}");
+            let (mean_tol, worst_tol) = if pixels >= 1440 { (0.015, 0.05) } else { (coarse, 0.15) };
+            assert!(
+                mean < mean_tol && worst < worst_tol,
+                "P = {pixels}: relative error mean {mean:.4}, worst {worst:.4}"
+            );
             // The STMD's peak is on the moving disc, or within one window of its edges at the
             // coarsest level (what a pixel's estimate depends on): the background a moving edge
             // covers and uncovers flows too, an image method's own error, which the analytic
             // flow does not have.
             let (_, g, _) = peak(&flow).unwrap();
-            let lk = LkParams::default();
-            let window = 3.0 * lk.window * f64::from(1 << (lk.levels - 1)) * TAU / pixels as f64;
+            let window = reach * TAU / pixels as f64;
             assert!((g - bearing).abs() < half + window, "P = {pixels}: peak at {g}, disc at {bearing} ± {half}");
+        }
+    }
+
+    #[test]
+    fn the_bucketed_renderer_draws_what_testing_every_disc_draws() {
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        for pixels in [90, 360, 641] {
+            let cam = camera(pixels);
+            // 40 agents in a 3 m square, some overlapping, some close to the viewer.
+            let at: Vec<Pose> = (0..40)
+                .map(|i| {
+                    let (x, y) = (rng.random_range(-1.5..1.5), rng.random_range(-1.5..1.5));
+                    pose(i, x, y, rng.random_range(-PI..PI), 0.1, 0.0)
+                })
+                .collect();
+            let mut quiet = ChaCha8Rng::seed_from_u64(0);
+            for viewer in &at[..5] {
+                let fast = cam.render_with(viewer, &at, striped, &mut quiet, true);
+                let slow = cam.render_with(viewer, &at, striped, &mut quiet, false);
+                assert_eq!(fast, slow, "P = {pixels}, viewer {}", viewer.agent);
+            }
         }
     }
 

@@ -10,6 +10,7 @@
 //! - `runs/<set-up>/<run>/`: every run's directory (as `stmr sim` writes it), so any run can be
 //!   re-reported with `stmr-monitor report`.
 
+mod camera;
 pub mod claims;
 mod figures;
 pub mod measure;
@@ -212,14 +213,27 @@ pub struct Runs {
     /// Turtlebot trials: pursuit, camouflage.
     pub pursuit: Vec<RunData>,
     pub camouflage: Vec<RunData>,
+    /// The same with camera perception (flow measured on rendered images).
+    pub pursuit_camera: Vec<RunData>,
+    pub camouflage_camera: Vec<RunData>,
 }
 
 impl Runs {
     fn count(&self) -> usize {
-        [&self.dwell, &self.nodwell, &self.comp_a, &self.compare, &self.connectivity, &self.pursuit, &self.camouflage]
-            .iter()
-            .map(|v| v.len())
-            .sum()
+        [
+            &self.dwell,
+            &self.nodwell,
+            &self.comp_a,
+            &self.compare,
+            &self.connectivity,
+            &self.pursuit,
+            &self.camouflage,
+            &self.pursuit_camera,
+            &self.camouflage_camera,
+        ]
+        .iter()
+        .map(|v| v.len())
+        .sum()
     }
 }
 
@@ -244,13 +258,26 @@ pub fn run_all(suite: Suite, out: &Path, mut progress: impl FnMut(&str)) -> Resu
         compare.push(go("compare", suite.compare(kind)?)?);
         connectivity.push(go("connectivity", suite.connectivity(kind)?)?);
     }
-    let mut pursuit = Vec::new();
-    let mut camouflage = Vec::new();
+    let (mut pursuit, mut camouflage) = (Vec::new(), Vec::new());
+    let (mut pursuit_camera, mut camouflage_camera) = (Vec::new(), Vec::new());
     for trial in 0..suite.trials() {
         pursuit.push(go("turtlebot", suite.turtlebot(ControllerKind::StmrPursuit, trial)?)?);
         camouflage.push(go("turtlebot", suite.turtlebot(ControllerKind::StmrCamouflage, trial)?)?);
+        pursuit_camera.push(go("turtlebot-camera", suite.turtlebot_camera(ControllerKind::StmrPursuit, trial)?)?);
+        camouflage_camera.push(go("turtlebot-camera", suite.turtlebot_camera(ControllerKind::StmrCamouflage, trial)?)?);
     }
-    Ok(Runs { suite, dwell, nodwell, comp_a, compare, connectivity, pursuit, camouflage })
+    Ok(Runs {
+        suite,
+        dwell,
+        nodwell,
+        comp_a,
+        compare,
+        connectivity,
+        pursuit,
+        camouflage,
+        pursuit_camera,
+        camouflage_camera,
+    })
 }
 
 /// The whole suite: runs, figures, claims, `paper.md`.
@@ -267,7 +294,9 @@ pub fn paper(quick: bool, out: &Path, progress: impl FnMut(&str)) -> Result<Pape
     let table = ClaimsTable::new(quick, verdicts::all(&runs));
     let regions = regions::regions(quick, &mut progress)?;
     let region_figures = regions.iter().map(|r| r.figure(&out.join("figures"))).collect::<Result<Vec<_>, _>>()?;
-    let where_md = regions::markdown(&regions);
+    let camera_figure = camera::figure(&runs, &out.join("figures"))?;
+    let camera_md = camera::markdown(&camera::agreement(&runs), quick, "figures/camera-flow.png");
+    let where_md = regions::markdown(&regions) + &camera_md;
     let claims_md = out.join("claims.md");
     std::fs::write(&claims_md, table.markdown() + &where_md).map_err(io(&claims_md))?;
     let claims_json = out.join("claims.json");
@@ -277,5 +306,6 @@ pub fn paper(quick: bool, out: &Path, progress: impl FnMut(&str)) -> Result<Pape
     let page = out.join("paper.md");
     std::fs::write(&page, figures::page(&figures, &table, out) + &where_md).map_err(io(&page))?;
     figures.extend(region_figures);
+    figures.extend(camera_figure);
     Ok(PaperOutput { table, figures, runs: runs.count(), wall_seconds: start.elapsed().as_secs_f64() })
 }

@@ -1,6 +1,6 @@
 //! The paper's set-ups (SPEC §7) as scenarios built from the shipped scenario files.
 
-use stmr_config::scenario::{Controller, ControllerKind};
+use stmr_config::scenario::{Controller, ControllerKind, FlowForm};
 use stmr_config::{Scenario, ScenarioError};
 
 use crate::scenarios::{self, LoadError};
@@ -100,6 +100,19 @@ impl Suite {
         s.sensing.latency = trial_latency(trial);
         s.sensing.seed = Some(trial + 1);
         s.name = format!("turtlebot-5-{}-trial{}", kind.name(), trial + 1);
+        finish(s, "turtlebot-5")
+    }
+
+    /// The Turtlebot experiment simulated with camera perception, as on the robots: each agent
+    /// measures flow on its rendered 640-pixel line at 20 fps with Farnebäck (`[camera]`'s
+    /// defaults), trial `trial` with its own camera noise stream (seed r + 1) and no other
+    /// perception error; the same initial conditions in every trial.
+    pub fn turtlebot_camera(self, kind: ControllerKind, trial: u64) -> Result<Scenario, LoadError> {
+        let mut s = scenarios::load(Some("turtlebot-5"), &[], None)?;
+        s.controller = Controller { kind, ..Controller::default() };
+        s.render.flow = FlowForm::Image;
+        s.camera.seed = Some(trial + 1);
+        s.name = format!("turtlebot-5-camera-{}-trial{}", kind.name(), trial + 1);
         finish(s, "turtlebot-5")
     }
 }

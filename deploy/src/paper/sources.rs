@@ -2,7 +2,7 @@
 //! where it stands. A claim whose criterion reads more into its sentence than it says has a
 //! second, as-written criterion next to it (`<id>.as-written`), which quotes the same sentence;
 //! so does a connectivity claim's twin tested with the graphs under the feedback weighting
-//! (`<id>.feedback`).
+//! (`<id>.feedback`), and a Turtlebot claim's twin tested on the camera trials (`<id>.camera`).
 
 /// (claim id, section, quote), in the order of the claims.
 pub const SOURCES: &[(&str, &str, &str)] = &[
@@ -159,6 +159,8 @@ pub fn source(id: &str) -> Option<(&'static str, &'static str)> {
     let base = id.strip_suffix(".as-written").unwrap_or(id);
     // A connectivity claim tested with the graphs under the feedback weighting.
     let base = base.strip_suffix(".feedback").unwrap_or(base);
+    // A Turtlebot claim tested on the trials with camera perception.
+    let base = base.strip_suffix(".camera").unwrap_or(base);
     SOURCES.iter().find(|(i, _, _)| *i == base).map(|(_, s, q)| (*s, *q))
 }
 
@@ -175,6 +177,7 @@ mod tests {
             assert!(!quote.contains(['\\', '$', '~', '{', '}']), "{id}: {quote}");
             assert_eq!(source(&format!("{id}.as-written")), Some((*section, *quote)));
             assert_eq!(source(&format!("{id}.feedback.as-written")), Some((*section, *quote)));
+            assert_eq!(source(&format!("{id}.camera.as-written")), Some((*section, *quote)));
         }
         assert_eq!(SOURCES.len(), 29);
         assert_eq!(source("no.such-claim"), None);

@@ -634,30 +634,50 @@ fn connectivity_headings(runs: &Runs) -> Vec<Claim> {
     out
 }
 
+/// The Turtlebot claims for both perception models, each camera claim (`<id>.camera`: flow
+/// measured on rendered images) right after its analytic one.
 fn turtlebot(runs: &Runs) -> Vec<Claim> {
-    let fig = "Fig. STMD_exp (Turtlebots, simulated)";
+    let analytic = turtlebot_with(
+        &runs.pursuit,
+        &runs.camouflage,
+        "",
+        "Fig. STMD_exp (Turtlebots, simulated)",
+        "analytic flow; sensing noise 2 cm / 0.03 rad, latency 50–150 ms",
+    );
+    let camera = turtlebot_with(
+        &runs.pursuit_camera,
+        &runs.camouflage_camera,
+        ".camera",
+        "Fig. STMD_exp (Turtlebots, simulated, camera)",
+        "flow measured on 640-pixel lines at 20 fps by Farnebäck; camera noise σ 0.01",
+    );
+    analytic.into_iter().zip(camera).flat_map(|(a, c)| [a, c]).collect()
+}
+
+fn turtlebot_with(pursuit: &[RunData], camouflage: &[RunData], suffix: &str, fig: &str, how: &str) -> Vec<Claim> {
+    let id = |base: &str| format!("{base}{suffix}");
     let trials = |rs: &[RunData]| -> Vec<Vec<Vec<(f64, f64)>>> {
         rs.iter().map(|r| (0..r.poses.len()).map(|k| r.positions(k)).collect()).collect()
     };
-    let spread_p = trial_spread(&trials(&runs.pursuit)).overall;
-    let camouflage_spread = trial_spread(&trials(&runs.camouflage));
+    let spread_p = trial_spread(&trials(pursuit)).overall;
+    let camouflage_spread = trial_spread(&trials(camouflage));
     let spread_m = camouflage_spread.overall;
     let shrink = |r: &RunData| mean_pairwise_distance(&r.final_positions()) / mean_pairwise_distance(&r.positions(0));
-    let shrink_p: Vec<f64> = runs.pursuit.iter().map(shrink).collect();
-    let footprint = runs.camouflage.first().map_or(0.2, |r| 2.0 * r.scenario.render.radius);
+    let shrink_p: Vec<f64> = pursuit.iter().map(shrink).collect();
+    let footprint = camouflage.first().map_or(0.2, |r| 2.0 * r.scenario.render.radius);
     let closest = |rs: &[RunData]| {
         rs.iter()
             .flat_map(|r| (0..r.poses.len()).map(|k| min_pairwise_distance(&r.positions(k))))
             .fold(f64::INFINITY, f64::min)
     };
-    let (close_m, close_p) = (closest(&runs.camouflage), closest(&runs.pursuit));
+    let (close_m, close_p) = (closest(camouflage), closest(pursuit));
     let pol = |rs: &[RunData]| mean(&rs.iter().map(final_polarisation).collect::<Vec<_>>());
-    let (pol_p, pol_m) = (pol(&runs.pursuit), pol(&runs.camouflage));
-    let n = runs.pursuit.len();
+    let (pol_p, pol_m) = (pol(pursuit), pol(camouflage));
+    let n = pursuit.len();
     let robot_spread_m: Vec<f64> = camouflage_spread.rms.iter().map(|r| mean(r)).collect();
     let mut out = vec![
         Claim::new(
-            "turtlebot.pursuit-converges",
+            &id("turtlebot.pursuit-converges"),
             fig,
             "With pure-pursuit STMR the agents converge towards each other.",
             "mean pairwise distance at the end < at the start, on average over the trials",
@@ -666,7 +686,7 @@ fn turtlebot(runs: &Runs) -> Vec<Claim> {
             mean(&shrink_p) < 1.0,
         ),
         Claim::new(
-            "turtlebot.camouflage-no-collision",
+            &id("turtlebot.camouflage-no-collision"),
             fig,
             "With motion-camouflage STMR the agents do not converge on one point or collide.",
             "closest approach of any two robots in any camouflage trial ≥ the 2ρ = 0.2 m footprint",
@@ -678,12 +698,12 @@ fn turtlebot(runs: &Runs) -> Vec<Claim> {
     let worst_robot = robot_spread_m.iter().copied().fold(0.0, f64::max);
     out.extend(
         Claim::new(
-            "turtlebot.camouflage-less-variance",
+            &id("turtlebot.camouflage-less-variance"),
             fig,
             "Camouflage trials consistently show lower variance of the trajectories than pursuit trials.",
             "mean RMS deviation of the trials from their mean trajectory: camouflage < pursuit",
             format!(
-                "camouflage {spread_m:.3} m vs pursuit {spread_p:.3} m ({n} trials each, sensing noise 2 cm / 0.03 rad, latency 50–150 ms)"
+                "camouflage {spread_m:.3} m vs pursuit {spread_p:.3} m ({n} trials each, {how})"
             ),
             &[("spread_camouflage", spread_m), ("spread_pursuit", spread_p)],
             spread_m < spread_p,
@@ -702,7 +722,7 @@ fn turtlebot(runs: &Runs) -> Vec<Claim> {
         ),
     );
     out.push(Claim::new(
-        "turtlebot.camouflage-polarisation",
+        &id("turtlebot.camouflage-polarisation"),
         fig,
         "The camouflage group motion shows higher polarisation than pursuit.",
         "mean final polarisation over the trials: camouflage > pursuit",

@@ -15,6 +15,11 @@ pub enum Stream {
     Sensing,
     /// A fake robot's odometry noise (`stmr-world fake-robots`).
     Odometry,
+    /// A camera's sensor noise (`render.flow = "image"`), seeded from `camera.seed` or the
+    /// scenario's.
+    Camera,
+    /// The walls' texture, one for the whole world (id 0), seeded like the camera's noise.
+    Walls,
 }
 
 impl Stream {
@@ -24,6 +29,9 @@ impl Stream {
             Self::Controller => 0x9E37_79B9_7F4A_7C15,
             Self::Sensing => 0xD1B5_4A32_D192_ED03,
             Self::Odometry => 0xBF58_476D_1CE4_E5B9,
+            // MurmurHash3's and xxHash's 64-bit primes.
+            Self::Camera => 0xC4CE_B9FE_1A85_EC53,
+            Self::Walls => 0x9E37_79B1_85EB_CA87,
         }
     }
 }
@@ -59,7 +67,7 @@ mod tests {
     fn distinct_purposes_and_ids_get_distinct_streams() {
         for seed in [0, 1, 42, 0xDEAD_BEEF, u64::MAX] {
             let mut seen = HashSet::new();
-            for stream in [Stream::Controller, Stream::Sensing, Stream::Odometry] {
+            for stream in [Stream::Controller, Stream::Sensing, Stream::Odometry, Stream::Camera, Stream::Walls] {
                 for id in 0..crate::scenario::MAX_AGENTS {
                     assert!(seen.insert(stream_seed(seed, stream, id)), "seed {seed}: {stream:?} {id} collides");
                 }

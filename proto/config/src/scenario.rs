@@ -52,6 +52,9 @@ pub struct Scenario {
     /// Imperfect perception (noise and latency); off by default.
     #[serde(default)]
     pub sensing: Sensing,
+    /// The camera of `render.flow = "image"`: what it sees and how flow is measured on it.
+    #[serde(default)]
+    pub camera: Camera,
     /// What the monitor's graphs are built from.
     #[serde(default)]
     pub monitor: Monitor,
@@ -366,6 +369,88 @@ pub enum FlowForm {
     Physical,
     /// The paper's Eq. 2 as printed (world bearing, −θ̇_a − μθ̇_b − λ̇), for comparison.
     Printed,
+    /// Measured, as on the robots: a grayscale line image rendered per agent at the camera's
+    /// rate (`[camera]`) and flow computed from consecutive images by an image method. Where a
+    /// flow must still be computed from poses (a tracked target hidden behind another), it is
+    /// the physical form's.
+    Image,
+}
+
+/// The image method of `render.flow = "image"`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum FlowAlgorithm {
+    /// Gunnar Farnebäck's polynomial expansion (what the paper's robots ran, through OpenCV).
+    Farneback,
+    /// Pyramidal Lucas–Kanade, with a Gaussian window of σ = window / 4.
+    LucasKanade,
+}
+
+/// The camera of `render.flow = "image"`. The defaults are the paper's robots': a Picam360
+/// line of 640 pixels at 20 fps against white, low-texture walls, and `opencv_apps`'
+/// Farnebäck settings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Camera {
+    /// P, pixels of the panoramic line (replaces `render.pixels`).
+    pub pixels: u32,
+    /// Frame rate (Hz), at most 1/dt: a frame is taken at the first tick of each frame period
+    /// and the flow it gives is held until the next.
+    pub rate: f64,
+    /// Rays per pixel (pixel-area antialiasing).
+    pub oversample: u32,
+    /// Gaussian blur σ (pixels) of the optics; 0: none.
+    pub blur: f64,
+    /// Sensor noise σ (intensity, 0…1 scale); 0: none.
+    pub noise: f64,
+    /// Intensity of the walls (0…1).
+    pub wall: f64,
+    /// Amplitude of the walls' seeded texture (0: blank walls).
+    pub texture: f64,
+    /// How much darker than the walls every robot is.
+    pub contrast: f64,
+    /// Amplitude of the stripes painted around each robot's body (what lets flow be measured
+    /// inside its image, not only at its edges).
+    pub stripes: f64,
+    pub algorithm: FlowAlgorithm,
+    /// Window (pixels): Farnebäck's box window; Lucas–Kanade's Gaussian has σ = window / 4.
+    pub window: u32,
+    /// Extra pyramid levels, each half the previous.
+    pub levels: u32,
+    /// Iterations per pyramid level.
+    pub iterations: u32,
+    /// Farnebäck's polynomial neighbourhood half-width (pixels) and its Gaussian σ.
+    pub poly_n: u32,
+    pub poly_sigma: f64,
+    /// Remove the agent's own turn from the measured flow (add θ̇ₐ from its odometry) before the
+    /// STMD; off by default, as the analytic flow keeps it too.
+    pub derotate: bool,
+    /// Seed of the noise and wall streams; `None` means the scenario seed.
+    pub seed: Option<u64>,
+}
+
+impl Default for Camera {
+    fn default() -> Self {
+        Self {
+            pixels: 640,
+            rate: 20.0,
+            oversample: 4,
+            blur: 1.0,
+            noise: 0.01,
+            wall: 0.9,
+            texture: 0.02,
+            contrast: 0.6,
+            stripes: 0.1,
+            algorithm: FlowAlgorithm::Farneback,
+            window: 15,
+            levels: 3,
+            iterations: 3,
+            poly_n: 5,
+            poly_sigma: 1.2,
+            derotate: false,
+            seed: None,
+        }
+    }
 }
 
 /// Robot limits; commands are saturated to |v| ≤ v_max, |ω| ≤ ω_max.
@@ -554,13 +639,6 @@ impl Scenario {
 
     /// Semantic validation: `Err(Invalid::new(dotted field, reason))`.
     pub fn check(&self) -> Result<(), Invalid> {
-        fn positive(field: &'static str, x: f64) -> Result<(), Invalid> {
-            if x.is_finite() && x > 0.0 {
-                Ok(())
-            } else {
-                Err(Invalid::new(field, format!("must be a finite number > 0, got {x}")))
-            }
-        }
         fn finite(field: &'static str, x: f64) -> Result<(), Invalid> {
             if x.is_finite() { Ok(()) } else { Err(Invalid::new(field, format!("must be finite, got {x}"))) }
         }
@@ -682,7 +760,62 @@ impl Scenario {
         } else if !(r.radius.is_finite() && r.radius >= 0.0) {
             return Err(Invalid::new("render.radius", format!("must be finite and ≥ 0, got {}", r.radius)));
         }
+        if r.flow == FlowForm::Image && r.model != RenderModel::Disc {
+            return Err(Invalid::new("render.flow", "\"image\" needs render.model = \"disc\": a camera sees bodies"));
+        }
+        self.check_camera()
+    }
+
+    fn check_camera(&self) -> Result<(), Invalid> {
+        let c = &self.camera;
+        if !(16..=65_536).contains(&c.pixels) {
+            return Err(Invalid::new("camera.pixels", format!("must be in 16..=65536, got {}", c.pixels)));
+        }
+        positive("camera.rate", c.rate)?;
+        if c.rate * self.dt > 1.0 + 1e-9 {
+            return Err(Invalid::new(
+                "camera.rate",
+                format!("must be at most 1/dt = {} Hz (a frame is taken at a tick), got {}", 1.0 / self.dt, c.rate),
+            ));
+        }
+        if !(1..=64).contains(&c.oversample) {
+            return Err(Invalid::new("camera.oversample", format!("must be in 1..=64, got {}", c.oversample)));
+        }
+        for (field, x) in [("camera.blur", c.blur), ("camera.noise", c.noise), ("camera.texture", c.texture)] {
+            if !(x.is_finite() && x >= 0.0) {
+                return Err(Invalid::new(field, format!("must be finite and ≥ 0, got {x}")));
+            }
+        }
+        if c.blur > f64::from(c.pixels) / 6.0 {
+            return Err(Invalid::new("camera.blur", format!("must be at most pixels / 6, got {}", c.blur)));
+        }
+        for (field, x) in [("camera.wall", c.wall), ("camera.contrast", c.contrast), ("camera.stripes", c.stripes)] {
+            if !(x.is_finite() && (-1.0..=1.0).contains(&x)) {
+                return Err(Invalid::new(field, format!("must be in [-1, 1], got {x}")));
+            }
+        }
+        if !(1..=c.pixels / 2).contains(&c.window) {
+            return Err(Invalid::new("camera.window", format!("must be in 1..={}, got {}", c.pixels / 2, c.window)));
+        }
+        if c.levels > 8 {
+            return Err(Invalid::new("camera.levels", format!("must be at most 8, got {}", c.levels)));
+        }
+        if !(1..=100).contains(&c.iterations) {
+            return Err(Invalid::new("camera.iterations", format!("must be in 1..=100, got {}", c.iterations)));
+        }
+        if !(1..=16).contains(&c.poly_n) {
+            return Err(Invalid::new("camera.poly_n", format!("must be in 1..=16, got {}", c.poly_n)));
+        }
+        positive("camera.poly_sigma", c.poly_sigma)?;
         Ok(())
+    }
+}
+
+fn positive(field: &'static str, x: f64) -> Result<(), Invalid> {
+    if x.is_finite() && x > 0.0 {
+        Ok(())
+    } else {
+        Err(Invalid::new(field, format!("must be a finite number > 0, got {x}")))
     }
 }
 
@@ -787,6 +920,33 @@ pub(crate) mod tests {
         let na = s.dwell.na.unwrap();
         assert!((na - 10f64.ln() / 0.7).abs() < 1e-15);
         assert!((na - 3.289).abs() < 1e-3);
+    }
+
+    #[test]
+    fn image_flow_and_its_camera_parse_and_are_checked_by_field_and_line() {
+        let text = format!(
+            "{MINIMAL}\n[render]\nflow = \"image\"\n[camera]\npixels = 720\nrate = 10.0\nalgorithm = \"lucas-kanade\"\nderotate = true\n"
+        );
+        let s = Scenario::from_toml_str(&text, "cam.toml").unwrap();
+        assert_eq!(s.render.flow, FlowForm::Image);
+        let c = &s.camera;
+        assert_eq!((c.pixels, c.rate, c.algorithm, c.derotate), (720, 10.0, FlowAlgorithm::LucasKanade, true));
+        // The robots' defaults for what was not given.
+        assert_eq!((c.window, c.levels, c.iterations, c.poly_n, c.poly_sigma), (15, 3, 3, 5, 1.2));
+        // A camera faster than the ticks, named with its line.
+        let fast = text.replace("rate = 10.0", "rate = 40.0");
+        let e = Scenario::from_toml_str(&fast, "cam.toml").unwrap_err();
+        assert_eq!(e.field.as_deref(), Some("camera.rate"), "{e}");
+        assert_eq!(e.line, Some(text.lines().position(|l| l.starts_with("rate")).unwrap() + 1), "{e}");
+        assert!(e.message.contains("at most 1/dt = 20 Hz"), "{e}");
+        let e = Scenario::from_toml_str(&text.replace("lucas-kanade", "horn-schunck"), "cam.toml").unwrap_err();
+        assert_eq!(e.field.as_deref(), Some("camera.algorithm"), "{e}");
+        let e = Scenario::from_toml_with_overrides(&text, "cam.toml", &["camera.window=0".into()]).unwrap_err();
+        assert_eq!((e.file.as_str(), e.field.as_deref()), ("--set", Some("camera.window")), "{e}");
+        let e = Scenario::from_toml_with_overrides(&text, "cam.toml", &["render.model=point".into()]).unwrap_err();
+        assert_eq!(e.field.as_deref(), Some("render.flow"), "{e}");
+        let e = Scenario::from_toml_str(&format!("{text}lens = 3\n"), "cam.toml").unwrap_err();
+        assert_eq!(e.field.as_deref(), Some("camera.lens"), "{e}");
     }
 
     #[test]

@@ -1,10 +1,10 @@
 //! The run log: the authoritative record of a run, written by the world (and by `stmr sim`), read
 //! back by `stmr-monitor report`.
 //!
-//! Format, version 4 (`run.log` in the run directory; version 1 had no `sensing` in its
+//! Format, version 5 (`run.log` in the run directory; version 1 had no `sensing` in its
 //! scenario, version 2 no `initial.spread`, version 3 no `[monitor]` and no feedback on the
-//! attention edges):
-//! - 8 bytes of magic, `STMRLOG4`;
+//! attention edges, version 4 no `[camera]`):
+//! - 8 bytes of magic, `STMRLOG5`;
 //! - then records, each `len: u32 LE`, `crc: u32 LE`, then `len` bytes of payload, where the
 //!   payload is one [`Record`] in the wire codec's bincode configuration (no version byte: the
 //!   magic carries it) and `crc` is the CRC-32 (IEEE) of the payload.
@@ -22,7 +22,7 @@ use stmr_proto::codec::MAX_PAYLOAD;
 use stmr_proto::{AgentId, AttentionReport, ClockMode, PoseFrame, VelocityCommand};
 
 /// First bytes of every run log.
-pub const MAGIC: &[u8; 8] = b"STMRLOG4";
+pub const MAGIC: &[u8; 8] = b"STMRLOG5";
 
 /// One entry of the log.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -125,7 +125,7 @@ pub fn parse_log(bytes: &[u8]) -> Log {
     if bytes.len() < MAGIC.len() || &bytes[..MAGIC.len()] != MAGIC {
         let reason = match bytes.get(..MAGIC.len()) {
             Some(m) if m.starts_with(b"STMRLOG") => format!(
-                "a run log of format version {} (an older stmr wrote it); this one reads version 4: its CSV files and summary.json are still readable",
+                "a run log of format version {} (an older stmr wrote it); this one reads version 5: its CSV files and summary.json are still readable",
                 char::from(m[7])
             ),
             _ => "not an STMR run log (bad magic)".into(),
@@ -205,10 +205,10 @@ mod tests {
 
     #[test]
     fn a_log_of_an_older_format_says_so() {
-        let mut old = b"STMRLOG3".to_vec();
+        let mut old = b"STMRLOG4".to_vec();
         old.extend_from_slice(&[0; 16]);
         let e = parse_log(&old).error.unwrap();
-        assert!(e.reason.contains("format version 3") && e.reason.contains("reads version 4"), "{}", e.reason);
+        assert!(e.reason.contains("format version 4") && e.reason.contains("reads version 5"), "{}", e.reason);
         assert!(parse_log(b"GARBAGE!").error.unwrap().reason.contains("bad magic"));
     }
 
