@@ -134,3 +134,43 @@ fn the_camera_stmd_picks_the_analytic_stmds_neighbour_on_most_frames_of_the_pape
     assert!(robots.fraction() >= 0.75, "P = 640, robots' noise: {:.3}", robots.fraction());
     assert!(coarse.fraction() < robots.fraction(), "P = 90 must agree less than P = 640");
 }
+
+/// Tick `tick` of a viewer at the origin turning at `omega` (its heading as the world would have
+/// it then) among three still neighbours.
+fn turning_frame(tick: u64, omega: f64) -> PoseFrame {
+    let theta = 0.3 + omega * 0.05 * tick as f64;
+    let still = |agent, x, y, theta| stmr_proto::Pose { agent, tick, stamp: 0.0, x, y, theta, v: 0.0, omega: 0.0 };
+    let viewer = stmr_proto::Pose { theta, omega, ..still(0, 0.0, 0.0, 0.0) };
+    PoseFrame {
+        tick,
+        stamp: 0.0,
+        poses: vec![viewer, still(1, 1.0, 0.3, 1.0), still(2, -0.6, 0.8, 0.0), still(3, 0.2, -1.1, 2.0)],
+    }
+}
+
+/// The median flow the agent's STMD candidates (the pixels on its neighbours) carry.
+fn median_on_neighbours(agent: &Agent) -> f64 {
+    let mut f: Vec<f64> = agent.panorama().samples().iter().map(|s| s.flow).collect();
+    assert!(f.len() > 30, "{} pixels on neighbours", f.len());
+    f.sort_by(f64::total_cmp);
+    f[f.len() / 2]
+}
+
+#[test]
+fn a_turning_viewer_measures_minus_its_turn_rate_on_still_neighbours_unless_it_derotates() {
+    for (derotate, want) in [(false, -0.4), (true, 0.0)] {
+        let s = scenario(&format!(
+            "[controller]\nkind = \"stmr-camouflage\"\n[render]\nflow = \"image\"\n[camera]\nnoise = 0.0\nderotate = {derotate}\n"
+        ));
+        let mut agent = Agent::new(0, &s);
+        agent.decide(&turning_frame(0, 0.4)).unwrap();
+        agent.decide(&turning_frame(1, 0.4)).unwrap();
+        let one = median_on_neighbours(&agent);
+        // A lost frame: tick 2 never arrives, and tick 3's flow is over the 0.1 s since tick 1.
+        agent.decide(&turning_frame(3, 0.4)).unwrap();
+        let two = median_on_neighbours(&agent);
+        for (label, got) in [("one tick", one), ("two ticks", two)] {
+            assert!((got - want).abs() < 0.02, "derotate {derotate}, over {label}: {got} rad/s, want {want}");
+        }
+    }
+}

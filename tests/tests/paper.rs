@@ -176,7 +176,12 @@ fn the_quick_paper_suite_writes_every_figure_and_a_claims_table_that_agrees_with
     for (k, c) in claims.iter().enumerate() {
         if let Some(base) = c["id"].as_str().unwrap().strip_suffix(".camera") {
             let before = &claims[k - 1];
-            assert!(before["id"] == base || before["id"] == format!("{base}.as-written"), "{} after {}", c["id"], before["id"]);
+            assert!(
+                before["id"] == base || before["id"] == format!("{base}.as-written"),
+                "{} after {}",
+                c["id"],
+                before["id"]
+            );
             assert_eq!(c["quote"], before["quote"]);
         }
     }
@@ -273,7 +278,8 @@ fn the_quick_paper_suite_writes_every_figure_and_a_claims_table_that_agrees_with
     for trial in 1..=4 {
         for kind in ["stmr-pursuit", "stmr-camouflage"] {
             let dir = runs.join(format!("turtlebot-camera/turtlebot-5-camera-{kind}-trial{trial}-1"));
-            let summary: Value = serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
+            let summary: Value =
+                serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
             assert_eq!(summary["scenario"]["render"]["flow"], "image", "{}", dir.display());
             assert_eq!(summary["scenario"]["camera"]["seed"], trial, "{}", dir.display());
         }

@@ -192,6 +192,23 @@ fn a_router_in_the_launcher_gives_the_same_run_as_a_router_in_the_world() {
     assert_same_run(&dist, &local);
 }
 
+#[test]
+fn agent_processes_measuring_flow_on_camera_images_give_stmr_sims_run() {
+    // The camera's state (its last frame, its noise stream, frames at 10 Hz on 20 Hz ticks)
+    // lives in each agent process; lockstep, they decide as the in-process simulator does.
+    let _serial = serial();
+    let tmp = tempfile::tempdir().unwrap();
+    let (dist, local, log) = (tmp.path().join("up"), tmp.path().join("sim"), tmp.path().join("up.log"));
+    let camera = ["--set", "render.flow=image", "--set", "camera.rate=10", "--set", "camera.algorithm=lucas-kanade"];
+    let p = up(&[&["turtlebot-5", "--seconds", "4", "--seed", "2"][..], &camera[..]].concat(), &dist, &log);
+    finish(p, &log, Duration::from_secs(120));
+    sim(&[&["turtlebot-5", "--set", "duration=4", "--seed", "2"][..], &camera[..]].concat(), &local);
+    assert_same_run(&dist, &local);
+    let summary = summary(&dist);
+    assert_eq!(summary["scenario"]["render"]["flow"], "image");
+    assert_eq!(summary["scenario"]["camera"]["algorithm"], "lucas-kanade");
+}
+
 /// The names of process `pid`'s threads, and its environment.
 fn threads_and_env(pid: u32) -> (Vec<String>, Vec<String>) {
     let tasks =

@@ -63,6 +63,26 @@ fn a_sweeps_run_is_stmr_sims_run_of_the_same_point_and_seed() {
 }
 
 #[test]
+fn a_sweep_over_the_perception_model_runs_the_camera_as_stmr_sim_does() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("sweep");
+    let args = ["turtlebot-5", "--grid", "render.flow=physical,image", "--grid", "camera.pixels=90,640"];
+    let o = sweep(&[&args[..], &["--seeds", "1", "--seconds", "2", "--keep-runs"]].concat(), &out);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    // Point 3 is the camera at 640 pixels.
+    let alone = tmp.path().join("alone");
+    let set = ["--set", "render.flow=image", "--set", "camera.pixels=640", "--set", "duration=2", "--no-report"];
+    sim(&[&["turtlebot-5", "--seed", "1"][..], &set[..]].concat(), &alone);
+    assert_same_run(&out.join("runs/p3-s1"), &alone);
+    // The analytic points do not use the camera, so its pixels change nothing there; the
+    // camera's do.
+    let runs = results(&out);
+    let tail = |row: &str| row.split(',').skip(4).collect::<Vec<_>>().join(",");
+    assert_eq!(tail(&runs[1]), tail(&runs[2]), "{runs:?}");
+    assert_ne!(tail(&runs[3]), tail(&runs[4]), "{runs:?}");
+}
+
+#[test]
 fn an_interrupted_sweep_resumes_to_the_results_of_an_uninterrupted_one() {
     let tmp = tempfile::tempdir().unwrap();
     let args =

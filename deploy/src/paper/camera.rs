@@ -7,7 +7,7 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 use stmr_agent::perception::camera::{Eye, StmdAgreement};
-use stmr_agent::perception::{Panorama, stmd};
+use stmr_agent::perception::{Panorama, pixel_of, stmd};
 use stmr_config::scenario::FlowForm;
 use stmr_monitor::plot::{LinePlot, Panel, PlotError, Series, grid_plot};
 use stmr_proto::PoseFrame;
@@ -111,6 +111,9 @@ struct Replay {
     azimuths: Vec<f64>,
     analytic_ring: Vec<f64>,
     measured_ring: Vec<f64>,
+    /// The measured ring on the pixels that image a neighbour (the STMD's candidates), `NaN`
+    /// elsewhere.
+    candidates: Vec<f64>,
     /// (t, analytic peak |flow|, measured peak |flow|)
     peaks: Vec<(f64, f64, f64)>,
 }
@@ -127,6 +130,7 @@ fn replay(run: &RunData, at: f64) -> Option<Replay> {
         azimuths: truth.azimuths().to_vec(),
         analytic_ring: Vec::new(),
         measured_ring: Vec::new(),
+        candidates: Vec::new(),
         peaks: Vec::new(),
     };
     for (k, poses) in run.poses.iter().enumerate() {
@@ -146,6 +150,10 @@ fn replay(run: &RunData, at: f64) -> Option<Replay> {
         if out.analytic_ring.is_empty() && t >= at - 1e-9 {
             out.analytic_ring = truth.ring_flow().to_vec();
             out.measured_ring = eye.measured().to_vec();
+            out.candidates = vec![f64::NAN; out.measured_ring.len()];
+            for x in seen.samples() {
+                out.candidates[pixel_of(x.gamma, out.measured_ring.len())] = x.flow;
+            }
         }
     }
     Some(out)
@@ -167,6 +175,7 @@ pub fn figure(runs: &Runs, dir: &Path) -> Result<Option<PathBuf>, PlotError> {
         series: vec![
             series("analytic (physical)", &r.azimuths, &r.analytic_ring),
             series("measured (Farnebäck on the image)", &r.azimuths, &r.measured_ring),
+            series("measured, on the pixels that image a neighbour", &r.azimuths, &r.candidates),
         ],
     };
     let t: Vec<f64> = r.peaks.iter().map(|p| p.0).collect();
