@@ -34,28 +34,51 @@ pub struct Texture {
     /// Mean intensity (0…1).
     pub level: f64,
     /// (cycles per turn, amplitude, phase) of each component.
-    pub waves: Vec<(f64, f64, f64)>,
+    waves: Vec<(f64, f64, f64)>,
+    /// The texture sampled at TABLE + 1 azimuths over a turn, read with linear interpolation
+    /// (error below 2·10⁻⁴ of the amplitude for 24 cycles a turn, well under one 8-bit level).
+    table: Vec<f64>,
 }
+
+/// Samples of a wall texture's table over one turn.
+const TABLE: usize = 8192;
 
 impl Texture {
     /// `count` sinusoids of 2…`max_cycles` cycles per turn with amplitudes summing to
     /// `amplitude`, drawn from `rng`; no waves when `amplitude` is 0 (a blank wall).
     pub fn seeded<R: Rng + ?Sized>(level: f64, amplitude: f64, count: usize, max_cycles: u32, rng: &mut R) -> Self {
         if amplitude == 0.0 || count == 0 {
-            return Self { level, waves: Vec::new() };
+            return Self { level, waves: Vec::new(), table: Vec::new() };
         }
         let each = amplitude / count as f64;
-        let waves = (0..count)
+        let waves: Vec<(f64, f64, f64)> = (0..count)
             .map(|_| {
                 let cycles = f64::from(rng.random_range(2..=max_cycles.max(2)));
                 (cycles, each, rng.random_range(0.0..TAU))
             })
             .collect();
-        Self { level, waves }
+        let exact = |alpha: f64| level + waves.iter().map(|&(c, a, p)| a * (c * alpha + p).sin()).sum::<f64>();
+        let table = (0..=TABLE).map(|i| exact(i as f64 * TAU / TABLE as f64)).collect();
+        Self { level, waves, table }
     }
 
-    fn at(&self, alpha: f64) -> f64 {
-        self.level + self.waves.iter().map(|&(c, a, p)| a * (c * alpha + p).sin()).sum::<f64>()
+    /// The components: (cycles per turn, amplitude, phase).
+    #[must_use]
+    pub fn waves(&self) -> &[(f64, f64, f64)] {
+        &self.waves
+    }
+
+    /// Intensity at world azimuth `alpha`.
+    #[must_use]
+    pub fn at(&self, alpha: f64) -> f64 {
+        if self.table.is_empty() {
+            return self.level;
+        }
+        let u = alpha.rem_euclid(TAU) * (TABLE as f64 / TAU);
+        #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)] // 0 ≤ u ≤ TABLE
+        let i = (u as usize).min(TABLE - 1);
+        let f = u - i as f64;
+        self.table[i] * (1.0 - f) + self.table[i + 1] * f
     }
 }
 
@@ -68,6 +91,30 @@ pub struct Look {
     pub stripes: f64,
     /// Stripe cycles around the body.
     pub cycles: f64,
+}
+
+impl Look {
+    /// cos(cycles·φ) at the point (dx, dy) from the centre of a body of radius `radius` and
+    /// heading `theta`, φ its angle in the body's frame: by Chebyshev's recurrence on cos φ for a
+    /// whole number of cycles, else from the angle.
+    fn stripe_at(&self, dx: f64, dy: f64, theta: f64, radius: f64) -> f64 {
+        let whole = self.cycles.fract() == 0.0 && (0.0..=64.0).contains(&self.cycles);
+        if !whole {
+            return (self.cycles * (dy.atan2(dx) - theta)).cos();
+        }
+        let x = ((dx * theta.cos() + dy * theta.sin()) / radius).clamp(-1.0, 1.0);
+        // T₀ = 1, T₁ = x, Tₙ₊₁ = 2x·Tₙ − Tₙ₋₁.
+        let (mut prev, mut t) = (1.0, x);
+        #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)] // whole, 0…64
+        let n = self.cycles as usize;
+        if n == 0 {
+            return 1.0;
+        }
+        for _ in 1..n {
+            (prev, t) = (t, 2.0 * x * t - prev);
+        }
+        t
+    }
 }
 
 /// One camera: a ring of P pixels and what it sees.
@@ -134,13 +181,19 @@ impl LineCamera {
             }
         }
         let mut image = vec![0.0; p];
+        // The rays of a pixel are `step` apart: the first one's direction exactly, the others
+        // by rotating it (a few ulps from exact over a pixel).
+        let step = width / s as f64;
+        let (cs, ss) = (step.cos(), step.sin());
         for (k, px) in image.iter_mut().enumerate() {
-            let start = pixel_azimuth(k, p) - width / 2.0;
+            let first = viewer.theta + pixel_azimuth(k, p) - width / 2.0 + 0.5 * step;
+            let (mut ux, mut uy) = (first.cos(), first.sin());
             let mut sum = 0.0;
             for j in 0..s {
-                let gamma = start + (j as f64 + 0.5) * width / s as f64;
-                let alpha = viewer.theta + gamma;
-                let (ux, uy) = (alpha.cos(), alpha.sin());
+                if j > 0 {
+                    (ux, uy) = (ux * cs - uy * ss, ux * ss + uy * cs);
+                }
+                let alpha = first + j as f64 * step;
                 // Nearest hit along the ray.
                 let mut best: Option<(f64, &Pose, Look)> = None;
                 for &(o, l) in bucket[k].iter().map(|&i| &discs[i]) {
@@ -162,9 +215,7 @@ impl LineCamera {
                     None => self.walls.at(alpha),
                     Some((t, o, l)) => {
                         let (qx, qy) = (viewer.x + t * ux, viewer.y + t * uy);
-                        // The angle of the hit point on the body, in the body's frame.
-                        let phi = (qy - o.y).atan2(qx - o.x) - o.theta;
-                        l.level + l.stripes * (l.cycles * phi).cos()
+                        l.level + l.stripes * l.stripe_at(qx - o.x, qy - o.y, o.theta, self.radius)
                     }
                 };
             }
@@ -225,12 +276,15 @@ impl Default for LkParams {
 
 /// Sample of the ring `image` at the fractional pixel `x` (linear interpolation, wrapping).
 pub(super) fn sample(image: &[f64], x: f64) -> f64 {
-    let n = image.len() as f64;
-    let x = x.rem_euclid(n);
-    #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)] // 0 ≤ x < n
-    let i = x.floor() as usize % image.len();
-    let f = x - x.floor();
-    image[i] * (1.0 - f) + image[(i + 1) % image.len()] * f
+    let n = image.len();
+    let nf = n as f64;
+    // Most samples are already on the ring: skip the modulo then.
+    let x = if (0.0..nf).contains(&x) { x } else { x.rem_euclid(nf) };
+    #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)] // 0 ≤ x < n (NaN gives 0)
+    let i = (x as usize).min(n - 1);
+    let f = x - i as f64;
+    let j = if i + 1 == n { 0 } else { i + 1 };
+    image[i] * (1.0 - f) + image[j] * f
 }
 
 /// Half resolution: blur by ½-1-½ (wrapping), then every second pixel.
@@ -689,6 +743,29 @@ mod tests {
                 let slow = cam.render_with(viewer, &at, striped, &mut quiet, false);
                 assert_eq!(fast, slow, "P = {pixels}, viewer {}", viewer.agent);
             }
+        }
+    }
+
+    #[test]
+    fn stripes_by_chebyshev_are_the_cosine_of_the_body_angle() {
+        for cycles in [1.0, 2.0, 5.0, 6.0] {
+            let look = Look { level: 0.3, stripes: 0.1, cycles };
+            for i in 0..50 {
+                let (phi, theta) = (f64::from(i) * 0.37 - 3.0, f64::from(i) * 0.11 - 1.0);
+                let (dx, dy) = (0.1 * (phi + theta).cos(), 0.1 * (phi + theta).sin());
+                let want = (cycles * phi).cos();
+                assert!((look.stripe_at(dx, dy, theta, 0.1) - want).abs() < 1e-9, "{cycles} cycles at φ = {phi}");
+            }
+        }
+    }
+
+    #[test]
+    fn the_wall_table_reads_the_texture_within_a_fraction_of_a_grey_level() {
+        let walls = camera(90).walls;
+        for i in 0..10_000 {
+            let alpha = f64::from(i) * 0.001_37 - 7.0;
+            let exact = walls.level + walls.waves().iter().map(|&(c, a, p)| a * (c * alpha + p).sin()).sum::<f64>();
+            assert!((walls.at(alpha) - exact).abs() < 1e-4, "at {alpha}");
         }
     }
 

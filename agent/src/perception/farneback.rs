@@ -56,26 +56,32 @@ fn expansion_kernels(n: usize, sigma: f64) -> (Vec<f64>, Vec<f64>) {
 fn expand(image: &[f64], kb: &[f64], ka: &[f64]) -> (Vec<f64>, Vec<f64>) {
     let m = image.len();
     let n = kb.len() / 2;
-    let mut b = vec![0.0; m];
-    let mut a = vec![0.0; m];
-    for k in 0..m {
+    // The ring with n pixels of wrap-around on each side, so the taps need no modulo.
+    let padded: Vec<f64> = (0..m + 2 * n).map(|i| image[(i + m * (n / m + 1) - n) % m]).collect();
+    let mut b = Vec::with_capacity(m);
+    let mut a = Vec::with_capacity(m);
+    for window in padded.windows(2 * n + 1) {
         let (mut sb, mut sa) = (0.0, 0.0);
-        for (j, (wb, wa)) in kb.iter().zip(ka).enumerate() {
-            let f = image[(k + m * (n + 1) + j - n) % m];
+        for ((f, wb), wa) in window.iter().zip(kb).zip(ka) {
             sb += wb * f;
             sa += wa * f;
         }
-        b[k] = sb;
-        a[k] = sa;
+        b.push(sb);
+        a.push(sa);
     }
     (b, a)
 }
 
-/// Box sum over `window` pixels centred on each pixel of the ring.
-fn box_sum(values: &[f64], window: usize) -> Vec<f64> {
+/// Box sum over `window` pixels centred on each pixel of the ring (a running sum).
+fn box_sum(values: &[f64], window: usize, out: &mut Vec<f64>) {
     let m = values.len();
     let half = (window.max(1) / 2).min(m.saturating_sub(1) / 2);
-    (0..m).map(|k| (0..=2 * half).map(|j| values[(k + m + j - half) % m]).sum::<f64>()).collect()
+    out.clear();
+    let mut acc: f64 = (0..=2 * half).map(|j| values[(m + j - half) % m]).sum();
+    for k in 0..m {
+        out.push(acc);
+        acc += values[(k + half + 1) % m] - values[(k + m - half) % m];
+    }
 }
 
 /// Flow (pixels per frame, towards higher indices) at every pixel of the ring from `prev` to
@@ -106,9 +112,9 @@ pub fn farneback(prev: &[f64], next: &[f64], params: FarnebackParams) -> Vec<f64
         }
         let (b1, a1) = expand(p, &kb, &ka);
         let (b2, a2) = expand(q, &kb, &ka);
+        let (mut aa, mut ab) = (vec![0.0; m], vec![0.0; m]);
+        let (mut saa, mut sab) = (Vec::with_capacity(m), Vec::with_capacity(m));
         for _ in 0..params.iterations.max(1) {
-            let mut aa = vec![0.0; m];
-            let mut ab = vec![0.0; m];
             for k in 0..m {
                 let x = k as f64 + flow[k];
                 let (a2x, b2x) = (sample(&a2, x), sample(&b2, x));
@@ -117,7 +123,8 @@ pub fn farneback(prev: &[f64], next: &[f64], params: FarnebackParams) -> Vec<f64
                 aa[k] = a * a;
                 ab[k] = a * db;
             }
-            let (saa, sab) = (box_sum(&aa, params.window), box_sum(&ab, params.window));
+            box_sum(&aa, params.window, &mut saa);
+            box_sum(&ab, params.window, &mut sab);
             for k in 0..m {
                 // A tiny floor keeps a blank window from dividing by zero; such a window is
                 // marked unsolvable at the finest level.
