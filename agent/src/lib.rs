@@ -18,7 +18,7 @@ use stmr_config::random::{Stream, stream_seed};
 use stmr_config::scenario::{FlowForm, Limits, Render};
 use stmr_proto::{AgentId, AttentionReport, PoseFrame, VelocityCommand};
 
-use controllers::{ControlLaw, Tick};
+use controllers::{ControlLaw, Sight, Tick};
 use dwell::DwellGate;
 use perception::camera::Eye;
 use perception::{Panorama, Scene};
@@ -144,8 +144,8 @@ impl Agent {
         };
         let me = frame.get(self.id).ok_or(AgentError::MissingSelf { agent: self.id, tick: frame.tick })?;
         let scene = if self.sensor.is_some() { None } else { scene };
-        let eye = self.eye.as_mut();
-        let mut tick = Tick::new(me, frame, self.dt, elapsed, &mut self.rng, &mut self.panorama, eye, scene);
+        let sight = Sight { panorama: &mut self.panorama, eye: self.eye.as_mut(), scene };
+        let mut tick = Tick::new(me, frame, self.dt, elapsed, &mut self.rng, sight);
         let steer = self.law.decide(&mut tick);
         let (v, omega) = self.limits.saturate(steer.v, steer.omega);
         Ok(Decision {

@@ -90,6 +90,15 @@ pub struct Tick<'a> {
     peak: Option<Option<Sample>>,
 }
 
+/// What an agent perceives with: its retina, its camera when the flow is measured on images,
+/// and the grid over the frame its caller shares, if any.
+#[derive(Debug)]
+pub(crate) struct Sight<'a> {
+    pub(crate) panorama: &'a mut Panorama,
+    pub(crate) eye: Option<&'a mut Eye>,
+    pub(crate) scene: Option<&'a Scene>,
+}
+
 impl<'a> Tick<'a> {
     pub(crate) fn new(
         me: &'a Pose,
@@ -97,10 +106,9 @@ impl<'a> Tick<'a> {
         dt: f64,
         elapsed: f64,
         rng: &'a mut ChaCha8Rng,
-        panorama: &'a mut Panorama,
-        eye: Option<&'a mut Eye>,
-        scene: Option<&'a Scene>,
+        sight: Sight<'a>,
     ) -> Self {
+        let Sight { panorama, eye, scene } = sight;
         Self { me, frame, dt, elapsed, rng, panorama, eye, scene, rendered: false, peak: None }
     }
 

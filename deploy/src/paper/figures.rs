@@ -221,7 +221,7 @@ pub fn draw_all(runs: &Runs, dir: &Path) -> Result<Vec<PathBuf>, PlotError> {
     let panels = [banded(&runs.pursuit_camera, "Pure pursuit"), banded(&runs.camouflage_camera, "Motion camouflage")];
     save(
         "turtlebot-camera-trials",
-        "Turtlebot experiment, simulated with camera perception (flow measured on images) — mean trajectories, grey: RMS spread",
+        "Turtlebot experiment with camera perception, simulated — mean trajectories, grey: RMS spread",
         &panels,
         2,
     )?;
