@@ -503,13 +503,14 @@ impl Eye {
         let look = self.look;
         let image = self.camera.render(viewer, others, |_| look, &mut self.rng);
         self.measured = match &self.last {
-            Some((_, t0, prev)) => {
+            // A second frame of the same tick has no interval to measure over.
+            Some((_, t0, prev)) if tick > *t0 => {
                 let seconds = (tick - t0) as f64 * self.dt;
                 let turn = if self.derotate { viewer.omega } else { 0.0 };
                 let per_pixel = TAU / image.len() as f64 / seconds;
                 self.method.flow(prev, &image).iter().map(|u| u * per_pixel + turn).collect()
             }
-            None => Vec::new(),
+            _ => Vec::new(),
         };
         let frame = self.frame_of(tick);
         self.last = Some((frame, tick, image));
