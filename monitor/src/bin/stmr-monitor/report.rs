@@ -12,6 +12,7 @@ use std::process::ExitCode;
 
 use anyhow::Context;
 use stmr_config::Scenario;
+use stmr_config::scenario::{FlowAlgorithm, FlowForm, RenderModel};
 use stmr_metrics::{MetricsRow, Tracker};
 use stmr_monitor::plot::{LinePlot, PlotError, Series, Trajectory, line_plot, step_plot, trajectory_plot};
 use stmr_proto::{AgentId, EdgeWeight};
@@ -287,9 +288,27 @@ fn markdown(r: &Recomputed, args: &ReportArgs, damage: Option<&LogError>) -> Str
         }
         None => {}
     }
+    let perception = match (s.render.model, s.render.flow) {
+        (_, FlowForm::Image) => format!(
+            "optic flow measured on {}-pixel camera lines at {} Hz by {}",
+            s.camera.pixels,
+            s.camera.rate,
+            match s.camera.algorithm {
+                FlowAlgorithm::Farneback => "Farnebäck",
+                FlowAlgorithm::LucasKanade => "Lucas–Kanade",
+            }
+        ),
+        (model, form) => {
+            let form = if form == FlowForm::Printed { "Eq. 2 (as printed)" } else { "physical" };
+            match model {
+                RenderModel::Point => format!("{form} optic flow of point neighbours"),
+                RenderModel::Disc => format!("{form} optic flow of discs on a {}-pixel ring", s.render.pixels),
+            }
+        }
+    };
     let _ = writeln!(
         md,
-        "\n{} agents, controller `{}`, dt = {} s, {} ticks recorded. Graph edges weighted by {}.\n",
+        "\n{} agents, controller `{}`, {perception}, dt = {} s, {} ticks recorded. Graph edges weighted by {}.\n",
         s.agents,
         s.controller.kind.name(),
         s.dt,
