@@ -7,8 +7,9 @@ the horizontal flow (pixels per frame) of each pair's pixel k.
 A ring has no border, and OpenCV's images do: each line is tiled three times side by side and the
 middle copy's flow is kept, so every pixel of the ring has the neighbours it has on the ring.
 OpenCV's Farnebäck solves for a 2-D displacement, and an image constant along y leaves its y
-equations empty (it then returns almost no flow at all): the line gets rows, each the line plus a
-fixed vertical texture V(y). Moving the line by d moves that image by (d, 0) exactly, since
+equations empty: it then returns no flow at all (a line shifted by 2 pixels, one row or 31 equal
+rows, gave a median below 1e-9 pixel). So the line gets rows, each the line plus a fixed vertical
+texture V(y). Moving the line by d moves that image by (d, 0) exactly, since
 I(x − d, y) = L(x − d) + V(y).
 """
 

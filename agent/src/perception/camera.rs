@@ -298,6 +298,21 @@ pub(super) fn downsample(image: &[f64]) -> Vec<f64> {
         .collect()
 }
 
+/// The pyramids of two rings, finest first: `levels` levels in all, each half the one before
+/// ([`downsample`]), stopping before a level would be shorter than `shortest` pixels.
+pub(super) fn pyramid(prev: &[f64], next: &[f64], levels: usize, shortest: usize) -> Vec<(Vec<f64>, Vec<f64>)> {
+    let mut out = vec![(prev.to_vec(), next.to_vec())];
+    while out.len() < levels {
+        let (a, b) = &out[out.len() - 1];
+        if a.len() / 2 < shortest {
+            break;
+        }
+        let coarser = (downsample(a), downsample(b));
+        out.push(coarser);
+    }
+    out
+}
+
 /// Flow (pixels per frame, CCW positive: towards higher pixel indices) at every pixel of the
 /// ring from `prev` to `next`; `NaN` where the window lacks texture.
 #[must_use]
@@ -306,16 +321,7 @@ pub fn lucas_kanade(prev: &[f64], next: &[f64], params: LkParams) -> Vec<f64> {
     if n < 4 || next.len() != n {
         return vec![f64::NAN; n];
     }
-    // Pyramids, finest first; stop before a level gets too short for its window.
-    let mut pyramid = vec![(prev.to_vec(), next.to_vec())];
-    while pyramid.len() < params.levels.max(1) {
-        let (a, b) = &pyramid[pyramid.len() - 1];
-        if a.len() / 2 < 16 {
-            break;
-        }
-        let next_level = (downsample(a), downsample(b));
-        pyramid.push(next_level);
-    }
+    let pyramid = pyramid(prev, next, params.levels.max(1), 16);
     #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)] // small and positive
     let half = (3.0 * params.window.max(0.1)).ceil() as usize;
     let weights: Vec<f64> = (0..=half).map(|d| (-0.5 * (d as f64 / params.window).powi(2)).exp()).collect();

@@ -11,7 +11,7 @@
 //! `iterations` times and run coarse to fine over a pyramid of `levels` halvings, as OpenCV does
 //! with `pyr_scale` = 0.5 (its `levels` counts the extra layers the same way).
 
-use super::camera::{downsample, sample};
+use super::camera::{pyramid, sample};
 
 /// Farnebäck's settings; the defaults are `opencv_apps`' (OpenCV's `fback` sample): pyramid
 /// scale 0.5, 3 levels, window 15, 3 iterations, poly_n 5, poly_sigma 1.2.
@@ -92,15 +92,7 @@ pub fn farneback(prev: &[f64], next: &[f64], params: FarnebackParams) -> Vec<f64
     if n < 8 || next.len() != n {
         return vec![f64::NAN; n];
     }
-    let mut pyramid = vec![(prev.to_vec(), next.to_vec())];
-    while pyramid.len() <= params.levels {
-        let (a, b) = &pyramid[pyramid.len() - 1];
-        if a.len() / 2 < 2 * (params.poly_n + 1) {
-            break;
-        }
-        let next_level = (downsample(a), downsample(b));
-        pyramid.push(next_level);
-    }
+    let pyramid = pyramid(prev, next, params.levels + 1, 2 * (params.poly_n + 1));
     let (kb, ka) = expansion_kernels(params.poly_n.max(1), params.poly_sigma.max(0.1));
     let mut flow = vec![0.0; pyramid[pyramid.len() - 1].0.len()];
     let mut solvable = vec![true; n];

@@ -635,7 +635,8 @@ fn connectivity_headings(runs: &Runs) -> Vec<Claim> {
 }
 
 /// The Turtlebot claims for both perception models, each camera claim (`<id>.camera`: flow
-/// measured on rendered images) right after its analytic one.
+/// measured on rendered images) right after its analytic one (and after the row that tests the
+/// analytic one as written, when it was revised: that row stays right below what it replaces).
 fn turtlebot(runs: &Runs) -> Vec<Claim> {
     let analytic = turtlebot_with(
         &runs.pursuit,
@@ -651,7 +652,19 @@ fn turtlebot(runs: &Runs) -> Vec<Claim> {
         "Fig. STMD_exp (Turtlebots, simulated, camera)",
         "flow measured on 640-pixel lines at 20 fps by Farnebäck; camera noise σ 0.01",
     );
-    analytic.into_iter().zip(camera).flat_map(|(a, c)| [a, c]).collect()
+    groups(analytic).into_iter().zip(groups(camera)).flat_map(|(a, c)| a.into_iter().chain(c)).collect()
+}
+
+/// `claims` cut into groups: each claim with the rows that replace it.
+fn groups(claims: Vec<Claim>) -> Vec<Vec<Claim>> {
+    let mut out: Vec<Vec<Claim>> = Vec::new();
+    for c in claims {
+        match out.last_mut() {
+            Some(group) if c.replaces.is_some() => group.push(c),
+            _ => out.push(vec![c]),
+        }
+    }
+    out
 }
 
 fn turtlebot_with(pursuit: &[RunData], camouflage: &[RunData], suffix: &str, fig: &str, how: &str) -> Vec<Claim> {
