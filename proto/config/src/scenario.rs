@@ -394,8 +394,8 @@ pub enum FlowAlgorithm {
 pub struct Camera {
     /// P, pixels of the panoramic line (replaces `render.pixels`).
     pub pixels: u32,
-    /// Frame rate (Hz), at most 1/dt: a frame is taken at the first tick of each frame period
-    /// and the flow it gives is held until the next.
+    /// Frame rate (Hz), at most 1/dt when the camera is used: a frame is taken at the first
+    /// tick of each frame period and the flow it gives is held until the next.
     pub rate: f64,
     /// Rays per pixel (pixel-area antialiasing).
     pub oversample: u32,
@@ -772,7 +772,9 @@ impl Scenario {
             return Err(Invalid::new("camera.pixels", format!("must be in 16..=65536, got {}", c.pixels)));
         }
         positive("camera.rate", c.rate)?;
-        if c.rate * self.dt > 1.0 + 1e-9 {
+        // Only a camera in use has to keep up with the ticks (the defaults' 20 Hz does not fit a
+        // scenario of dt = 0.1 s that never looks through it).
+        if self.render.flow == FlowForm::Image && c.rate * self.dt > 1.0 + 1e-9 {
             return Err(Invalid::new(
                 "camera.rate",
                 format!("must be at most 1/dt = {} Hz (a frame is taken at a tick), got {}", 1.0 / self.dt, c.rate),
@@ -939,6 +941,11 @@ pub(crate) mod tests {
         assert_eq!(e.field.as_deref(), Some("camera.rate"), "{e}");
         assert_eq!(e.line, Some(text.lines().position(|l| l.starts_with("rate")).unwrap() + 1), "{e}");
         assert!(e.message.contains("at most 1/dt = 20 Hz"), "{e}");
+        // Unused, the camera need not keep up with the ticks.
+        let analytic = fast.replace("flow = \"image\"", "flow = \"physical\"");
+        assert_eq!(Scenario::from_toml_str(&analytic, "cam.toml").unwrap().camera.rate, 40.0);
+        let slow_ticks = MINIMAL.replace("dt = 0.05", "dt = 0.1");
+        assert_eq!(Scenario::from_toml_str(&slow_ticks, "slow.toml").unwrap().camera.rate, 20.0);
         let e = Scenario::from_toml_str(&text.replace("lucas-kanade", "horn-schunck"), "cam.toml").unwrap_err();
         assert_eq!(e.field.as_deref(), Some("camera.algorithm"), "{e}");
         let e = Scenario::from_toml_with_overrides(&text, "cam.toml", &["camera.window=0".into()]).unwrap_err();
