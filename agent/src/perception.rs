@@ -1,4 +1,6 @@
-//! Perception: the agent's 360° panorama, the optic flow on it, and the STMD.
+//! Perception: the agent's 360° panorama, the optic flow on it, and the STMD. The flow is
+//! computed from the neighbours' poses here, or measured on rendered camera images by
+//! [`camera`] (`render.flow = "image"`, with [`farneback`] or Lucas–Kanade).
 //!
 //! Conventions (SPEC §5): world frame x, y (m), heading θ CCW from +x; body azimuth γ CCW from the
 //! heading, wrapped to (−π, π]; pixel k of P sits at γ_k = −π + (k + ½)·2π/P. Flow is the angular
