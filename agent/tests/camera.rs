@@ -174,3 +174,28 @@ fn a_turning_viewer_measures_minus_its_turn_rate_on_still_neighbours_unless_it_d
         }
     }
 }
+
+#[test]
+fn laws_that_do_not_look_decide_the_same_with_a_camera_and_ma_wfi_integrates_its_measured_ring() {
+    for kind in ["vicsek", "cucker-smale", "none"] {
+        let analytic = scenario(&format!("[controller]\nkind = \"{kind}\"\n"));
+        let mut camera = analytic.clone();
+        camera.render.flow = stmr_config::scenario::FlowForm::Image;
+        assert_eq!(run(&analytic), run(&camera), "{kind}");
+    }
+    let s = scenario("[controller]\nkind = \"ma-wfi\"\n[render]\nflow = \"image\"\n");
+    let decisions = run(&s);
+    let all = || decisions.iter().flatten();
+    assert!(all().all(|d| d.command.omega.is_finite() && d.command.v.is_finite()));
+    // From the second frame on every agent sees some of the other four on its ring (one may
+    // hide another), and turns.
+    let mut seen = [0usize; 5];
+    for d in all().skip(5) {
+        seen[d.attention.edges.len()] += 1;
+    }
+    assert_eq!(seen[0], 0, "{seen:?}");
+    assert!(all().filter(|d| d.command.omega != 0.0).count() as f64 >= 0.9 * all().count() as f64);
+    let mut analytic = s.clone();
+    analytic.render.flow = stmr_config::scenario::FlowForm::Physical;
+    assert_ne!(run(&analytic), decisions, "MA-WFI's ring is the measured one");
+}
