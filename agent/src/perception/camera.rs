@@ -25,7 +25,7 @@ use stmr_config::random::{Stream, gaussian, stream_seed};
 use stmr_config::scenario::{FlowAlgorithm, FlowForm, RenderModel};
 use stmr_proto::{AgentId, Pose, PoseFrame};
 
-use super::farneback::{FarnebackParams, farneback};
+use super::farneback::{Expansion, FarnebackParams, farneback, flow_between};
 use super::{Panorama, pixel_azimuth};
 
 /// The walls' texture: a few seeded sinusoids over the world azimuth α, plus the mean level.
@@ -425,6 +425,8 @@ pub struct Eye {
     rng: ChaCha8Rng,
     /// The last frame: its frame number, its tick and its image.
     last: Option<(u64, u64, Vec<f64>)>,
+    /// The last frame's Farnebäck expansion (Farnebäck only): each frame is expanded once.
+    expanded: Option<Expansion>,
     /// Flow (rad/s) measured at the last frame; empty before the second.
     measured: Vec<f64>,
 }
@@ -470,6 +472,7 @@ impl Eye {
             derotate: c.derotate,
             rng: ChaCha8Rng::seed_from_u64(stream_seed(seed, Stream::Camera, id)),
             last: None,
+            expanded: None,
             measured: Vec::new(),
         })
     }
@@ -508,13 +511,22 @@ impl Eye {
     pub fn capture(&mut self, tick: u64, viewer: &Pose, others: &[Pose], panorama: &mut Panorama) {
         let look = self.look;
         let image = self.camera.render(viewer, others, |_| look, &mut self.rng);
-        self.measured = match &self.last {
-            // A second frame of the same tick has no interval to measure over.
-            Some((_, t0, prev)) if tick > *t0 => {
-                let seconds = (tick - t0) as f64 * self.dt;
+        // A second frame of the same tick has no interval to measure over.
+        let since = self.last.as_ref().filter(|(_, t0, _)| tick > *t0).map(|(_, t0, prev)| (tick - t0, prev));
+        let pixels = match self.method {
+            Method::Farneback(params) => {
+                let expanded = Expansion::new(&image, params);
+                let flow = since.and(self.expanded.as_ref()).map(|prev| flow_between(prev, &expanded, params));
+                self.expanded = Some(expanded);
+                flow
+            }
+            Method::LucasKanade(params) => since.map(|(_, prev)| lucas_kanade(prev, &image, params)),
+        };
+        self.measured = match (pixels, since) {
+            (Some(flow), Some((ticks, _))) => {
+                let per_pixel = TAU / image.len() as f64 / (ticks as f64 * self.dt);
                 let turn = if self.derotate { viewer.omega } else { 0.0 };
-                let per_pixel = TAU / image.len() as f64 / seconds;
-                self.method.flow(prev, &image).iter().map(|u| u * per_pixel + turn).collect()
+                flow.iter().map(|u| u * per_pixel + turn).collect()
             }
             _ => Vec::new(),
         };

@@ -11,7 +11,7 @@
 //! `iterations` times and run coarse to fine over a pyramid of `levels` halvings, as OpenCV does
 //! with `pyr_scale` = 0.5 (its `levels` counts the extra layers the same way).
 
-use super::camera::{pyramid, sample};
+use super::camera::{downsample, sample};
 
 /// Farnebäck's settings; the defaults are `opencv_apps`' (OpenCV's `fback` sample): pyramid
 /// scale 0.5, 3 levels, window 15, 3 iterations, poly_n 5, poly_sigma 1.2.
@@ -84,26 +84,62 @@ fn box_sum(values: &[f64], window: usize, out: &mut Vec<f64>) {
     }
 }
 
+/// One image's polynomial expansion at every level of its pyramid, finest first: each pixel's
+/// (b, a). A camera keeps its last frame's, which is the `prev` of the next flow it measures.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Expansion {
+    levels: Vec<(Vec<f64>, Vec<f64>)>,
+}
+
+impl Expansion {
+    /// The expansion of the ring `image` under `params` (its levels, `poly_n`, `poly_sigma`): up
+    /// to `levels` halvings, stopping before a level would hold fewer than 2·(`poly_n` + 1)
+    /// pixels.
+    #[must_use]
+    pub fn new(image: &[f64], params: FarnebackParams) -> Self {
+        let (kb, ka) = expansion_kernels(params.poly_n.max(1), params.poly_sigma.max(0.1));
+        let mut levels = Vec::new();
+        let mut level = image.to_vec();
+        loop {
+            levels.push(expand(&level, &kb, &ka));
+            if levels.len() > params.levels || level.len() / 2 < 2 * (params.poly_n + 1) {
+                return Self { levels };
+            }
+            level = downsample(&level);
+        }
+    }
+
+    /// Pixels of the finest level.
+    fn pixels(&self) -> usize {
+        self.levels.first().map_or(0, |(b, _)| b.len())
+    }
+}
+
 /// Flow (pixels per frame, towards higher indices) at every pixel of the ring from `prev` to
 /// `next`; `NaN` where the window's Σ A² is too small to solve.
 #[must_use]
 pub fn farneback(prev: &[f64], next: &[f64], params: FarnebackParams) -> Vec<f64> {
-    let n = prev.len();
-    if n < 8 || next.len() != n {
+    if prev.len() < 8 || next.len() != prev.len() {
+        return vec![f64::NAN; prev.len()];
+    }
+    flow_between(&Expansion::new(prev, params), &Expansion::new(next, params), params)
+}
+
+/// [`farneback`] from the two images' expansions (made with the same `params`).
+#[must_use]
+pub fn flow_between(prev: &Expansion, next: &Expansion, params: FarnebackParams) -> Vec<f64> {
+    let n = prev.pixels();
+    if n < 8 || next.pixels() != n || next.levels.len() != prev.levels.len() {
         return vec![f64::NAN; n];
     }
-    let pyramid = pyramid(prev, next, params.levels + 1, 2 * (params.poly_n + 1));
-    let (kb, ka) = expansion_kernels(params.poly_n.max(1), params.poly_sigma.max(0.1));
-    let mut flow = vec![0.0; pyramid[pyramid.len() - 1].0.len()];
+    let mut flow = vec![0.0; prev.levels[prev.levels.len() - 1].0.len()];
     let mut solvable = vec![true; n];
-    for (level, (p, q)) in pyramid.iter().enumerate().rev() {
-        let m = p.len();
+    for (level, ((b1, a1), (b2, a2))) in prev.levels.iter().zip(&next.levels).enumerate().rev() {
+        let m = b1.len();
         if flow.len() != m {
             // Coarse pixel j is centred on fine pixel 2j.
             flow = (0..m).map(|k| 2.0 * sample(&flow, k as f64 / 2.0)).collect();
         }
-        let (b1, a1) = expand(p, &kb, &ka);
-        let (b2, a2) = expand(q, &kb, &ka);
         let (mut aa, mut ab) = (vec![0.0; m], vec![0.0; m]);
         let (mut saa, mut sab) = (Vec::with_capacity(m), Vec::with_capacity(m));
         for _ in 0..params.iterations.max(1) {
