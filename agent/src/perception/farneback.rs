@@ -145,7 +145,7 @@ pub fn flow_between(prev: &Expansion, next: &Expansion, params: FarnebackParams)
         for _ in 0..params.iterations.max(1) {
             for k in 0..m {
                 let x = k as f64 + flow[k];
-                let (a2x, b2x) = (sample(&a2, x), sample(&b2, x));
+                let (a2x, b2x) = (sample(a2, x), sample(b2, x));
                 let a = 0.5 * (a1[k] + a2x);
                 let db = 0.5 * (b1[k] - b2x) + a * flow[k];
                 aa[k] = a * a;
