@@ -25,7 +25,7 @@ use stmr_config::random::{Stream, gaussian, stream_seed};
 use stmr_config::scenario::{FlowAlgorithm, FlowForm, RenderModel};
 use stmr_proto::{AgentId, Pose, PoseFrame};
 
-use super::farneback::{Expansion, FarnebackParams, farneback, flow_between};
+use super::farneback::{Expansion, FarnebackParams, flow_between};
 use super::{Panorama, pixel_azimuth};
 
 /// The walls' texture: a few seeded sinusoids over the world azimuth α, plus the mean level.
@@ -300,7 +300,7 @@ pub(super) fn downsample(image: &[f64]) -> Vec<f64> {
 
 /// The pyramids of two rings, finest first: `levels` levels in all, each half the one before
 /// ([`downsample`]), stopping before a level would be shorter than `shortest` pixels.
-pub(super) fn pyramid(prev: &[f64], next: &[f64], levels: usize, shortest: usize) -> Vec<(Vec<f64>, Vec<f64>)> {
+fn pyramid(prev: &[f64], next: &[f64], levels: usize, shortest: usize) -> Vec<(Vec<f64>, Vec<f64>)> {
     let mut out = vec![(prev.to_vec(), next.to_vec())];
     while out.len() < levels {
         let (a, b) = &out[out.len() - 1];
@@ -389,17 +389,6 @@ pub fn peak(flow: &[f64]) -> Option<(usize, f64, f64)> {
 pub enum Method {
     Farneback(FarnebackParams),
     LucasKanade(LkParams),
-}
-
-impl Method {
-    /// Flow in pixels per frame from `prev` to `next`.
-    #[must_use]
-    pub fn flow(&self, prev: &[f64], next: &[f64]) -> Vec<f64> {
-        match self {
-            Self::Farneback(p) => farneback(prev, next, *p),
-            Self::LucasKanade(p) => lucas_kanade(prev, next, *p),
-        }
-    }
 }
 
 /// One agent's camera (`render.flow = "image"`): it takes a frame at the first tick of each
@@ -542,8 +531,10 @@ impl Eye {
 /// physical flow of the same disc geometry at the camera's pixels, on the same poses.
 #[derive(Debug, Clone)]
 pub struct StmdAgreement {
-    /// Per agent: its camera, its camera's panorama, its analytic panorama.
-    agents: Vec<(AgentId, Eye, Panorama, Panorama)>,
+    /// Per agent: its camera and its camera's panorama. The panorama's geometric render carries
+    /// the physical flow until the camera writes its measurement over it: the analytic STMD is
+    /// taken in between.
+    agents: Vec<(AgentId, Eye, Panorama)>,
     /// Agent-frames at which the analytic STMD had a candidate and the camera a measured flow.
     pub compared: u64,
     /// Of those, how many picked the same neighbour.
@@ -565,31 +556,26 @@ impl StmdAgreement {
             camera.render.radius = 0.10;
         }
         camera.render.pixels = scenario.camera.pixels;
-        let mut analytic = camera.render.clone();
-        analytic.flow = FlowForm::Physical;
         let agents = (0..scenario.agents)
-            .filter_map(|id| {
-                let eye = Eye::new(id, &camera)?;
-                Some((id, eye, Panorama::new(&camera.render), Panorama::new(&analytic)))
-            })
+            .filter_map(|id| Some((id, Eye::new(id, &camera)?, Panorama::new(&camera.render))))
             .collect();
         Self { agents, compared: 0, agreed: 0, unseen: 0 }
     }
 
     /// Compare on one frame (the frames in tick order).
     pub fn observe(&mut self, frame: &PoseFrame) {
-        for (id, eye, seen, truth) in &mut self.agents {
+        for (id, eye, seen) in &mut self.agents {
             let Some(me) = frame.get(*id) else { continue };
             if !eye.due(frame.tick) {
                 continue;
             }
             seen.render(me, &frame.poses);
+            let want = super::stmd(seen.samples()).map(|s| s.neighbour);
             eye.capture(frame.tick, me, &frame.poses, seen);
             if eye.measured().is_empty() {
                 continue;
             }
-            truth.render(me, &frame.poses);
-            let Some(want) = super::stmd(truth.samples()).map(|s| s.neighbour) else { continue };
+            let Some(want) = want else { continue };
             self.compared += 1;
             match super::stmd(seen.samples()) {
                 Some(got) if got.neighbour == want => self.agreed += 1,
@@ -611,6 +597,7 @@ mod tests {
     #![allow(clippy::unwrap_used)] // test code: a failed unwrap is a failed test
 
     use super::*;
+    use crate::perception::farneback::farneback;
     use crate::perception::{Body, point_flow};
     use rand::SeedableRng;
     use rand_chacha::ChaCha8Rng;

@@ -8,7 +8,6 @@ use std::path::{Path, PathBuf};
 
 use stmr_agent::perception::camera::{Eye, StmdAgreement};
 use stmr_agent::perception::{Panorama, pixel_of, stmd};
-use stmr_config::scenario::FlowForm;
 use stmr_monitor::plot::{LinePlot, Panel, PlotError, Series, grid_plot};
 use stmr_proto::PoseFrame;
 
@@ -123,11 +122,11 @@ fn replay(run: &RunData, at: f64) -> Option<Replay> {
     let mut eye = Eye::new(0, s)?;
     let mut geometry = s.render.clone();
     geometry.pixels = s.camera.pixels;
+    // The geometric render carries the physical flow until the camera writes its measurement
+    // over it: the analytic values are read in between.
     let mut seen = Panorama::new(&geometry);
-    geometry.flow = FlowForm::Physical;
-    let mut truth = Panorama::new(&geometry);
     let mut out = Replay {
-        azimuths: truth.azimuths().to_vec(),
+        azimuths: seen.azimuths().to_vec(),
         analytic_ring: Vec::new(),
         measured_ring: Vec::new(),
         candidates: Vec::new(),
@@ -138,17 +137,19 @@ fn replay(run: &RunData, at: f64) -> Option<Replay> {
         if !eye.due(k as u64) {
             continue;
         }
+        let t = k as f64 * s.dt;
+        let peak = |p: &Panorama| stmd(p.samples()).map_or(f64::NAN, |x| x.flow.abs());
         seen.render(me, poses);
+        let analytic_peak = peak(&seen);
+        let take_ring = out.analytic_ring.is_empty() && t >= at - 1e-9;
+        let analytic_ring = if take_ring { seen.ring_flow().to_vec() } else { Vec::new() };
         eye.capture(k as u64, me, poses, &mut seen);
-        truth.render(me, poses);
         if eye.measured().is_empty() {
             continue;
         }
-        let t = k as f64 * s.dt;
-        let peak = |p: &Panorama| stmd(p.samples()).map_or(f64::NAN, |x| x.flow.abs());
-        out.peaks.push((t, peak(&truth), peak(&seen)));
-        if out.analytic_ring.is_empty() && t >= at - 1e-9 {
-            out.analytic_ring = truth.ring_flow().to_vec();
+        out.peaks.push((t, analytic_peak, peak(&seen)));
+        if take_ring {
+            out.analytic_ring = analytic_ring;
             out.measured_ring = eye.measured().to_vec();
             out.candidates = vec![f64::NAN; out.measured_ring.len()];
             for x in seen.samples() {
