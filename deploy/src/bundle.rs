@@ -23,6 +23,8 @@ pub enum BundleError {
     Missing { what: String, path: PathBuf, hint: String },
     #[error("tar failed for {}: {reason}", .path.display())]
     Tar { path: PathBuf, reason: String },
+    #[error("{} exists already: bundles are written into a directory claimed for them", .0.display())]
+    Exists(PathBuf),
 }
 
 fn io(path: &Path) -> impl FnOnce(std::io::Error) -> BundleError + '_ {
@@ -171,12 +173,13 @@ fi
 }
 
 /// Write bundle `name` (its tree, manifest and install script) under `out`, and pack it as
-/// `out/<name>.tar.gz` with the system's `tar`. Returns the archive's path.
+/// `out/<name>.tar.gz` with the system's `tar`. Returns the archive's path. `out` has been
+/// claimed (`stmr_rundir::output`), so the bundle's tree is not there yet.
 pub fn write(out: &Path, name: &str, entries: &[Entry], units: &[String]) -> Result<PathBuf, BundleError> {
     use std::os::unix::fs::PermissionsExt as _;
     let dir = out.join(name);
     if dir.exists() {
-        std::fs::remove_dir_all(&dir).map_err(io(&dir))?;
+        return Err(BundleError::Exists(dir));
     }
     for e in entries {
         let rel = e.installed.strip_prefix("/").unwrap_or(&e.installed);

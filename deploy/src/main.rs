@@ -10,7 +10,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use stmr_deploy::run::{default_dir, simulate_to_dir};
 use stmr_deploy::scenarios;
 use stmr_deploy::up::{Topology, UpOptions, router, up};
-use stmr_rundir::Summary;
+use stmr_rundir::{Summary, output};
 
 /// `println!` that stops quietly when stdout is closed (`stmr scenarios | head`): the command
 /// still finishes its work (a run directory, a report), it just has no one to tell.
@@ -59,9 +59,14 @@ enum Command {
 #[derive(Debug, clap::Args)]
 struct DocsArgs {
     /// Output directory: `man/NAME.1` (and `man/NAME-SUBCOMMAND.1`) and
-    /// `completions/{bash,zsh,fish}/…` are written there.
+    /// `completions/{bash,zsh,fish}/…` are written there. Earlier ones are not replaced without
+    /// --force.
     #[arg(long, default_value = "docs-out")]
     out: PathBuf,
+    /// Replace what an earlier `stmr docs` left in --out: only its own files are removed, and
+    /// a directory holding anything else is refused.
+    #[arg(long)]
+    force: bool,
 }
 
 #[derive(Debug, Subcommand)]
@@ -82,6 +87,10 @@ struct BundleArgs {
     /// in OUT/ca/ (made, or reused from there; its key never goes into a bundle).
     #[arg(long)]
     out: PathBuf,
+    /// Replace what an earlier bundle left in --out: only its own files are removed (never the site CA), and
+    /// a directory holding anything else is refused.
+    #[arg(long)]
+    force: bool,
     /// The robots' target, e.g. aarch64-unknown-linux-gnu (a Raspberry Pi's Ubuntu arm64): the
     /// agent is taken from target/<TARGET>/release/stmr-agent unless --agent names it.
     #[arg(long, value_name = "TRIPLE")]
@@ -100,9 +109,14 @@ struct BundleArgs {
 struct RenderArgs {
     /// Fleet file (TOML), e.g. deploy/fleets/turtlebot-5.toml.
     fleet: PathBuf,
-    /// Output directory (created; existing files are overwritten).
+    /// Output directory (created). An earlier render there is not replaced without --force;
+    /// its site CA (OUT/ca/) is always kept and reused.
     #[arg(long)]
     out: PathBuf,
+    /// Replace what an earlier render left in --out: only its own files are removed (never the site CA), and
+    /// a directory holding anything else is refused.
+    #[arg(long)]
+    force: bool,
     /// A secured deployment, the default: TLS with a certificate per process, signed by a site
     /// CA (made in OUT/ca/, or reused from there), and deny-by-default access control on the
     /// router. Kept for scripts that name it.
@@ -151,9 +165,14 @@ impl SiteArgs {
 
 #[derive(Debug, clap::Args)]
 struct PaperArgs {
-    /// Output directory: paper.md, claims.md, claims.json, figures/, runs/.
+    /// Output directory: paper.md, claims.md, claims.json, figures/, runs/. An earlier one is not
+    /// replaced without --force.
     #[arg(long, default_value = "paper")]
     out: PathBuf,
+    /// Replace what an earlier `stmr paper` left in --out: only its own files are removed, and
+    /// a directory holding anything else is refused.
+    #[arg(long)]
+    force: bool,
     /// Fewer seeds and trials, shorter runs (what the test suite runs).
     #[arg(long)]
     quick: bool,
@@ -172,7 +191,10 @@ struct SimArgs {
     /// Run directory [default: runs/<scenario>-<seed>/, or the first free runs/<scenario>-<seed>-<k>/].
     #[arg(long)]
     out: Option<PathBuf>,
-    /// Replace the run directory given with --out if it already holds a run.
+    /// Replace the run directory at --out if it holds an earlier run: only a run directory's own
+    /// files are removed, a directory holding anything else is refused, and neither `.`, its
+    /// parents, the home directory nor `/` is ever cleared. (A start that recorded no tick is
+    /// replaced without --force.)
     #[arg(long)]
     force: bool,
     /// Override a scenario value, e.g. `--set agents=50 --set render.model=point`.
@@ -219,7 +241,8 @@ struct SweepArgs {
     /// Distance (m) within which two agents are in one fragment.
     #[arg(long, default_value_t = 1.0)]
     proximity: f64,
-    /// Start afresh in an OUT that holds another sweep.
+    /// Start afresh in an OUT that holds another sweep (the same sweep is resumed): only a
+    /// sweep's own files are removed, and a directory holding anything else is refused.
     #[arg(long)]
     force: bool,
 }
@@ -243,7 +266,10 @@ struct UpArgs {
     /// Run directory [default: runs/<scenario>-<seed>/, or the first free runs/<scenario>-<seed>-<k>/].
     #[arg(long)]
     out: Option<PathBuf>,
-    /// Replace the run directory given with --out if it already holds a run.
+    /// Replace the run directory at --out if it holds an earlier run: only a run directory's own
+    /// files are removed, a directory holding anything else is refused, and neither `.`, its
+    /// parents, the home directory nor `/` is ever cleared. (A start that recorded no tick is
+    /// replaced without --force.)
     #[arg(long)]
     force: bool,
     /// Override a scenario value (KEY=VALUE).
@@ -293,9 +319,14 @@ struct BenchArgs {
     /// Which process hosts the router of the runs (as `stmr up --router`).
     #[arg(long, value_enum, default_value = "world")]
     router: Topology,
-    /// Scratch directory for the runs.
-    #[arg(long, default_value = "runs/bench")]
-    out: PathBuf,
+    /// Directory of the runs and the report [default: runs/bench/, or the first free
+    /// runs/bench-<k>/]. An earlier bench there is not replaced without --force.
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Replace an earlier bench in --out: only a bench's own files are removed, and a directory
+    /// holding anything else is refused.
+    #[arg(long)]
+    force: bool,
     /// Print the report as JSON (the table goes to stderr).
     #[arg(long)]
     json: bool,
@@ -376,12 +407,13 @@ fn main() -> std::process::ExitCode {
         Command::Router(args) => tokio_main(async {
             Ok(router(&args.listen, args.config.as_deref(), stmr_net::shutdown_signal(false)).await?)
         }),
-        Command::Bench(args) if args.scale || args.scale_case.is_some() => scale_cmd(&args),
+        Command::Bench(args) if args.scale_case.is_some() => scale_case(&args),
+        Command::Bench(args) if args.scale => bench_dir(&args).and_then(|out| scale_cmd(&args, &out)),
         Command::Bench(args) => {
             // The floor's router is this process's: give it the world's Zenoh runtimes, so the
             // floor is measured against the router configuration of the runs.
             stmr_net::with_zenoh_runtime(stmr_net::SINGLE_THREAD_RUNTIME);
-            tokio_main(bench_cmd(args))
+            bench_dir(&args).and_then(|out| tokio_main(bench_cmd(args, out)))
         }
         Command::Floor(args) => {
             // A client like an agent, with an agent's Zenoh runtimes.
@@ -416,6 +448,7 @@ fn docs(args: &DocsArgs) -> anyhow::Result<()> {
     let dir = me.parent().context("the directory of this executable")?;
     // Where each shell looks for them: bash-completion's name, zsh's `_name`, fish's `name.fish`.
     let shells = [("bash", "", ""), ("zsh", "_", ""), ("fish", "", ".fish")];
+    output::claim(&args.out, output::Layout::docs(), args.force)?;
     let mut written = 0;
     for name in ["stmr", "stmr-agent", "stmr-world", "stmr-monitor"] {
         let bin = dir.join(name);
@@ -462,6 +495,7 @@ fn render(args: &RenderArgs) -> anyhow::Result<()> {
     for w in stmr_deploy::render::warnings(&fleet) {
         eprintln!("stmr deploy render: warning: {}: {w}", args.fleet.display());
     }
+    output::claim(&args.out, output::Layout::deployment(), args.force)?;
     let tls = args.site.credentials(&args.out, &fleet)?;
     let files = stmr_deploy::render::render(&fleet, &text, tls.as_ref())?;
     for f in &files {
@@ -491,6 +525,7 @@ fn bundle(args: &BundleArgs) -> anyhow::Result<()> {
     for w in stmr_deploy::render::warnings(&fleet) {
         eprintln!("stmr deploy bundle: warning: {}: {w}", args.fleet.display());
     }
+    output::claim(&args.out, output::Layout::deployment(), args.force)?;
     let tls = args.site.credentials(&args.out, &fleet)?;
     let rendered = stmr_deploy::render::render(&fleet, &text, tls.as_ref())?;
     // The site CA stays here, with its key, for the next render or bundle.
@@ -629,35 +664,36 @@ fn progress_bar(len: u64, message: String) -> ProgressBar {
     bar
 }
 
-/// The directory a new run writes: `--out` when it is free (with `--force`, emptied first), else
-/// the default `runs/<scenario>-<seed>/` or, when that holds an earlier run, the first free
-/// `runs/<scenario>-<seed>-<k>/`. A run never writes over another, nor beside its files.
-fn run_dir(out: Option<&Path>, scenario: &stmr_config::Scenario, force: bool) -> anyhow::Result<PathBuf> {
-    let free = |p: &Path| std::fs::read_dir(p).map_or(true, |mut d| d.next().is_none());
-    match out {
-        Some(dir) if free(dir) => Ok(dir.to_path_buf()),
-        Some(dir) if force => {
-            if dir.is_dir() {
-                std::fs::remove_dir_all(dir).with_context(|| format!("clearing {}", dir.display()))?;
-            } else {
-                anyhow::bail!("--out {}: not a directory", dir.display());
-            }
-            Ok(dir.to_path_buf())
-        }
-        Some(dir) => anyhow::bail!(
-            "--out {}: holds an earlier run (or other files); choose another directory, or add --force to replace it",
-            dir.display()
-        ),
-        None => {
-            let base = default_dir(scenario);
-            if free(&base) {
-                return Ok(base);
-            }
-            let name = base.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-            (2..10_000)
-                .map(|k| base.with_file_name(format!("{name}-{k}")))
-                .find(|p| free(p))
-                .ok_or_else(|| anyhow::anyhow!("no free run directory next to {}", base.display()))
+/// The directory a new run writes: `--out` under the overwrite rule of [`output`], else the
+/// default `runs/<scenario>-<seed>/` or, when that is taken, the first free
+/// `runs/<scenario>-<seed>-<k>/`. A run never writes over another, nor beside foreign files.
+fn run_dir(out: Option<&Path>, scenario: &stmr_config::Scenario, force: bool) -> anyhow::Result<output::Claimed> {
+    if let Some(dir) = out {
+        return output::claim(dir, output::Layout::run(), force).map_err(out_error);
+    }
+    let base = default_dir(scenario);
+    let name = base.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    std::iter::once(base.clone())
+        .chain((2..10_000).map(|k| base.with_file_name(format!("{name}-{k}"))))
+        .find_map(|p| output::claim(&p, output::Layout::run(), false).ok())
+        .ok_or_else(|| anyhow::anyhow!("no free run directory next to {}", base.display()))
+}
+
+/// An `--out` that cannot be used, said as the option it came from.
+fn out_error(e: output::OutputError) -> anyhow::Error {
+    match e {
+        output::OutputError::Refused { .. } => e.into(),
+        e => anyhow::anyhow!("--out {e}"),
+    }
+}
+
+/// Remove what a start that recorded nothing left, unless its logs say why it failed (a retry
+/// into the same directory clears them).
+fn abandon_if_empty(claimed: output::Claimed) {
+    if !claimed.recorded() && !claimed.has_logs() {
+        let dir = claimed.dir.clone();
+        if let Err(e) = claimed.abandon() {
+            eprintln!("warning: cleaning up {}: {e}", dir.display());
         }
     }
 }
@@ -680,7 +716,8 @@ async fn up_cmd(args: UpArgs) -> anyhow::Result<()> {
         overrides.push(format!("duration={t:?}"));
     }
     let scenario = scenarios::load(args.scenario.as_deref(), &overrides, args.seed)?;
-    let out = run_dir(args.out.as_deref(), &scenario, args.force)?;
+    let claimed = run_dir(args.out.as_deref(), &scenario, args.force)?;
+    let out = claimed.dir.clone();
     let exe = std::env::current_exe().context("locating the stmr binary")?;
     let bin_dir = exe.parent().map(PathBuf::from).unwrap_or_default();
     let bar = progress_bar(
@@ -700,8 +737,17 @@ async fn up_cmd(args: UpArgs) -> anyhow::Result<()> {
         deadline_ms: args.deadline_ms,
         announce: true,
     };
-    let outcome = up(&opts, stmr_net::shutdown_signal(false), |tick, _| bar.set_position(tick + 1)).await?;
+    let outcome = up(&opts, stmr_net::shutdown_signal(false), |tick, _| bar.set_position(tick + 1)).await;
     bar.finish_and_clear();
+    let outcome = match outcome {
+        Ok(o) => o,
+        Err(e) => {
+            abandon_if_empty(claimed);
+            return Err(e.into());
+        }
+    };
+    let recorded = claimed.recorded();
+    abandon_if_empty(claimed);
     let summary = Summary::read(&outcome.summary).ok();
     if let Some(summary) = &summary {
         if args.json {
@@ -734,7 +780,10 @@ async fn up_cmd(args: UpArgs) -> anyhow::Result<()> {
                 if args.no_report { "" } else { ", report/" },
                 out.display()
             ),
-            None => eprintln!("interrupted before the run started: nothing was recorded in {}", out.display()),
+            None if recorded => {
+                eprintln!("interrupted: no summary was written; {}/run.log holds what ran", out.display())
+            }
+            None => eprintln!("interrupted before the run started: nothing was recorded"),
         }
     }
     if outcome.failed.is_empty() {
@@ -762,11 +811,26 @@ async fn floor_cmd(args: FloorArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// `stmr bench --scale`: each case in a child process, then the table, the fit and the plot.
-fn scale_cmd(args: &BenchArgs) -> anyhow::Result<()> {
+/// The directory of a bench: `--out` under the overwrite rule, else the first free
+/// `runs/bench[-k]/`.
+fn bench_dir(args: &BenchArgs) -> anyhow::Result<PathBuf> {
+    if let Some(dir) = &args.out {
+        return Ok(output::claim(dir, output::Layout::bench(), args.force).map_err(out_error)?.dir);
+    }
+    let base = PathBuf::from("runs/bench");
+    std::iter::once(base.clone())
+        .chain((2..10_000).map(|k| PathBuf::from(format!("runs/bench-{k}"))))
+        .find_map(|p| output::claim(&p, output::Layout::bench(), false).ok())
+        .map(|c| c.dir)
+        .ok_or_else(|| anyhow::anyhow!("no free bench directory next to {}", base.display()))
+}
+
+/// One case of `stmr bench --scale`, in the directory its parent claimed.
+fn scale_case(args: &BenchArgs) -> anyhow::Result<()> {
     use stmr_deploy::scale;
     let base = scenarios::load(Some(&args.scenario), &[], None)?;
     let seconds = args.seconds.unwrap_or(5.0);
+    let parent = args.out.as_deref().context("--scale-case needs --out")?;
     if let Some(spec) = &args.scale_case {
         let (model, n) = spec.split_once(':').context("--scale-case is MODEL:N")?;
         let n: u32 = n.parse().context("--scale-case N")?;
@@ -777,16 +841,19 @@ fn scale_cmd(args: &BenchArgs) -> anyhow::Result<()> {
             format!("duration={seconds}"),
         ];
         let scenario = scenarios::load(Some(&args.scenario), &overrides, None)?;
-        let dir = args.out.join(format!("scale-{model}-{n}"));
-        if dir.exists() {
-            std::fs::remove_dir_all(&dir).with_context(|| format!("clearing {}", dir.display()))?;
-        }
-        let case = scale::run_case(&scenario, args.threads, &dir)?;
-        std::fs::remove_dir_all(&dir).with_context(|| format!("removing {}", dir.display()))?;
+        let claimed = output::claim(&parent.join(format!("scale-{model}-{n}")), output::Layout::run(), true)?;
+        let case = scale::run_case(&scenario, args.threads, &claimed.dir)?;
+        claimed.abandon()?;
         out!("{}", serde_json::to_string(&case)?);
-        return Ok(());
     }
-    std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
+    Ok(())
+}
+
+/// `stmr bench --scale`: each case in a child process, then the table, the fit and the plot.
+fn scale_cmd(args: &BenchArgs, out: &Path) -> anyhow::Result<()> {
+    use stmr_deploy::scale;
+    let base = scenarios::load(Some(&args.scenario), &[], None)?;
+    let seconds = args.seconds.unwrap_or(5.0);
     let exe = std::env::current_exe().context("locating the stmr binary")?;
     let mut cases = Vec::new();
     out!(
@@ -805,7 +872,7 @@ fn scale_cmd(args: &BenchArgs) -> anyhow::Result<()> {
         for &n in &args.scale_agents {
             let output = std::process::Command::new(&exe)
                 .args(["bench", "--scenario", &args.scenario, "--out"])
-                .arg(&args.out)
+                .arg(out)
                 .args(["--seconds", &seconds.to_string(), "--threads", &args.threads.to_string()])
                 .args(["--scale-case", &format!("{model}:{n}")])
                 .stderr(std::process::Stdio::inherit())
@@ -830,21 +897,21 @@ fn scale_cmd(args: &BenchArgs) -> anyhow::Result<()> {
             cases.push(case);
         }
     }
-    let fits = scale::write_outputs(&args.out, &base, seconds, &cases, &args.scale_models)?;
+    let fits = scale::write_outputs(out, &base, seconds, &cases, &args.scale_models)?;
     for (model, k) in &fits {
         out!("{model}: time per tick grows as N^{k:.2} from N = 100 on");
     }
-    out!("machine: {}; wrote {}/scale.{{json,csv,png,svg}}", stmr_deploy::bench::machine(), args.out.display());
+    out!("machine: {}; wrote {}/scale.{{json,csv,png,svg}}", stmr_deploy::bench::machine(), out.display());
     Ok(())
 }
 
-async fn bench_cmd(args: BenchArgs) -> anyhow::Result<()> {
+async fn bench_cmd(args: BenchArgs, out: PathBuf) -> anyhow::Result<()> {
     let scenario = scenarios::load(Some(&args.scenario), &[], None)?;
     let exe = std::env::current_exe().context("locating the stmr binary")?;
     let opts = stmr_deploy::bench::BenchOptions {
         scenario,
         bin_dir: exe.parent().map(PathBuf::from).unwrap_or_default(),
-        out: args.out.clone(),
+        out: out.clone(),
         lockstep: args.lockstep.clone(),
         realtime: args.realtime.clone(),
         seconds: args.seconds.unwrap_or(20.0),
@@ -855,7 +922,7 @@ async fn bench_cmd(args: BenchArgs) -> anyhow::Result<()> {
         out!("soak: {} agents in real time for {minutes} min…", args.soak_agents);
         let r = stmr_deploy::bench::soak(&opts, args.soak_agents, minutes).await?;
         let text = serde_json::to_string_pretty(&r)?;
-        std::fs::write(args.out.join("soak.json"), format!("{text}\n")).context("writing soak.json")?;
+        std::fs::write(out.join("soak.json"), format!("{text}\n")).context("writing soak.json")?;
         if json {
             out!("{text}");
             return Ok(());
@@ -883,22 +950,23 @@ async fn bench_cmd(args: BenchArgs) -> anyhow::Result<()> {
                 b.rss_mean_mib
             );
         }
-        out!("machine: {} ({} cores); JSON in {}", r.machine, r.cores, args.out.join("soak.json").display());
+        out!("machine: {} ({} cores); JSON in {}", r.machine, r.cores, out.join("soak.json").display());
         return Ok(());
     }
     let report =
         stmr_deploy::bench::bench(&opts, |line| if json { eprintln!("{line}") } else { out!("{line}") }).await?;
     let text = serde_json::to_string_pretty(&report)?;
-    std::fs::write(args.out.join("bench.json"), format!("{text}\n")).context("writing bench.json")?;
+    std::fs::write(out.join("bench.json"), format!("{text}\n")).context("writing bench.json")?;
     if json {
         out!("{text}");
     } else {
-        out!("machine: {} ({} cores); JSON in {}", report.machine, report.cores, args.out.join("bench.json").display());
+        out!("machine: {} ({} cores); JSON in {}", report.machine, report.cores, out.join("bench.json").display());
     }
     Ok(())
 }
 
 fn paper_cmd(args: &PaperArgs) -> anyhow::Result<()> {
+    output::claim(&args.out, output::Layout::paper(), args.force)?;
     let quiet = args.json;
     let out = stmr_deploy::paper::paper(args.quick, &args.out, |line| {
         if !quiet {
@@ -980,22 +1048,20 @@ fn sweep_cmd(args: &SweepArgs) -> anyhow::Result<()> {
         scenarios.push(s);
     }
     // The output directory: this sweep's, resumed, or a fresh one.
-    std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
     let spec_path = args.out.join("sweep.json");
     let done_path = args.out.join("done.jsonl");
     let spec_json = serde_json::to_string_pretty(&spec)?;
-    if let Ok(old) = std::fs::read_to_string(&spec_path) {
-        let same = serde_json::from_str::<SweepSpec>(&old).is_ok_and(|o| o == spec);
-        if !same && !args.force {
-            anyhow::bail!(
+    let same = std::fs::read_to_string(&spec_path)
+        .is_ok_and(|old| serde_json::from_str::<SweepSpec>(&old).is_ok_and(|o| o == spec));
+    if !same {
+        output::claim(&args.out, output::Layout::sweep(), args.force).map_err(|e| match e {
+            output::OutputError::Taken(..) => anyhow::anyhow!(
                 "{} holds another sweep ({}): give another --out, or --force to start afresh there",
                 args.out.display(),
                 spec_path.display()
-            );
-        }
-        if !same {
-            let _ = std::fs::remove_file(&done_path);
-        }
+            ),
+            e => e.into(),
+        })?;
     }
     std::fs::write(&spec_path, spec_json + "\n").with_context(|| format!("writing {}", spec_path.display()))?;
     let mut rows: Vec<RunRow> = Vec::new();
@@ -1046,11 +1112,11 @@ fn sweep_cmd(args: &SweepArgs) -> anyhow::Result<()> {
                     let mut scenario = scenarios[point].clone();
                     scenario.seed = seed;
                     let dir = args.keep_runs.then(|| args.out.join("runs").join(format!("p{point}-s{seed}")));
-                    if let Some(d) = &dir {
-                        // What a killed run left is no run.
-                        let _ = std::fs::remove_dir_all(d);
-                    }
-                    let r = run_one(&scenario, dir.as_deref(), spec.proximity)
+                    // What a killed run left is no run; anything not a run's stops the sweep.
+                    let claimed = dir.as_deref().map(|d| output::claim(d, output::Layout::run(), true)).transpose();
+                    let r = claimed
+                        .map_err(anyhow::Error::from)
+                        .and_then(|_| run_one(&scenario, dir.as_deref(), spec.proximity).map_err(Into::into))
                         .map(|measures| RunRow { point, seed, values: pts[point].clone(), measures })
                         .with_context(|| format!("run of point {point}, seed {seed}"));
                     let failed = r.is_err();
@@ -1096,15 +1162,22 @@ fn sweep_cmd(args: &SweepArgs) -> anyhow::Result<()> {
 
 fn sim(args: &SimArgs) -> anyhow::Result<()> {
     let scenario = scenarios::load(args.scenario.as_deref(), &args.set, args.seed)?;
-    let dir = run_dir(args.out.as_deref(), &scenario, args.force)?;
+    let claimed = run_dir(args.out.as_deref(), &scenario, args.force)?;
+    let dir = claimed.dir.clone();
     let bar = progress_bar(scenario.ticks() + 1, format!("{} seed {}", scenario.name, scenario.seed));
     let summary = simulate_to_dir(&scenario, &dir, args.threads, |tick| {
         if tick % 20 == 0 {
             bar.set_position(tick + 1);
         }
-    })
-    .with_context(|| format!("running {}", scenario.name))?;
+    });
     bar.finish_and_clear();
+    let summary = match summary {
+        Ok(s) => s,
+        Err(e) => {
+            abandon_if_empty(claimed);
+            return Err(anyhow::Error::from(e).context(format!("running {}", scenario.name)));
+        }
+    };
     if args.json {
         out!("{}", serde_json::to_string_pretty(&summary)?);
     } else {

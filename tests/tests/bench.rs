@@ -18,6 +18,9 @@ fn bench_reports_steady_state_usage_of_every_process_and_the_floors() {
     assert!(o.status.success(), "{stderr}");
     let report: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(report["topology"], "world");
+    // Everything the bench wrote is recognised as its own: `--force` may replace all of it.
+    let e = stmr_rundir::output::claim(&out, stmr_rundir::output::Layout::bench(), false).unwrap_err();
+    assert!(matches!(e, stmr_rundir::output::OutputError::Taken(..)), "{e}");
     // Each floor: round-trip times in order, and an echo process that did spend CPU answering.
     for name in ["to_router", "to_router_paced", "via_router"] {
         let f = &report["floors"][name];

@@ -100,7 +100,7 @@ fn the_monitor_answers_python_and_survives_being_killed_and_restarted() {
     assert_eq!(s["ticks"].as_u64(), Some(240));
     let lost = s["runtime"]["events"].as_array().unwrap().iter().filter(|e| e["kind"] == "lost").count();
     assert_eq!(lost, 0, "{}", s["runtime"]["events"]);
-    let o = Command::new(bin("stmr-monitor")).arg("report").arg(&out).output().unwrap();
+    let o = Command::new(bin("stmr-monitor")).arg("report").arg(&out).arg("--force").output().unwrap();
     assert!(o.status.success(), "the world's log is complete: {}", String::from_utf8_lossy(&o.stderr));
     assert_eq!(std::fs::read(out.join("report/metrics.csv")).unwrap(), std::fs::read(out.join("metrics.csv")).unwrap());
 }

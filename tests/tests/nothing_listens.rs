@@ -105,3 +105,40 @@ fn stmr_up_on_a_port_already_taken_says_so_at_once_for_both_router_placements() 
     }
     drop(taken);
 }
+
+#[test]
+fn a_start_that_fails_before_its_first_tick_leaves_a_directory_the_retry_takes() {
+    let tmp = tempfile::tempdir().unwrap();
+    // The port is taken: the world cannot host the router, and `stmr up --port` gives up.
+    let taken = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    let port = taken.local_addr().unwrap().port().to_string();
+    let out = tmp.path().join("run");
+    let args = ["up", "default", "--seconds", "1", "--no-monitor", "--out", out.to_str().unwrap()];
+    let (o, _) = run("stmr", &[&args[..], &["--port", &port]].concat(), Duration::from_secs(60));
+    assert!(!o.status.success(), "{}", stderr(&o));
+    // What is left, if anything, is a failed start's (its logs say why), which the retry takes
+    // without --force.
+    let free = free_port().to_string();
+    let (o, _) = run("stmr", &[&args[..], &["--port", &free]].concat(), Duration::from_secs(120));
+    assert!(o.status.success(), "the retry was refused: {}", stderr(&o));
+    assert!(out.join("summary.json").is_file());
+    drop(taken);
+    // Without --out, a failed start leaves no run directory that hides the next one.
+    let here = tmp.path().join("here");
+    std::fs::create_dir(&here).unwrap();
+    let taken = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    let port = taken.local_addr().unwrap().port().to_string();
+    let o = Command::new(bin("stmr"))
+        .current_dir(&here)
+        .args(["up", "default", "--seconds", "1", "--no-monitor", "--port", &port])
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    let o = Command::new(bin("stmr"))
+        .current_dir(&here)
+        .args(["up", "default", "--seconds", "1", "--no-monitor", "--port", &free_port().to_string()])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(here.join("runs/default-1/summary.json").is_file(), "the retry went elsewhere");
+}

@@ -59,6 +59,9 @@ fn the_quick_paper_suite_writes_every_figure_and_a_claims_table_that_agrees_with
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("a");
     let stdout = paper(&out);
+    // Everything the suite wrote is recognised as its own: `--force` may replace all of it.
+    let e = stmr_rundir::output::claim(&out, stmr_rundir::output::Layout::paper(), false).unwrap_err();
+    assert!(matches!(e, stmr_rundir::output::OutputError::Taken(..)), "{e}");
     assert!(stdout.contains("claims reproduced"), "{stdout}");
 
     // Every figure, as PNG and SVG, and referenced by paper.md.

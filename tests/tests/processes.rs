@@ -46,7 +46,12 @@ fn lockstep_processes_are_bit_identical_to_the_in_process_simulator() {
             std::fs::read(local.join("metrics.csv")).unwrap()
         );
         // …and the report recomputed from the world's run log says the same.
-        let o = std::process::Command::new(stmr_tests::bin("stmr-monitor")).arg("report").arg(&dist).output().unwrap();
+        let o = std::process::Command::new(stmr_tests::bin("stmr-monitor"))
+            .arg("report")
+            .arg(&dist)
+            .arg("--force")
+            .output()
+            .unwrap();
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
         assert_eq!(
             std::fs::read(dist.join("report/metrics.csv")).unwrap(),

@@ -238,6 +238,18 @@ fn the_report_recomputed_from_the_run_log_equals_the_runs_metrics_and_survives_d
     assert_eq!(std::fs::read(tmp.path().join("r/metrics.csv")).unwrap(), full);
     let md = std::fs::read_to_string(tmp.path().join("r/report.md")).unwrap();
     assert!(md.contains("| agent | switches |") && md.contains("201 ticks recorded"), "{md}");
+    // An earlier report is replaced with --force only, and never beside a file of the user's.
+    let o = report(&run, &tmp.path().join("r"));
+    assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("--force"));
+    let forced = |dir: &Path, out: &Path| {
+        Command::new(bin("stmr-monitor")).arg("report").arg(dir).arg("--out").arg(out).arg("--force").output().unwrap()
+    };
+    assert!(forced(&run, &tmp.path().join("r")).status.success());
+    std::fs::write(tmp.path().join("r/plots/mine.txt"), "mine").unwrap();
+    let o = forced(&run, &tmp.path().join("r"));
+    assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("plots/mine.txt"));
+    assert_eq!(std::fs::read_to_string(tmp.path().join("r/plots/mine.txt")).unwrap(), "mine");
+    assert!(tmp.path().join("r/report.md").is_file());
 
     // Truncate the log in the middle of a record, and flip a byte in another copy.
     let log = std::fs::read(run.join("run.log")).unwrap();
@@ -298,6 +310,7 @@ fn compare_overlays_several_runs() {
         .arg(&d)
         .arg("--out")
         .arg(&out)
+        .arg("--force")
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));

@@ -60,6 +60,9 @@ fn a_sweeps_run_is_stmr_sims_run_of_the_same_point_and_seed() {
     for f in ["summary.md", "runs.json", "plots/late_polarisation.png", "plots/cohesion.svg"] {
         assert!(out.join(f).is_file(), "{f}");
     }
+    // Everything the sweep wrote is recognised as its own: `--force` may replace all of it.
+    let e = stmr_rundir::output::claim(&out, stmr_rundir::output::Layout::sweep(), false).unwrap_err();
+    assert!(matches!(e, stmr_rundir::output::OutputError::Taken(..)), "{e}");
 }
 
 #[test]

@@ -7,6 +7,7 @@
 //! every tick (poses and attention reports).
 
 pub mod metrics_csv;
+pub mod output;
 mod recorder;
 pub mod runlog;
 pub mod trajectories;

@@ -19,9 +19,14 @@ pub struct CompareArgs {
     /// Run directories (each holds `run.log`).
     #[arg(required = true, num_args = 1..)]
     runs: Vec<PathBuf>,
-    /// Where to write `compare.md` and the plots.
+    /// Where to write `compare.md` and the plots. A comparison there is not replaced without
+    /// --force.
     #[arg(long, default_value = "compare")]
     out: PathBuf,
+    /// Replace an earlier comparison in --out: only a comparison's own files are removed, and a
+    /// directory holding anything else is refused.
+    #[arg(long)]
+    force: bool,
 }
 
 pub fn main(args: &CompareArgs) -> ExitCode {
@@ -112,6 +117,7 @@ fn compare(args: &CompareArgs) -> anyhow::Result<()> {
     let loaded: Vec<(PathBuf, Recomputed)> =
         args.runs.iter().map(|d| Ok((d.clone(), load(d)?))).collect::<anyhow::Result<_>>()?;
     let runs: Vec<(String, Recomputed)> = labels(&loaded).into_iter().zip(loaded.into_iter().map(|(_, r)| r)).collect();
+    stmr_rundir::output::claim(&args.out, stmr_rundir::output::Layout::compare(), args.force)?;
     let plots = args.out.join("plots");
     std::fs::create_dir_all(&plots).with_context(|| plots.display().to_string())?;
     let mut md = String::from(
@@ -153,6 +159,10 @@ fn compare(args: &CompareArgs) -> anyhow::Result<()> {
     }
     std::fs::write(args.out.join("compare.md"), md)
         .with_context(|| args.out.join("compare.md").display().to_string())?;
-    println!("wrote {}/{{compare.md,plots/}} for {} runs", args.out.display(), runs.len());
+    let runs = match runs.len() {
+        1 => "1 run".to_owned(),
+        n => format!("{n} runs"),
+    };
+    println!("wrote {}/{{compare.md,plots/}} for {runs}", args.out.display());
     Ok(())
 }

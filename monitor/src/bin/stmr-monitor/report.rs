@@ -23,9 +23,14 @@ use stmr_rundir::runlog::{LogError, Record, read_log};
 pub struct ReportArgs {
     /// A run directory (it holds `run.log`).
     run_dir: PathBuf,
-    /// Where to write the report [default: RUN_DIR/report/].
+    /// Where to write the report [default: RUN_DIR/report/]. A report there is not replaced
+    /// without --force.
     #[arg(long)]
     out: Option<PathBuf>,
+    /// Replace an earlier report in --out: only a report's own files are removed, and a
+    /// directory holding anything else is refused.
+    #[arg(long)]
+    force: bool,
     /// Print the report's summary as JSON.
     #[arg(long)]
     json: bool,
@@ -136,7 +141,7 @@ fn report(args: &ReportArgs) -> anyhow::Result<Option<LogError>> {
     let log = read_log(file).with_context(|| format!("reading {}", path.display()))?;
     let r = recompute(log.records, args.agent, args.weights)?;
     let out = args.out.clone().unwrap_or_else(|| args.run_dir.join("report"));
-    std::fs::create_dir_all(&out).with_context(|| out.display().to_string())?;
+    let out = stmr_rundir::output::claim(&out, stmr_rundir::output::Layout::report(), args.force)?.dir;
     write_metrics(&out.join("metrics.csv"), &r.rows)?;
     let plots = plots(&r, args.agent, &out.join("plots")).context("drawing the plots")?;
     let mut md = markdown(&r, args, log.error.as_ref());
