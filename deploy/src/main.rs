@@ -188,7 +188,7 @@ struct SimArgs {
     /// Seed of the initial conditions (overrides the file's).
     #[arg(long)]
     seed: Option<u64>,
-    /// Run directory [default: runs/<scenario>-<seed>/, or the first free runs/<scenario>-<seed>-<k>/].
+    /// Run directory [default: runs/<scenario>-<seed>/, or the first free runs/<scenario>-<seed>-run<k>/].
     #[arg(long)]
     out: Option<PathBuf>,
     /// Replace the run directory at --out if it holds an earlier run: only a run directory's own
@@ -263,7 +263,7 @@ struct UpArgs {
     /// Real-time world instead of lockstep.
     #[arg(long)]
     realtime: bool,
-    /// Run directory [default: runs/<scenario>-<seed>/, or the first free runs/<scenario>-<seed>-<k>/].
+    /// Run directory [default: runs/<scenario>-<seed>/, or the first free runs/<scenario>-<seed>-run<k>/].
     #[arg(long)]
     out: Option<PathBuf>,
     /// Replace the run directory at --out if it holds an earlier run: only a run directory's own
@@ -320,7 +320,7 @@ struct BenchArgs {
     #[arg(long, value_enum, default_value = "world")]
     router: Topology,
     /// Directory of the runs and the report [default: runs/bench/, or the first free
-    /// runs/bench-<k>/]. An earlier bench there is not replaced without --force.
+    /// runs/bench-run<k>/]. An earlier bench there is not replaced without --force.
     #[arg(long)]
     out: Option<PathBuf>,
     /// Replace an earlier bench in --out: only a bench's own files are removed, and a directory
@@ -666,15 +666,13 @@ fn progress_bar(len: u64, message: String) -> ProgressBar {
 
 /// The directory a new run writes: `--out` under the overwrite rule of [`output`], else the
 /// default `runs/<scenario>-<seed>/` or, when that is taken, the first free
-/// `runs/<scenario>-<seed>-<k>/`. A run never writes over another, nor beside foreign files.
+/// `runs/<scenario>-<seed>-run<k>/`. A run never writes over another, nor beside foreign files.
 fn run_dir(out: Option<&Path>, scenario: &stmr_config::Scenario, force: bool) -> anyhow::Result<output::Claimed> {
     if let Some(dir) = out {
         return output::claim(dir, output::Layout::run(), force).map_err(out_error);
     }
     let base = default_dir(scenario);
-    let name = base.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-    std::iter::once(base.clone())
-        .chain((2..10_000).map(|k| base.with_file_name(format!("{name}-{k}"))))
+    output::numbered(&base)
         .find_map(|p| output::claim(&p, output::Layout::run(), false).ok())
         .ok_or_else(|| anyhow::anyhow!("no free run directory next to {}", base.display()))
 }
@@ -812,14 +810,13 @@ async fn floor_cmd(args: FloorArgs) -> anyhow::Result<()> {
 }
 
 /// The directory of a bench: `--out` under the overwrite rule, else the first free
-/// `runs/bench[-k]/`.
+/// `runs/bench[-run<k>]/`.
 fn bench_dir(args: &BenchArgs) -> anyhow::Result<PathBuf> {
     if let Some(dir) = &args.out {
         return Ok(output::claim(dir, output::Layout::bench(), args.force).map_err(out_error)?.dir);
     }
     let base = PathBuf::from("runs/bench");
-    std::iter::once(base.clone())
-        .chain((2..10_000).map(|k| PathBuf::from(format!("runs/bench-{k}"))))
+    output::numbered(&base)
         .find_map(|p| output::claim(&p, output::Layout::bench(), false).ok())
         .map(|c| c.dir)
         .ok_or_else(|| anyhow::anyhow!("no free bench directory next to {}", base.display()))

@@ -53,7 +53,7 @@ fn runs_never_write_over_each_other() {
     for _ in 0..3 {
         assert!(run(&[]).status.success());
     }
-    for d in ["runs/turtlebot-5-1", "runs/turtlebot-5-1-2", "runs/turtlebot-5-1-3"] {
+    for d in ["runs/turtlebot-5-1", "runs/turtlebot-5-1-run2", "runs/turtlebot-5-1-run3"] {
         assert!(tmp.path().join(d).join("summary.json").is_file(), "{d}");
     }
     // With --out: refused when it holds a run, replaced with --force.

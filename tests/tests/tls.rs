@@ -99,7 +99,8 @@ fn render_writes_private_keys_for_their_owner_only() {
     let mut sorted = robot1.clone();
     sorted.sort();
     assert_eq!(sorted, ["bridge-1-key.pem", "bridge-1.pem", "ca.pem", "robot-1-key.pem", "robot-1.pem"]);
-    // Rendering again into the same directory keeps the site CA (installed certificates stay valid).
+    // Rendering again into the same directory (with --force: it holds a render) keeps the site CA
+    // (installed certificates stay valid).
     let ca = std::fs::read_to_string(out.join("ca/ca.pem")).unwrap();
     let cert = std::fs::read_to_string(out.join("robot-1/tls/robot-1.pem")).unwrap();
     let fleet = tmp.path().join("fleet.toml");
@@ -109,6 +110,7 @@ fn render_writes_private_keys_for_their_owner_only() {
         .arg("--out")
         .arg(&out)
         .arg("--tls")
+        .arg("--force")
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));

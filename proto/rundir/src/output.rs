@@ -28,6 +28,7 @@ const RUN_FILES: &[&str] = &[
     "metrics.csv",
     "summary.json",
     "live-metrics.csv",
+    "fleet.toml",
     "logs/*.log",
     "logs/*.jsonl",
 ];
@@ -324,6 +325,33 @@ pub fn claim(dir: &Path, layout: Layout, force: bool) -> Result<Claimed, OutputE
     Ok(Claimed { dir: dir.to_owned(), created: false, layout })
 }
 
+/// `base`, or when that is taken, the first free `base-run<k>` (k = 2, 3, …): a second run of the
+/// same scenario and seed never reads as another seed.
+pub fn numbered(base: &Path) -> impl Iterator<Item = PathBuf> + '_ {
+    let name = base.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    std::iter::once(base.to_path_buf()).chain((2..10_000).map(move |k| base.with_file_name(format!("{name}-run{k}"))))
+}
+
+/// The first of [`numbered`] that a recording process may use.
+pub fn free_run_dir(base: &Path) -> Result<PathBuf, OutputError> {
+    numbered(base)
+        .find(|p| claim_for_recording(p, false).is_ok())
+        .ok_or_else(|| OutputError::Taken(base.to_path_buf(), "a run directory, as do the next 9,998"))
+}
+
+/// Claim a run directory for a process that records into it, perhaps one its launcher has
+/// started (a scenario file and logs, no recorded run): as [`claim`], except that what holds no
+/// recorded run is left as it is. Only a recorded run needs `--force`.
+pub fn claim_for_recording(dir: &Path, force: bool) -> Result<(), OutputError> {
+    if dir.is_dir() && !recorded(dir) {
+        let c = survey(dir, &Layout::run())?;
+        if c.foreign.is_empty() {
+            return Ok(());
+        }
+    }
+    claim(dir, Layout::run(), force).map(|_| ())
+}
+
 /// Remove the files of a survey, then its directories that are left empty (deepest first).
 fn remove(dir: &Path, c: Contents) -> Result<(), OutputError> {
     for f in &c.ours {
@@ -475,6 +503,22 @@ mod tests {
         drop(w);
         assert!(matches!(claim(tmp.path(), Layout::run(), false), Err(OutputError::Taken(..))));
         assert!(tmp.path().join("run.log").is_file());
+    }
+
+    #[test]
+    fn a_recording_process_keeps_what_its_launcher_wrote_and_refuses_a_recorded_run() {
+        let tmp = tempfile::tempdir().unwrap();
+        put(tmp.path(), "scenario.toml");
+        put(tmp.path(), "logs/world.log");
+        claim_for_recording(tmp.path(), false).unwrap();
+        assert_eq!(files(tmp.path()), vec!["logs/world.log".to_owned(), "scenario.toml".to_owned()]);
+        put(tmp.path(), "summary.json");
+        assert!(matches!(claim_for_recording(tmp.path(), false), Err(OutputError::Taken(..))));
+        put(tmp.path(), "mine.txt");
+        assert!(matches!(claim_for_recording(tmp.path(), true), Err(OutputError::Foreign { .. })));
+        std::fs::remove_file(tmp.path().join("mine.txt")).unwrap();
+        claim_for_recording(tmp.path(), true).unwrap();
+        assert_eq!(files(tmp.path()), Vec::<String>::new());
     }
 
     #[test]

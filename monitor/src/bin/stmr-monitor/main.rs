@@ -43,9 +43,13 @@ enum Command {
 struct Args {
     #[command(flatten)]
     zenoh: ZenohArgs,
-    /// Write the metrics of every complete tick to this CSV file, as each completes.
+    /// Write the metrics of every complete tick to this CSV file, as each completes. A file
+    /// there is not replaced without --force.
     #[arg(long)]
     out: Option<PathBuf>,
+    /// Replace the file given with --out.
+    #[arg(long, requires = "out")]
+    force: bool,
     /// Exit when the world announces the end of the run.
     #[arg(long)]
     exit_when_done: bool,
@@ -154,6 +158,9 @@ async fn run(args: Args, logs: Option<LogBuffer>) -> anyhow::Result<()> {
     // complete tick's row written as it completes, so the monitor's memory stays flat.
     let csv = match &args.out {
         Some(path) => {
+            if path.exists() && !args.force {
+                anyhow::bail!("--out {} exists: give --force to replace it", path.display());
+            }
             let file = File::create(path).with_context(|| format!("creating {}", path.display()))?;
             let w = MetricsWriter::new(BufWriter::new(file)).with_context(|| path.display().to_string())?;
             Some(Arc::new(Mutex::new(Some(w))))

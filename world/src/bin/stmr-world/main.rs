@@ -62,9 +62,15 @@ pub struct Args {
     /// Integrate at a fixed rate against the wall clock instead of lockstep.
     #[arg(long)]
     realtime: bool,
-    /// Run directory [default: runs/<scenario>-<seed>/].
+    /// Run directory [default: runs/<scenario>-<seed>/, or the first free
+    /// runs/<scenario>-<seed>-run<k>/]. A recorded run there is not replaced
+    /// without --force.
     #[arg(long)]
     out: Option<PathBuf>,
+    /// Replace a recorded run in --out: only a run directory's own files are removed, and a
+    /// directory holding anything else is refused.
+    #[arg(long)]
+    force: bool,
     /// Lockstep: how long to wait for a tick's commands before declaring the missing agents lost (ms).
     #[arg(long, default_value_t = 1000)]
     deadline_ms: u64,
@@ -144,9 +150,17 @@ async fn start(args: Args) -> anyhow::Result<()> {
     if let Some(seed) = args.seed {
         scenario.seed = seed;
     }
-    let out =
-        args.out.clone().unwrap_or_else(|| PathBuf::from("runs").join(format!("{}-{}", scenario.name, scenario.seed)));
     let swarm = args.zenoh.swarm()?;
+    let session = args.zenoh.open(Mode::Client).await?;
+    let out = match &args.out {
+        Some(out) => {
+            stmr_rundir::output::claim_for_recording(out, args.force).map_err(|e| anyhow!("--out {e}"))?;
+            out.clone()
+        }
+        None => stmr_rundir::output::free_run_dir(
+            &PathBuf::from("runs").join(format!("{}-{}", scenario.name, scenario.seed)),
+        )?,
+    };
     let clock = if args.realtime {
         Clock::Realtime { watchdog: Duration::from_millis(args.watchdog_ms) }
     } else {
@@ -160,7 +174,6 @@ async fn start(args: Args) -> anyhow::Result<()> {
         start_timeout: seconds("--start-timeout", args.start_timeout)?,
         wait_monitor: args.wait_monitor,
     };
-    let session = args.zenoh.open(Mode::Client).await?;
     let result = runtime::run(&session, options, shutdown_signal(args.parent_watch)).await;
     session.close().await.map_err(|e| anyhow!("closing session: {e}"))?;
     result?;

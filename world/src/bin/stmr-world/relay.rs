@@ -22,9 +22,15 @@ pub struct RelayArgs {
     /// Override a scenario value (KEY=VALUE), after the fleet file's `set`.
     #[arg(long = "set", value_name = "KEY=VALUE")]
     set: Vec<String>,
-    /// Run directory [default: runs/<scenario>-relay/].
+    /// Run directory [default: runs/<scenario>-relay/, or the first free
+    /// runs/<scenario>-relay-run<k>/]. A recorded run there is not replaced
+    /// without --force.
     #[arg(long)]
     out: Option<PathBuf>,
+    /// Replace a recorded run in --out: only a run directory's own files are removed, and a
+    /// directory holding anything else is refused.
+    #[arg(long)]
+    force: bool,
     /// Router endpoint, instead of the fleet file's `router`.
     #[arg(long, value_name = "ENDPOINT")]
     connect: Option<String>,
@@ -104,12 +110,17 @@ pub async fn main(args: RelayArgs) -> anyhow::Result<()> {
     let text = std::fs::read_to_string(&args.fleet).with_context(|| format!("reading {}", args.fleet.display()))?;
     let fleet = Fleet::from_toml_str(&text, &args.fleet.display().to_string())?;
     let scenario = load_scenario(&args, &fleet)?;
-    let out = args.out.clone().unwrap_or_else(|| PathBuf::from("runs").join(format!("{}-relay", scenario.name)));
     check_secure(args.connect.as_deref().unwrap_or(&fleet.router), args.insecure)?;
     let zargs = fleet_client(&fleet, args.connect.as_deref(), args.config.as_deref());
     let swarm = zargs.swarm()?;
     let session = zargs.open(Mode::Client).await?;
-    std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
+    let out = match &args.out {
+        Some(out) => {
+            stmr_rundir::output::claim_for_recording(out, args.force).map_err(|e| anyhow!("--out {e}"))?;
+            out.clone()
+        }
+        None => stmr_rundir::output::free_run_dir(&PathBuf::from("runs").join(format!("{}-relay", scenario.name)))?,
+    };
     std::fs::write(out.join("fleet.toml"), &text).with_context(|| format!("writing {}/fleet.toml", out.display()))?;
     let watchdog = Duration::from_millis(args.watchdog_ms.unwrap_or(fleet.watchdog_ms));
     let options = Options {
