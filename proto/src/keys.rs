@@ -2,7 +2,7 @@
 //! inverses.
 //!
 //! [`TABLE`] is the one place that says, for every key family, what it carries and who writes
-//! and reads it ([`Key::spec`]). The builders and the parser follow its patterns, the README's
+//! and reads it ([`Key::spec`]). The builders and the parser follow its patterns, docs/security.md's
 //! key list is [`markdown_table`] (a test compares them), the site router's access control
 //! (`stmr deploy render --tls`) is derived from [`Swarm::writes`] and [`Swarm::reads`], and a
 //! process gets the key expressions it subscribes to from [`Swarm::reader_key`] and those it
@@ -348,7 +348,7 @@ impl Key {
     }
 }
 
-/// The key table as a markdown table, for the README (between `<!-- keys:begin -->` and
+/// The key table as a markdown table, for docs/security.md (between `<!-- keys:begin -->` and
 /// `<!-- keys:end -->`; a test of this crate compares them).
 #[must_use]
 pub fn markdown_table() -> String {
@@ -705,15 +705,15 @@ mod tests {
     }
 
     #[test]
-    fn the_readme_lists_the_key_table() {
-        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../README.md");
+    fn the_docs_list_the_key_table() {
+        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../docs/security.md");
         let readme = std::fs::read_to_string(path).unwrap();
         let (begin, end) = ("<!-- keys:begin -->\n", "<!-- keys:end -->");
         let section = readme.split_once(begin).and_then(|(_, rest)| rest.split_once(end)).map(|(s, _)| s);
         let expected = markdown_table();
         assert!(
             section == Some(expected.as_str()),
-            "README.md's key list (between `{}` and `{end}`) is not the key table of \
+            "docs/security.md's key list (between `{}` and `{end}`) is not the key table of \
              stmr_proto::keys; paste this there:\n\n{expected}",
             begin.trim_end(),
         );

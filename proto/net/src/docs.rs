@@ -6,7 +6,9 @@
 //! - `--man-page`: its man page (roff) on standard output, subcommands included; `--man-page DIR`
 //!   writes one page per command and subcommand into DIR instead.
 //!
-//! `stmr docs --out DIR` collects them for all four binaries.
+//! `stmr docs --out DIR` collects them for all four binaries. A third, `--check-args ARGS…`,
+//! only parses ARGS as this binary would (exit 0, or clap's error and 2), so the command lines
+//! in the documentation are tested against the binaries as built.
 
 use std::io::Write;
 use std::process::ExitCode;
@@ -36,6 +38,24 @@ pub fn generate<C: CommandFactory>() -> Option<ExitCode> {
             Some(dir) => clap_mangen::generate_to(cmd, &dir),
             None => man_page(&cmd, &mut out),
         },
+        "--check-args" => {
+            let line = std::iter::once(name.clone()).chain(args);
+            return Some(match cmd.try_get_matches_from(line) {
+                Ok(_) => ExitCode::SUCCESS,
+                Err(e)
+                    if matches!(
+                        e.kind(),
+                        clap::error::ErrorKind::DisplayHelp | clap::error::ErrorKind::DisplayVersion
+                    ) =>
+                {
+                    ExitCode::SUCCESS
+                }
+                Err(e) => {
+                    let _ = e.print();
+                    ExitCode::from(2)
+                }
+            });
+        }
         _ => return None,
     };
     match result.and_then(|()| out.flush()) {
