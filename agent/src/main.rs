@@ -4,10 +4,10 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use anyhow::{Context, anyhow};
+use anyhow::anyhow;
 use clap::Parser;
 use stmr_agent::runtime::{self, Options, ScenarioSource};
-use stmr_config::Scenario;
+use stmr_config::cli::ScenarioArgs;
 use stmr_net::{Mode, ZenohArgs, init_logging, seconds, shutdown_signal};
 
 #[derive(Debug, Parser)]
@@ -22,12 +22,9 @@ struct Args {
     /// this `--id`, so nothing is copied from it by hand.
     #[arg(long, value_name = "FLEET.toml", conflicts_with = "swarm")]
     fleet: Option<PathBuf>,
-    /// Scenario file; without it the scenario is fetched from the world's `world/scenario`.
-    #[arg(long)]
-    scenario: Option<PathBuf>,
-    /// Override a scenario value of `--scenario` (KEY=VALUE).
-    #[arg(long = "set", value_name = "KEY=VALUE", requires = "scenario")]
-    set: Vec<String>,
+    /// The scenario; without one it is fetched from the world's `world/scenario`.
+    #[command(flatten)]
+    scenario: ScenarioArgs,
     /// How long to wait for the world's scenario (s).
     #[arg(long, default_value_t = 60.0)]
     scenario_timeout: f64,
@@ -68,8 +65,7 @@ fn main() -> ExitCode {
 /// of its robots.
 fn apply_fleet(args: &mut Args) -> anyhow::Result<()> {
     let Some(path) = &args.fleet else { return Ok(()) };
-    let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-    let fleet = stmr_config::fleet::Fleet::from_toml_str(&text, &path.display().to_string())?;
+    let (fleet, _) = stmr_config::cli::load_fleet(path)?;
     if !fleet.robots.iter().any(|r| r.id == args.id) {
         anyhow::bail!(
             "--id {}: {} has no robot of that id (its robots: {})",
@@ -87,13 +83,12 @@ fn apply_fleet(args: &mut Args) -> anyhow::Result<()> {
 
 async fn run(mut args: Args) -> anyhow::Result<()> {
     apply_fleet(&mut args)?;
-    let scenario = match &args.scenario {
-        Some(path) => {
-            let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-            let s = Scenario::from_toml_with_overrides(&text, &path.display().to_string(), &args.set)?;
-            ScenarioSource::Given(Box::new(s))
-        }
-        None => ScenarioSource::FromWorld(seconds("--scenario-timeout", args.scenario_timeout)?),
+    let scenario = if args.scenario.given() {
+        ScenarioSource::Given(Box::new(args.scenario.load(&[])?))
+    } else if !args.scenario.set.is_empty() || args.scenario.seed.is_some() {
+        anyhow::bail!("--set and --seed change a scenario given here; without one, the world's is used as it is");
+    } else {
+        ScenarioSource::FromWorld(seconds("--scenario-timeout", args.scenario_timeout)?)
     };
     let options = Options { id: args.id, swarm: args.zenoh.swarm()?, scenario, exit_when_done: args.exit_when_done };
     let session = args.zenoh.open(Mode::Client).await?;

@@ -11,7 +11,7 @@ use stmr_config::Scenario;
 use stmr_proto::PoseFrame;
 use stmr_world::World;
 
-const PAPER_SIM_20: &str = include_str!("../../deploy/scenarios/paper-sim-20.toml");
+const PAPER_SIM_20: &str = include_str!("../../proto/config/scenarios/paper-sim-20.toml");
 
 fn scenario(extra: &str) -> Scenario {
     let text = format!(

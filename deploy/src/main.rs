@@ -7,9 +7,9 @@ use std::path::{Path, PathBuf};
 use anyhow::Context;
 use clap::{Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
-use stmr_deploy::run::{default_dir, simulate_to_dir};
-use stmr_deploy::scenarios;
-use stmr_deploy::up::{Topology, UpOptions, router, up};
+use stmr_config::cli as scenarios;
+use stmr_run::simulate::{default_dir, simulate_to_dir};
+use stmr_run::up::{Topology, UpOptions, router, up};
 use stmr_rundir::{Summary, output};
 
 /// `println!` that stops quietly when stdout is closed (`stmr scenarios | head`): the command
@@ -150,7 +150,7 @@ impl SiteArgs {
         &self,
         out: &Path,
         fleet: &stmr_config::fleet::Fleet,
-    ) -> anyhow::Result<Option<stmr_deploy::render::Tls>> {
+    ) -> anyhow::Result<Option<stmr_site::render::Tls>> {
         if self.insecure {
             eprintln!(
                 "warning: an open deployment (--insecure): plain TCP, no access control. Anyone who can reach {} can \
@@ -424,7 +424,7 @@ fn main() -> std::process::ExitCode {
         Command::Deploy(DeployCommand::Render(args)) => render(&args),
         Command::Deploy(DeployCommand::Bundle(args)) => bundle(&args),
         Command::Scenarios => {
-            for (name, text) in scenarios::BUILTIN {
+            for (name, text) in stmr_config::builtin::BUILTIN {
                 let description =
                     stmr_config::Scenario::from_toml_str(text, name).map(|s| s.description).unwrap_or_default();
                 out!("{name:<22} {description}");
@@ -492,12 +492,12 @@ fn docs(args: &DocsArgs) -> anyhow::Result<()> {
 fn render(args: &RenderArgs) -> anyhow::Result<()> {
     let text = std::fs::read_to_string(&args.fleet).with_context(|| format!("reading {}", args.fleet.display()))?;
     let fleet = stmr_config::fleet::Fleet::from_toml_str(&text, &args.fleet.display().to_string())?;
-    for w in stmr_deploy::render::warnings(&fleet) {
+    for w in stmr_site::render::warnings(&fleet) {
         eprintln!("stmr deploy render: warning: {}: {w}", args.fleet.display());
     }
     output::claim(&args.out, output::Layout::deployment(), args.force)?;
     let tls = args.site.credentials(&args.out, &fleet)?;
-    let files = stmr_deploy::render::render(&fleet, &text, tls.as_ref())?;
+    let files = stmr_site::render::render(&fleet, &text, tls.as_ref())?;
     for f in &files {
         write_rendered(&args.out, f)?;
     }
@@ -519,15 +519,15 @@ fn render(args: &RenderArgs) -> anyhow::Result<()> {
 
 /// `stmr deploy bundle`: render in memory, then one bundle per robot and one for the base.
 fn bundle(args: &BundleArgs) -> anyhow::Result<()> {
-    use stmr_deploy::bundle;
+    use stmr_site::bundle;
     let text = std::fs::read_to_string(&args.fleet).with_context(|| format!("reading {}", args.fleet.display()))?;
     let fleet = stmr_config::fleet::Fleet::from_toml_str(&text, &args.fleet.display().to_string())?;
-    for w in stmr_deploy::render::warnings(&fleet) {
+    for w in stmr_site::render::warnings(&fleet) {
         eprintln!("stmr deploy bundle: warning: {}: {w}", args.fleet.display());
     }
     output::claim(&args.out, output::Layout::deployment(), args.force)?;
     let tls = args.site.credentials(&args.out, &fleet)?;
-    let rendered = stmr_deploy::render::render(&fleet, &text, tls.as_ref())?;
+    let rendered = stmr_site::render::render(&fleet, &text, tls.as_ref())?;
     // The site CA stays here, with its key, for the next render or bundle.
     for f in rendered.iter().filter(|f| f.path.starts_with("ca")) {
         write_rendered(&args.out, f)?;
@@ -572,8 +572,8 @@ fn site_credentials(
     tls_san: &[String],
     tls_days: u32,
     fleet: &stmr_config::fleet::Fleet,
-) -> anyhow::Result<stmr_deploy::render::Tls> {
-    use stmr_deploy::tls::SiteCa;
+) -> anyhow::Result<stmr_site::render::Tls> {
+    use stmr_site::tls::SiteCa;
     let (cert, key) = (out.join("ca/ca.pem"), out.join("ca/ca-key.pem"));
     let ca = if cert.is_file() && key.is_file() {
         let read = |p: &std::path::Path| std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()));
@@ -584,11 +584,11 @@ fn site_credentials(
     } else {
         SiteCa::generate(tls_days.saturating_mul(10))?
     };
-    Ok(stmr_deploy::render::Tls::issue(fleet, ca, tls_san, tls_days)?)
+    Ok(stmr_site::render::Tls::issue(fleet, ca, tls_san, tls_days)?)
 }
 
 /// Write one rendered file under `out`; a private key readable by its owner only.
-fn write_rendered(out: &std::path::Path, f: &stmr_deploy::render::Rendered) -> anyhow::Result<()> {
+fn write_rendered(out: &std::path::Path, f: &stmr_site::render::Rendered) -> anyhow::Result<()> {
     use std::io::Write as _;
     use std::os::unix::fs::{OpenOptionsExt as _, PermissionsExt as _};
     let path = out.join(&f.path);
@@ -796,7 +796,7 @@ async fn up_cmd(args: UpArgs) -> anyhow::Result<()> {
 }
 
 async fn floor_cmd(args: FloorArgs) -> anyhow::Result<()> {
-    use stmr_deploy::floor;
+    use stmr_lab::floor;
     let session = args.zenoh.open(stmr_net::Mode::Client).await?;
     if args.role == "echo" {
         floor::echo(&session, &args.zenoh.swarm, stmr_net::shutdown_signal(args.parent_watch)).await?;
@@ -824,7 +824,7 @@ fn bench_dir(args: &BenchArgs) -> anyhow::Result<PathBuf> {
 
 /// One case of `stmr bench --scale`, in the directory its parent claimed.
 fn scale_case(args: &BenchArgs) -> anyhow::Result<()> {
-    use stmr_deploy::scale;
+    use stmr_lab::scale;
     let base = scenarios::load(Some(&args.scenario), &[], None)?;
     let seconds = args.seconds.unwrap_or(5.0);
     let parent = args.out.as_deref().context("--scale-case needs --out")?;
@@ -848,7 +848,7 @@ fn scale_case(args: &BenchArgs) -> anyhow::Result<()> {
 
 /// `stmr bench --scale`: each case in a child process, then the table, the fit and the plot.
 fn scale_cmd(args: &BenchArgs, out: &Path) -> anyhow::Result<()> {
-    use stmr_deploy::scale;
+    use stmr_lab::scale;
     let base = scenarios::load(Some(&args.scenario), &[], None)?;
     let seconds = args.seconds.unwrap_or(5.0);
     let exe = std::env::current_exe().context("locating the stmr binary")?;
@@ -898,14 +898,14 @@ fn scale_cmd(args: &BenchArgs, out: &Path) -> anyhow::Result<()> {
     for (model, k) in &fits {
         out!("{model}: time per tick grows as N^{k:.2} from N = 100 on");
     }
-    out!("machine: {}; wrote {}/scale.{{json,csv,png,svg}}", stmr_deploy::bench::machine(), out.display());
+    out!("machine: {}; wrote {}/scale.{{json,csv,png,svg}}", stmr_lab::bench::machine(), out.display());
     Ok(())
 }
 
 async fn bench_cmd(args: BenchArgs, out: PathBuf) -> anyhow::Result<()> {
     let scenario = scenarios::load(Some(&args.scenario), &[], None)?;
     let exe = std::env::current_exe().context("locating the stmr binary")?;
-    let opts = stmr_deploy::bench::BenchOptions {
+    let opts = stmr_lab::bench::BenchOptions {
         scenario,
         bin_dir: exe.parent().map(PathBuf::from).unwrap_or_default(),
         out: out.clone(),
@@ -917,7 +917,7 @@ async fn bench_cmd(args: BenchArgs, out: PathBuf) -> anyhow::Result<()> {
     let json = args.json;
     if let Some(minutes) = args.soak {
         out!("soak: {} agents in real time for {minutes} min…", args.soak_agents);
-        let r = stmr_deploy::bench::soak(&opts, args.soak_agents, minutes).await?;
+        let r = stmr_lab::bench::soak(&opts, args.soak_agents, minutes).await?;
         let text = serde_json::to_string_pretty(&r)?;
         std::fs::write(out.join("soak.json"), format!("{text}\n")).context("writing soak.json")?;
         if json {
@@ -950,8 +950,7 @@ async fn bench_cmd(args: BenchArgs, out: PathBuf) -> anyhow::Result<()> {
         out!("machine: {} ({} cores); JSON in {}", r.machine, r.cores, out.join("soak.json").display());
         return Ok(());
     }
-    let report =
-        stmr_deploy::bench::bench(&opts, |line| if json { eprintln!("{line}") } else { out!("{line}") }).await?;
+    let report = stmr_lab::bench::bench(&opts, |line| if json { eprintln!("{line}") } else { out!("{line}") }).await?;
     let text = serde_json::to_string_pretty(&report)?;
     std::fs::write(out.join("bench.json"), format!("{text}\n")).context("writing bench.json")?;
     if json {
@@ -965,7 +964,7 @@ async fn bench_cmd(args: BenchArgs, out: PathBuf) -> anyhow::Result<()> {
 fn paper_cmd(args: &PaperArgs) -> anyhow::Result<()> {
     output::claim(&args.out, output::Layout::paper(), args.force)?;
     let quiet = args.json;
-    let out = stmr_deploy::paper::paper(args.quick, &args.out, |line| {
+    let out = stmr_lab::paper::paper(args.quick, &args.out, |line| {
         if !quiet {
             eprintln!("{line}");
         }
@@ -1007,7 +1006,7 @@ fn paper_cmd(args: &PaperArgs) -> anyhow::Result<()> {
 fn sweep_cmd(args: &SweepArgs) -> anyhow::Result<()> {
     use std::io::Write as _;
     use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
-    use stmr_deploy::sweep::{RunRow, SweepSpec, parse_axis, parse_seeds, points, run_one, write_outputs};
+    use stmr_run::sweep::{RunRow, SweepSpec, parse_axis, parse_seeds, points, run_one, write_outputs};
 
     let grid = args.grid.iter().map(|g| parse_axis(g)).collect::<Result<Vec<_>, _>>()?;
     for (i, a) in grid.iter().enumerate() {
@@ -1030,10 +1029,10 @@ fn sweep_cmd(args: &SweepArgs) -> anyhow::Result<()> {
     };
     let pts = points(&spec.grid);
     anyhow::ensure!(
-        pts.len() <= stmr_deploy::sweep::MAX_POINTS,
+        pts.len() <= stmr_run::sweep::MAX_POINTS,
         "the grid has {} points, more than {}",
         pts.len(),
-        stmr_deploy::sweep::MAX_POINTS
+        stmr_run::sweep::MAX_POINTS
     );
     // Every point's scenario first: a bad value stops the sweep before any run.
     let mut scenarios = Vec::with_capacity(pts.len());

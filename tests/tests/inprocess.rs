@@ -31,7 +31,7 @@ fn csv(rows: &[stmr_metrics::MetricsRow]) -> Vec<u8> {
 
 fn simulate(scenario: &Scenario, dir: &Path) -> PathBuf {
     // Two threads: swarms of 64 or more share one grid and decide in parallel.
-    stmr_deploy::run::simulate_to_dir(scenario, dir, 2, |_| {}).unwrap();
+    stmr_run::simulate::simulate_to_dir(scenario, dir, 2, |_| {}).unwrap();
     dir.to_path_buf()
 }
 

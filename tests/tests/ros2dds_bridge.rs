@@ -302,7 +302,10 @@ fn run_site(dir: &Path, secured: bool) -> Run {
     std::fs::write(&router_config, text.replace("/0.0.0.0:", "/127.0.0.1:")).unwrap();
     let args: Vec<&str> = argv[1..].iter().map(String::as_str).collect();
     // The transport's debug messages say when zenoh-link-tls closed a link (see tls.rs).
-    let log_env = [("RUST_LOG", "warn,stmr=info,stmr_deploy=info,zenoh_transport::unicast::universal::link=debug")];
+    let log_env = [(
+        "RUST_LOG",
+        "warn,stmr=info,stmr_deploy=info,stmr_run=info,stmr_site=info,zenoh_transport::unicast::universal::link=debug",
+    )];
     let _router = Reaped::spawn_program(&argv[0], &args, &log_env, Some(&dir.join("router.log")));
 
     // The robots: real DDS participants, un-namespaced `/odom` and `/cmd_vel` as a Turtlebot's

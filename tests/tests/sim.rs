@@ -203,7 +203,8 @@ fn recorded_switching_signals_respect_the_dwell_bound_on_every_window() {
 fn a_bad_scenario_file_is_rejected_naming_file_line_and_field() {
     let tmp = tempfile::tempdir().unwrap();
     let good =
-        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../deploy/scenarios/paper-sim-20.toml")).unwrap();
+        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../proto/config/scenarios/paper-sim-20.toml"))
+            .unwrap();
     let cases = [
         (good.replace("\nepsilon = 0.3", "\nepsilon = 0.3\nepsylon = 0.2"), "dwell.epsylon"),
         (good.replace("agents = 20", "agents = \"twenty\""), "agents"),

@@ -254,7 +254,10 @@ fn a_relay_run_completes_under_the_rendered_access_control() {
     let _router = Reaped::spawn_with_env(
         "stmr",
         &["router", "--config", router.to_str().unwrap()],
-        &[("RUST_LOG", "warn,stmr=info,stmr_deploy=info,zenoh_transport::unicast::universal::link=debug")],
+        &[(
+            "RUST_LOG",
+            "warn,stmr=info,stmr_deploy=info,stmr_run=info,stmr_site=info,zenoh_transport::unicast::universal::link=debug",
+        )],
         Some(&log("router")),
     );
     let f = fleet.to_str().unwrap();

@@ -1,10 +1,10 @@
 //! The world: unicycle kinematics, seeded initial conditions, and the step that applies every
 //! agent's command. No I/O; the `stmr-world` process and the in-process simulator share it.
 
-pub mod fake;
+pub mod fake_robot;
 pub mod initial;
 pub mod kinematics;
-pub mod relay;
+pub mod odometry;
 #[cfg(feature = "runtime")]
 pub mod runtime;
 

@@ -1,10 +1,13 @@
 //! Configuration of the STMR swarm: scenario files (the schema, its defaults and its errors,
 //! which name the file, the line and the field), fleet files for real robots, and the built-in
-//! scenarios shipped in `deploy/scenarios/`, and the seeds of the run's random streams.
+//! scenarios shipped in `proto/config/scenarios/`, and the seeds of the run's random streams.
 //!
-//! No I/O: callers read the files and hand over their text.
+//! No I/O: callers read the files and hand over their text, except for the `cli` feature, the
+//! command-line arguments every binary shares to name a scenario or a fleet, which read them.
 
 pub mod builtin;
+#[cfg(feature = "cli")]
+pub mod cli;
 pub mod fleet;
 pub mod random;
 pub mod scenario;

@@ -74,7 +74,7 @@ fn default_seed() -> u64 {
     1
 }
 
-/// The defaults of `deploy/scenarios/default.toml`: 20 Hz, 50 s, 0.10 m/s.
+/// The defaults of `proto/config/scenarios/default.toml`: 20 Hz, 50 s, 0.10 m/s.
 fn default_dt() -> f64 {
     0.05
 }

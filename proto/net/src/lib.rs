@@ -346,7 +346,7 @@ pub fn payload(sample: &zenoh::sample::Sample) -> std::borrow::Cow<'_, [u8]> {
 fn log_filter() -> tracing_subscriber::EnvFilter {
     tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| {
         tracing_subscriber::EnvFilter::new(
-            "warn,stmr=info,stmr_agent=info,stmr_world=info,stmr_monitor=info,stmr_deploy=info,stmr_net=info",
+            "warn,stmr=info,stmr_agent=info,stmr_world=info,stmr_monitor=info,stmr_deploy=info,stmr_run=info,stmr_lab=info,stmr_site=info,stmr_net=info",
         )
     })
 }

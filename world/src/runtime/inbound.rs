@@ -197,9 +197,9 @@ async fn subscribe_odometry(
     tx: &Sender<Inbound>,
     drops: &SharedDrops,
 ) -> Result<Vec<zenoh::pubsub::Subscriber<()>>, NetError> {
-    let routes = crate::relay::OdomRoutes::new(fleet);
+    let routes = crate::odometry::OdomRoutes::new(fleet);
     let mut subs = Vec::new();
-    for expr in crate::relay::OdomRoutes::subscriptions(fleet) {
+    for expr in crate::odometry::OdomRoutes::subscriptions(fleet) {
         let (t, d, r) = (tx.clone(), drops.clone(), routes.clone());
         let sub = session
             .declare_subscriber(&expr)

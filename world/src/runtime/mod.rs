@@ -12,6 +12,7 @@
 //! The caller owns the session and the shutdown future, so a test can run a world inside its
 //! own process next to its agents and monitor.
 
+pub mod fake_robots;
 pub mod inbound;
 mod lockstep;
 mod presence;

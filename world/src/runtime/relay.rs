@@ -23,7 +23,7 @@ use zenoh::qos::CongestionControl;
 use super::inbound::{Inbound, dropped};
 use super::realtime::Backend;
 use super::{Events, RunError};
-use crate::relay::{Hold, OdomAge, OdomClock, Watchdog, arena_pose, cmd_vel_payload, saturate};
+use crate::odometry::{Hold, OdomAge, OdomClock, Watchdog, arena_pose, cmd_vel_payload, saturate};
 
 fn unix_now() -> f64 {
     SystemTime::now().duration_since(UNIX_EPOCH).map(|d| d.as_secs_f64()).unwrap_or(0.0)

@@ -12,16 +12,16 @@
 //! - `stmr-world fake-robots --fleet FLEET.toml`: N simulated Turtlebots behind a pretend
 //!   zenoh-bridge-ros2dds, for testing the relay on one machine.
 
-mod fake;
-mod relay;
+mod fake_robots_args;
+mod relay_args;
 
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Duration;
 
-use anyhow::{Context, anyhow};
+use anyhow::anyhow;
 use clap::Parser;
-use stmr_config::Scenario;
+use stmr_config::cli::ScenarioArgs;
 use stmr_net::{Mode, ZenohArgs, init_logging, seconds, shutdown_signal};
 use stmr_world::runtime::{self, Clock, Options};
 
@@ -43,22 +43,15 @@ struct Cli {
 #[derive(Debug, clap::Subcommand)]
 enum Sub {
     /// Relay real robots: ROS 2 odometry in, agents' commands out as CDR cmd_vel (real time).
-    Relay(relay::RelayArgs),
+    Relay(relay_args::RelayArgs),
     /// Simulated Turtlebots behind a pretend zenoh-bridge-ros2dds (for tests).
-    FakeRobots(fake::FakeArgs),
+    FakeRobots(fake_robots_args::FakeArgs),
 }
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
-    /// Scenario file (TOML).
-    #[arg(long, required = true)]
-    scenario: Option<PathBuf>,
-    /// Override a scenario value (KEY=VALUE).
-    #[arg(long = "set", value_name = "KEY=VALUE")]
-    set: Vec<String>,
-    /// Seed of the initial conditions (overrides the file's).
-    #[arg(long)]
-    seed: Option<u64>,
+    #[command(flatten)]
+    scenario: ScenarioArgs,
     /// Integrate at a fixed rate against the wall clock instead of lockstep.
     #[arg(long)]
     realtime: bool,
@@ -108,8 +101,8 @@ fn main() -> ExitCode {
     };
     let result = match cli.command {
         None => runtime.block_on(start(cli.run)),
-        Some(Sub::Relay(a)) => runtime.block_on(relay::main(a)),
-        Some(Sub::FakeRobots(a)) => runtime.block_on(fake::main(a)),
+        Some(Sub::Relay(a)) => runtime.block_on(relay_args::main(a)),
+        Some(Sub::FakeRobots(a)) => runtime.block_on(fake_robots_args::main(a)),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -130,26 +123,13 @@ fn main() -> ExitCode {
 }
 
 async fn start(args: Args) -> anyhow::Result<()> {
-    let path = args.scenario.clone().ok_or_else(|| anyhow!("--scenario is required"))?;
-    // A file, or else the name of a built-in scenario (as `stmr sim` and `stmr up` take them).
-    let (text, source) = if path.is_file() {
-        let text = std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
-        (text, path.display().to_string())
-    } else if let Some((name, text)) = path.to_str().and_then(stmr_config::builtin::find) {
-        (text.to_owned(), format!("deploy/scenarios/{name}.toml"))
-    } else if path.is_dir() {
-        anyhow::bail!("--scenario {}: is a directory, not a scenario file", path.display());
-    } else {
+    if !args.scenario.given() {
         anyhow::bail!(
-            "--scenario {}: no such file, and no built-in scenario of that name (built-in: {})",
-            path.display(),
+            "which scenario? give a scenario file or the name of a built-in one ({})",
             stmr_config::builtin::names()
         );
-    };
-    let mut scenario = Scenario::from_toml_with_overrides(&text, &source, &args.set)?;
-    if let Some(seed) = args.seed {
-        scenario.seed = seed;
     }
+    let scenario = args.scenario.load(&[])?;
     let swarm = args.zenoh.swarm()?;
     let session = args.zenoh.open(Mode::Client).await?;
     let out = match &args.out {

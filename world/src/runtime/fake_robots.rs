@@ -1,64 +1,56 @@
-//! `stmr-world fake-robots`: N simulated Turtlebots behind a pretend zenoh-bridge-ros2dds (or
-//! rmw_zenoh, per the fleet's key mapping). Each starts at rest at its fleet offset, publishes
-//! CDR odometry in its own odometry frame at a fixed rate with seeded noise and latency, and obeys
-//! CDR `cmd_vel` of its fleet type. With `--out DIR` it records what it really did:
-//! `truth.csv` (true arena poses), `odom.csv` (every odometry sample as published) and
-//! `commands.csv` (every command received), times in seconds since the Unix epoch.
+//! N fake Turtlebots behind a pretend zenoh-bridge-ros2dds (or rmw_zenoh, per the fleet's key
+//! mapping), for testing the relay on one machine. Each starts at rest at its fleet offset,
+//! publishes CDR odometry in its own odometry frame at a fixed rate with seeded noise and
+//! latency, and obeys CDR `cmd_vel` of its fleet type. With a record directory it writes what it
+//! really did: `truth.csv` (true arena poses), `odom.csv` (every odometry sample as published)
+//! and `commands.csv` (every command received), times in seconds since the Unix epoch.
 
 use std::fs::File;
+use std::future::Future;
 use std::io::{BufWriter, Write};
-use std::path::PathBuf;
-use std::time::{Instant, SystemTime, UNIX_EPOCH};
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
-use anyhow::{Context, anyhow};
 use stmr_config::fleet::{Fleet, KeyMapping};
-use stmr_net::{Mode, payload, seconds, shutdown_signal};
+use stmr_net::payload;
 use stmr_proto::drops::SharedDrops;
-use stmr_ros2::{RmwAttachment, encode_cdr, publisher_gid};
-use stmr_world::fake::{Delay, FakeRobot, Noise};
-use stmr_world::relay::decode_cmd_vel;
+use stmr_ros2::{RmwAttachment, RosError, encode_cdr, publisher_gid};
 use tokio::sync::mpsc::unbounded_channel;
 use tracing::{info, warn};
+use zenoh::Session;
 use zenoh::qos::CongestionControl;
 
-use stmr_world::runtime::inbound::dropped;
+use super::inbound::dropped;
+use crate::fake_robot::{Delay, FakeRobot, Noise};
+use crate::odometry::decode_cmd_vel;
 
-#[derive(Debug, clap::Args)]
-pub struct FakeArgs {
-    /// Fleet file (TOML): one fake robot per entry, starting at its offset.
-    #[arg(long)]
-    fleet: PathBuf,
-    /// Router endpoint, instead of the fleet file's `router`.
-    #[arg(long, value_name = "ENDPOINT")]
-    connect: Option<String>,
-    /// A Zenoh JSON5 configuration file, applied first (e.g. a robot's rendered
-    /// `zenoh-bridge-ros2dds.json5`: TLS with that robot's bridge certificate).
-    #[arg(long, value_name = "FILE")]
-    config: Option<PathBuf>,
-    /// Write truth.csv, odom.csv and commands.csv here.
-    #[arg(long)]
-    out: Option<PathBuf>,
-    /// Odometry rate (Hz).
-    #[arg(long, default_value_t = 20.0)]
-    rate: f64,
-    /// Standard deviation of the odometry position noise (m).
-    #[arg(long, default_value_t = 0.0)]
-    noise_xy: f64,
-    /// Standard deviation of the odometry heading noise (rad).
-    #[arg(long, default_value_t = 0.0)]
-    noise_theta: f64,
-    /// Latency of the odometry: each sample is published this long after it was taken (ms).
-    #[arg(long, default_value_t = 0)]
-    odom_latency_ms: u64,
-    /// Latency of the commands: each is applied this long after it arrived (ms).
-    #[arg(long, default_value_t = 0)]
-    cmd_latency_ms: u64,
+/// How the fake robots behave.
+#[derive(Debug, Clone)]
+pub struct FakeOptions {
+    /// Odometry rate (Hz), in (0, 1000].
+    pub rate: f64,
+    /// Standard deviations of the odometry's position (m) and heading (rad) noise.
+    pub noise: Noise,
+    /// Each odometry sample is published this long after it was taken.
+    pub odom_latency: Duration,
+    /// Each command is applied this long after it arrived.
+    pub cmd_latency: Duration,
     /// Seed of the noise.
-    #[arg(long, default_value_t = 1)]
-    seed: u64,
-    /// Stop when standard input closes.
-    #[arg(long, hide = true)]
-    parent_watch: bool,
+    pub seed: u64,
+    /// Where to write truth.csv, odom.csv and commands.csv.
+    pub records: Option<PathBuf>,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum FakeError {
+    #[error("{0}")]
+    Invalid(String),
+    #[error("zenoh: {0}")]
+    Zenoh(String),
+    #[error("encoding odometry: {0}")]
+    Ros(#[from] RosError),
+    #[error("{}: {source}", .path.display())]
+    Io { path: PathBuf, source: std::io::Error },
 }
 
 fn unix_now() -> f64 {
@@ -67,52 +59,71 @@ fn unix_now() -> f64 {
 
 /// The three record files.
 struct Records {
+    dir: PathBuf,
     truth: BufWriter<File>,
     odom: BufWriter<File>,
     commands: BufWriter<File>,
 }
 
 impl Records {
-    fn create(dir: &std::path::Path) -> anyhow::Result<Self> {
-        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-        let open = |name: &str, header: &str| -> anyhow::Result<BufWriter<File>> {
+    fn create(dir: &Path) -> Result<Self, FakeError> {
+        let io = |path: &Path| {
+            let path = path.to_owned();
+            move |source| FakeError::Io { path, source }
+        };
+        std::fs::create_dir_all(dir).map_err(io(dir))?;
+        let open = |name: &str, header: &str| -> Result<BufWriter<File>, FakeError> {
             let path = dir.join(name);
-            let mut w = BufWriter::new(File::create(&path).with_context(|| format!("creating {}", path.display()))?);
-            writeln!(w, "{header}")?;
+            let mut w = BufWriter::new(File::create(&path).map_err(io(&path))?);
+            writeln!(w, "{header}").map_err(io(&path))?;
             Ok(w)
         };
         Ok(Self {
+            dir: dir.to_owned(),
             truth: open("truth.csv", "t,agent,x,y,theta,v,omega")?,
             odom: open("odom.csv", "t,agent,x,y,theta,v,omega")?,
             commands: open("commands.csv", "t,agent,v,omega")?,
         })
     }
 
-    fn flush(&mut self) -> std::io::Result<()> {
-        self.truth.flush()?;
-        self.odom.flush()?;
-        self.commands.flush()
+    fn io(&self, source: std::io::Error) -> FakeError {
+        FakeError::Io { path: self.dir.clone(), source }
+    }
+
+    fn flush(&mut self) -> Result<(), FakeError> {
+        let r = self.truth.flush().and_then(|()| self.odom.flush()).and_then(|()| self.commands.flush());
+        r.map_err(|e| self.io(e))
     }
 }
 
-#[allow(clippy::too_many_lines)]
-pub async fn main(args: FakeArgs) -> anyhow::Result<()> {
-    let text = std::fs::read_to_string(&args.fleet).with_context(|| format!("reading {}", args.fleet.display()))?;
-    let fleet = Fleet::from_toml_str(&text, &args.fleet.display().to_string())?;
-    if !(args.rate.is_finite() && args.rate > 0.0 && args.rate <= 1000.0) {
-        anyhow::bail!("--rate must be in (0, 1000] Hz, got {}", args.rate);
-    }
-    for (name, x) in [("--noise-xy", args.noise_xy), ("--noise-theta", args.noise_theta)] {
-        if !(x.is_finite() && x >= 0.0) {
-            anyhow::bail!("{name} must be finite and ≥ 0, got {x}");
+impl FakeOptions {
+    /// Refuse what no robot could do (a rate out of range, negative noise).
+    pub fn check(&self) -> Result<(), FakeError> {
+        if !(self.rate.is_finite() && self.rate > 0.0 && self.rate <= 1000.0) {
+            return Err(FakeError::Invalid(format!("--rate must be in (0, 1000] Hz, got {}", self.rate)));
         }
+        for (name, x) in [("--noise-xy", self.noise.xy), ("--noise-theta", self.noise.theta)] {
+            if !(x.is_finite() && x >= 0.0) {
+                return Err(FakeError::Invalid(format!("{name} must be finite and ≥ 0, got {x}")));
+            }
+        }
+        Ok(())
     }
-    let zargs = stmr_world::runtime::inbound::fleet_client(&fleet, args.connect.as_deref(), args.config.as_deref());
-    let session = zargs.open(Mode::Client).await?;
-    let err = |e: zenoh::Error| anyhow!("zenoh: {e}");
-    let noise = Noise { xy: args.noise_xy, theta: args.noise_theta };
-    let mut robots: Vec<FakeRobot> = fleet.robots.iter().map(|r| FakeRobot::new(r.clone(), noise, args.seed)).collect();
-    let mut records = args.out.as_deref().map(Records::create).transpose()?;
+}
+
+/// Run the fleet's fake robots on `session` until `shutdown`.
+#[allow(clippy::too_many_lines)]
+pub async fn run(
+    session: &Session,
+    fleet: &Fleet,
+    opts: &FakeOptions,
+    shutdown: impl Future<Output = ()>,
+) -> Result<(), FakeError> {
+    opts.check()?;
+    let err = |e: zenoh::Error| FakeError::Zenoh(e.to_string());
+    let mut robots: Vec<FakeRobot> =
+        fleet.robots.iter().map(|r| FakeRobot::new(r.clone(), opts.noise, opts.seed)).collect();
+    let mut records = opts.records.as_deref().map(Records::create).transpose()?;
     let drops = SharedDrops::default();
     let (tx, mut rx) = unbounded_channel::<(usize, f64, f64, f64)>();
     let mut publishers = Vec::new();
@@ -146,13 +157,11 @@ pub async fn main(args: FakeArgs) -> anyhow::Result<()> {
             .map_err(err)?;
         subscribers.push(sub);
     }
-    let mut odom_line: Delay<(usize, Vec<u8>, [f64; 5])> = Delay::new(args.odom_latency_ms as f64 / 1e3);
-    let mut cmd_line: Delay<(usize, f64, f64)> = Delay::new(args.cmd_latency_ms as f64 / 1e3);
+    let mut odom_line: Delay<(usize, Vec<u8>, [f64; 5])> = Delay::new(opts.odom_latency.as_secs_f64());
+    let mut cmd_line: Delay<(usize, f64, f64)> = Delay::new(opts.cmd_latency.as_secs_f64());
     let mut sequence = 0i64;
-    let period = seconds("1/--rate", 1.0 / args.rate).map_err(|e| anyhow!(e))?;
-    let mut interval = tokio::time::interval(period);
+    let mut interval = tokio::time::interval(Duration::from_secs_f64(1.0 / opts.rate));
     interval.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
-    let shutdown = shutdown_signal(args.parent_watch);
     tokio::pin!(shutdown);
     let started = Instant::now();
     let mut last = started;
@@ -162,7 +171,7 @@ pub async fn main(args: FakeArgs) -> anyhow::Result<()> {
             () = &mut shutdown => break,
             Some((i, v, omega, at)) = rx.recv() => {
                 if let Some(rec) = records.as_mut() {
-                    writeln!(rec.commands, "{at:?},{},{v:?},{omega:?}", robots[i].robot.id)?;
+                    writeln!(rec.commands, "{at:?},{},{v:?},{omega:?}", robots[i].robot.id).map_err(|e| rec.io(e))?;
                 }
                 cmd_line.push(started.elapsed().as_secs_f64(), (i, v, omega));
             }
@@ -178,7 +187,8 @@ pub async fn main(args: FakeArgs) -> anyhow::Result<()> {
                 for (i, r) in robots.iter_mut().enumerate() {
                     r.step(dt);
                     if let Some(rec) = records.as_mut() {
-                        writeln!(rec.truth, "{stamp:?},{},{:?},{:?},{:?},{:?},{:?}", r.robot.id, r.x, r.y, r.theta, r.v, r.omega)?;
+                        writeln!(rec.truth, "{stamp:?},{},{:?},{:?},{:?},{:?},{:?}", r.robot.id, r.x, r.y, r.theta, r.v, r.omega)
+                            .map_err(|e| rec.io(e))?;
                     }
                     let o = r.odometry(stamp);
                     let p = &o.pose.pose;
@@ -201,7 +211,8 @@ pub async fn main(args: FakeArgs) -> anyhow::Result<()> {
                         continue;
                     }
                     if let Some(rec) = records.as_mut() {
-                        writeln!(rec.odom, "{:?},{},{:?},{:?},{:?},{:?},{:?}", unix_now(), fleet.robots[i].id, f[0], f[1], f[2], f[3], f[4])?;
+                        writeln!(rec.odom, "{:?},{},{:?},{:?},{:?},{:?},{:?}", unix_now(), fleet.robots[i].id, f[0], f[1], f[2], f[3], f[4])
+                            .map_err(|e| rec.io(e))?;
                     }
                 }
                 if let Some(rec) = records.as_mut() {
@@ -216,6 +227,5 @@ pub async fn main(args: FakeArgs) -> anyhow::Result<()> {
     let d = drops.snapshot();
     info!(drops = d.total(), by_reason = ?d.by_reason(), "fake robots stopping");
     drop(subscribers);
-    session.close().await.map_err(|e| anyhow!("closing session: {e}"))?;
     Ok(())
 }

@@ -468,7 +468,7 @@ mod tests {
     use super::*;
 
     fn fleet() -> (Fleet, String) {
-        let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/fleets/turtlebot-5.toml")).unwrap();
+        let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../fleets/turtlebot-5.toml")).unwrap();
         (Fleet::from_toml_str(&text, "turtlebot-5.toml").unwrap(), text)
     }
 
@@ -525,7 +525,7 @@ mod tests {
     #[test]
     fn the_paper_fleet_runs_the_papers_turtlebot_scenario() {
         let (f, _) = fleet();
-        let s = crate::scenarios::load(Some(&f.scenario), &f.set, None).unwrap();
+        let s = stmr_config::cli::load(Some(&f.scenario), &f.set, None).unwrap();
         assert_eq!((s.agents as usize, s.speed, s.dwell.average_dwell_time()), (f.robots.len(), 0.11, 1.5));
         assert_eq!(f.robots.len(), 5);
         assert_eq!(f.watchdog_ms, 500);

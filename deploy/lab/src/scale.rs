@@ -13,8 +13,8 @@ use serde::{Deserialize, Serialize};
 use stmr_config::Scenario;
 use stmr_config::scenario::RenderModel;
 
-use crate::run::{Recorder, RunError};
-use crate::sim::Simulation;
+use stmr_run::sim::Simulation;
+use stmr_run::simulate::{Recorder, RunError};
 
 /// One measured case.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -3,7 +3,7 @@
 use stmr_config::scenario::{Controller, ControllerKind, FlowForm};
 use stmr_config::{Scenario, ScenarioError};
 
-use crate::scenarios::{self, LoadError};
+use stmr_config::cli::{self as scenarios, LoadError};
 
 /// The four controllers of the comparison study, in the order of the paper's legends.
 pub const COMPARED: [ControllerKind; 4] =

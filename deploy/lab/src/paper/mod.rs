@@ -28,11 +28,11 @@ use stmr_metrics::{MetricsRow, Tracker};
 use stmr_monitor::plot::PlotError;
 use stmr_proto::{AgentId, AttentionReport, EdgeWeight, Pose};
 
-use crate::run::{Recorder, RunDirError, RunError};
-use crate::scenarios::LoadError;
-use crate::sim::Simulation;
 use claims::ClaimsTable;
 use setups::{COMPARED, Suite};
+use stmr_config::cli::LoadError;
+use stmr_run::sim::Simulation;
+use stmr_run::simulate::{Recorder, RunDirError, RunError};
 
 /// Why the suite failed.
 #[derive(Debug, thiserror::Error)]

@@ -1,27 +1,23 @@
 //! `stmr-world relay`: the world for real robots ([`stmr_world::runtime::run`] with
 //! [`Clock::Relay`]). This file resolves the fleet, its scenario and the session.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::time::Duration;
 
 use anyhow::{Context, anyhow};
-use stmr_config::Scenario;
-use stmr_config::fleet::Fleet;
+use stmr_config::cli::{FleetArgs, ScenarioArgs, fleet_scenario};
 use stmr_net::{Mode, seconds, shutdown_signal};
 use stmr_world::runtime::inbound::fleet_client;
 use stmr_world::runtime::{self, Clock, Options};
 
 #[derive(Debug, clap::Args)]
 pub struct RelayArgs {
-    /// Fleet file (TOML): robots, namespaces, key mappings, offsets, limits.
-    #[arg(long)]
-    fleet: PathBuf,
-    /// Scenario file, instead of the one the fleet file names.
-    #[arg(long)]
-    scenario: Option<PathBuf>,
-    /// Override a scenario value (KEY=VALUE), after the fleet file's `set`.
-    #[arg(long = "set", value_name = "KEY=VALUE")]
-    set: Vec<String>,
+    #[command(flatten)]
+    fleet: FleetArgs,
+    /// The scenario, instead of the one the fleet file names; `--set` applies after the fleet
+    /// file's `set`.
+    #[command(flatten)]
+    scenario: ScenarioArgs,
     /// Run directory [default: runs/<scenario>-relay/, or the first free
     /// runs/<scenario>-relay-run<k>/]. A recorded run there is not replaced
     /// without --force.
@@ -70,46 +66,11 @@ fn check_secure(endpoint: &str, insecure: bool) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Resolve the fleet's scenario: `--scenario`, else a file named relative to the fleet file,
-/// else a built-in scenario; the fleet's overrides, then `--set`, then one agent per robot.
-fn load_scenario(args: &RelayArgs, fleet: &Fleet) -> anyhow::Result<Scenario> {
-    let (text, source) = if let Some(path) = &args.scenario {
-        (
-            std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?,
-            path.display().to_string(),
-        )
-    } else {
-        let base = args.fleet.parent().unwrap_or_else(|| Path::new("."));
-        let path = base.join(&fleet.scenario);
-        if path.is_file() {
-            (
-                std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?,
-                path.display().to_string(),
-            )
-        } else {
-            let stem = fleet.scenario.strip_suffix(".toml").unwrap_or(&fleet.scenario);
-            let (name, text) = stmr_config::builtin::BUILTIN.iter().find(|(n, _)| *n == stem).ok_or_else(|| {
-                let names: Vec<&str> = stmr_config::builtin::BUILTIN.iter().map(|(n, _)| *n).collect();
-                anyhow!(
-                    "{}: scenario {:?} is neither a file next to the fleet file nor a built-in scenario ({})",
-                    args.fleet.display(),
-                    fleet.scenario,
-                    names.join(", ")
-                )
-            })?;
-            ((*text).to_owned(), format!("deploy/scenarios/{name}.toml"))
-        }
-    };
-    let mut overrides = fleet.set.clone();
-    overrides.extend(args.set.iter().cloned());
-    overrides.push(format!("agents={}", fleet.len()));
-    Ok(Scenario::from_toml_with_overrides(&text, &source, &overrides)?)
-}
-
 pub async fn main(args: RelayArgs) -> anyhow::Result<()> {
-    let text = std::fs::read_to_string(&args.fleet).with_context(|| format!("reading {}", args.fleet.display()))?;
-    let fleet = Fleet::from_toml_str(&text, &args.fleet.display().to_string())?;
-    let scenario = load_scenario(&args, &fleet)?;
+    let (fleet, text) = args.fleet.load()?;
+    // The fleet's scenario unless one is named; the fleet's overrides, `--set`, one agent per robot.
+    let named = if args.scenario.given() { None } else { Some(fleet_scenario(&args.fleet.fleet, &fleet)?) };
+    let scenario = args.scenario.load_with(named, &fleet.set, &[format!("agents={}", fleet.len())])?;
     check_secure(args.connect.as_deref().unwrap_or(&fleet.router), args.insecure)?;
     let zargs = fleet_client(&fleet, args.connect.as_deref(), args.config.as_deref());
     let swarm = zargs.swarm()?;

@@ -16,8 +16,8 @@ use stmr_monitor::plot::{HeatMap, heat_map};
 
 use super::PaperError;
 use super::verdicts::GROUP_LINK;
-use crate::scenarios;
-use crate::sweep::{Measures, run_one, stats};
+use stmr_config::cli as scenarios;
+use stmr_run::sweep::{Measures, run_one, stats};
 
 /// Polarisation at or above this is directional consensus (the first criterion).
 pub const CONSENSUS: f64 = 0.8;

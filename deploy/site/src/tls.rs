@@ -252,7 +252,7 @@ fn grants_keys(swarm: &Swarm, role: Role, id: Option<u32>) -> Vec<Grant> {
 /// What the relay subscribes to for odometry: wider than the robots' keys (it counts samples of
 /// unknown namespaces), so the rules that concern its subscription must name these.
 fn relay_odom(fleet: &Fleet) -> Vec<String> {
-    stmr_world::relay::OdomRoutes::subscriptions(fleet).into_iter().collect()
+    stmr_world::odometry::OdomRoutes::subscriptions(fleet).into_iter().collect()
 }
 
 fn grants_bridge(fleet: &Fleet, r: &Robot) -> Vec<Grant> {
@@ -384,7 +384,7 @@ mod tests {
     }
 
     fn fleet() -> Fleet {
-        let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/fleets/turtlebot-5.toml")).unwrap();
+        let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../fleets/turtlebot-5.toml")).unwrap();
         Fleet::from_toml_str(&text, "turtlebot-5.toml").unwrap()
     }
 

@@ -10,14 +10,14 @@ use stmr_rundir::{RunDirError, Summary};
 
 use crate::floor::Floor;
 use crate::procstat::{self, Snapshot, Usage};
-use crate::up::{Topology, UpOptions, open_router, up};
+use stmr_run::up::{Topology, UpOptions, open_router, up};
 
 /// Why a benchmark could not be completed.
 #[derive(Debug, thiserror::Error)]
 pub enum BenchError {
     /// `stmr up` itself failed (its error, with its context).
     #[error("bench run with {agents} agents: {source}")]
-    Up { agents: u32, source: crate::up::UpError },
+    Up { agents: u32, source: stmr_run::up::UpError },
     /// The run finished but some of its processes failed.
     #[error("bench run with {agents} agents failed: {failed:?}")]
     Failed { agents: u32, failed: Vec<(String, String)> },

@@ -18,8 +18,8 @@ use stmr_metrics::{MetricsRow, Tracker};
 use stmr_proto::{AgentId, Pose};
 use stmr_rundir::Recorder;
 
-use crate::run::RunError;
 use crate::sim::Simulation;
+use crate::simulate::RunError;
 
 /// A bad `--grid` or `--seeds`.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]

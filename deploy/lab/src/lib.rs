@@ -1,0 +1,9 @@
+//! Experiments on the swarm: the paper's figures and claims (`stmr paper`), the distributed
+//! runtime's benchmark and the floor it is measured against (`stmr bench`), and how one process
+//! scales with N (`stmr bench --scale`).
+
+pub mod bench;
+pub mod floor;
+pub mod paper;
+pub mod procstat;
+pub mod scale;

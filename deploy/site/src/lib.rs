@@ -1,0 +1,7 @@
+//! The robot site: every file a fleet's robots and base station need, rendered from one fleet
+//! file (`stmr deploy render`), one installable bundle per machine (`stmr deploy bundle`), and the
+//! site's TLS: its CA, one certificate per process, and the router's access control.
+
+pub mod bundle;
+pub mod render;
+pub mod tls;
