@@ -91,6 +91,92 @@ pub fn run_case(scenario: &Scenario, threads: usize, dir: &Path) -> Result<Scale
     })
 }
 
+/// What `stmr bench --scale` measures: `models` × `agents`, each case run in a process of its
+/// own (a child `exe bench --scale-case MODEL:N`) so that its memory and threads are its own.
+#[derive(Debug, Clone)]
+pub struct ScaleRequest {
+    /// The `stmr` binary the cases run in.
+    pub exe: std::path::PathBuf,
+    /// The scenario (file or built-in name) the cases are made of.
+    pub scenario: String,
+    pub out: std::path::PathBuf,
+    pub seconds: f64,
+    pub threads: usize,
+    pub models: Vec<String>,
+    pub agents: Vec<u32>,
+}
+
+/// Why a case or the whole scale bench failed.
+#[derive(Debug, thiserror::Error)]
+pub enum ScaleRunError {
+    #[error(transparent)]
+    Scenario(#[from] stmr_config::cli::LoadError),
+    #[error(transparent)]
+    Run(#[from] RunError),
+    #[error(transparent)]
+    Output(#[from] stmr_rundir::output::OutputError),
+    #[error(transparent)]
+    Outputs(#[from] ScaleError),
+    #[error("the case {case}: {reason}")]
+    Case { case: String, reason: String },
+}
+
+/// The scenario of one case: `base` at `agents`, at its density, for `seconds`, rendered as `model`.
+pub fn case_scenario(scenario: &str, model: &str, agents: u32, seconds: f64) -> Result<Scenario, ScaleRunError> {
+    let base = stmr_config::cli::load(Some(scenario), &[], None)?;
+    let overrides = [
+        format!("agents={agents}"),
+        format!("render.model={model}"),
+        format!("initial.side={}", scaled_side(&base, agents)),
+        format!("duration={seconds}"),
+    ];
+    Ok(stmr_config::cli::load(Some(scenario), &overrides, None)?)
+}
+
+/// One case, in this process, in its own run directory under `parent` (removed afterwards).
+pub fn run_case_in(parent: &Path, scenario: &Scenario, threads: usize) -> Result<ScaleCase, ScaleRunError> {
+    use stmr_rundir::output::{Layout, claim};
+    let name = format!("scale-{}-{}", model_name(scenario.render.model), scenario.agents);
+    let claimed = claim(&parent.join(name), Layout::run(), true)?;
+    let case = run_case(scenario, threads, &claimed.dir)?;
+    claimed.abandon()?;
+    Ok(case)
+}
+
+/// Every case of `req`, each in a child process; `on_case` is told each as it is measured.
+/// Returns the cases and each model's growth exponent.
+pub fn run_all(
+    req: &ScaleRequest,
+    mut on_case: impl FnMut(&ScaleCase),
+) -> Result<(Vec<ScaleCase>, BTreeMap<String, f64>), ScaleRunError> {
+    let base = stmr_config::cli::load(Some(&req.scenario), &[], None)?;
+    let mut cases = Vec::new();
+    for model in &req.models {
+        for &n in &req.agents {
+            let case = format!("{model}:{n}");
+            let fail = |reason: String| ScaleRunError::Case { case: case.clone(), reason };
+            let output = std::process::Command::new(&req.exe)
+                .args(["bench", "--scenario", &req.scenario, "--out"])
+                .arg(&req.out)
+                .args(["--seconds", &req.seconds.to_string(), "--threads", &req.threads.to_string()])
+                .args(["--scale-case", &case])
+                .stderr(std::process::Stdio::inherit())
+                .output()
+                .map_err(|e| fail(format!("starting it: {e}")))?;
+            if !output.status.success() {
+                return Err(fail(format!("failed ({})", output.status)));
+            }
+            let line = String::from_utf8_lossy(&output.stdout);
+            let c: ScaleCase =
+                serde_json::from_str(line.trim()).map_err(|e| fail(format!("reading its result {line:?}: {e}")))?;
+            on_case(&c);
+            cases.push(c);
+        }
+    }
+    let fits = write_outputs(&req.out, &base, req.seconds, &cases, &req.models)?;
+    Ok((cases, fits))
+}
+
 /// Why the outputs could not be written.
 #[derive(Debug, thiserror::Error)]
 pub enum ScaleError {

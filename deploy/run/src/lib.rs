@@ -5,4 +5,5 @@
 pub mod sim;
 pub mod simulate;
 pub mod sweep;
+pub mod sweep_run;
 pub mod up;

@@ -6,6 +6,7 @@ use std::time::Instant;
 
 use stmr_agent::AgentError;
 use stmr_config::Scenario;
+use stmr_rundir::output::{self, OutputError};
 pub use stmr_rundir::{Recorder, RunDirError, Summary};
 
 use crate::sim::Simulation;
@@ -25,6 +26,25 @@ pub enum RunError {
 #[must_use]
 pub fn default_dir(scenario: &Scenario) -> PathBuf {
     PathBuf::from("runs").join(format!("{}-{}", scenario.name, scenario.seed))
+}
+
+/// The directory a new run writes: `out` under the overwrite rule of
+/// [`stmr_rundir::output`], else the default [`default_dir`] or, when that is taken, the first
+/// free `runs/<scenario>-<seed>-run<k>/`. A run never writes over another, nor beside foreign
+/// files.
+pub fn claim_run_dir(out: Option<&Path>, scenario: &Scenario, force: bool) -> Result<output::Claimed, OutputError> {
+    if let Some(dir) = out {
+        return output::claim(dir, output::Layout::run(), force);
+    }
+    let base = default_dir(scenario);
+    let found = output::numbered(&base).find_map(|p| output::claim(&p, output::Layout::run(), false).ok());
+    found.ok_or(OutputError::Taken(base, "a run directory, as do the next 9,998"))
+}
+
+/// Remove what a start that recorded nothing left, unless its logs say why it failed (a retry
+/// into the same directory clears them). Returns an error only from the removal.
+pub fn abandon_if_unrecorded(claimed: output::Claimed) -> Result<(), OutputError> {
+    if claimed.recorded() || claimed.has_logs() { Ok(()) } else { claimed.abandon() }
 }
 
 /// Run `scenario` in process, its agents on `threads` threads (0: one per core; the run is the

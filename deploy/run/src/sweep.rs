@@ -4,8 +4,8 @@
 //! grid point.
 //!
 //! This module has the pure parts (grid and seed parsing, the points, one run's measures, the
-//! statistics over seeds) and the file outputs; the command (threads, progress, Ctrl-C) is in the
-//! binary.
+//! statistics over seeds) and the file outputs; running the whole sweep (threads, resuming,
+//! interruption) is [`crate::sweep_run`].
 
 use std::collections::BTreeMap;
 use std::fmt::Write as _;

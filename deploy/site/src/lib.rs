@@ -5,3 +5,4 @@
 pub mod bundle;
 pub mod render;
 pub mod tls;
+pub mod write;

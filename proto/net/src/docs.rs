@@ -83,3 +83,39 @@ fn man_page(cmd: &clap::Command, out: &mut dyn Write) -> std::io::Result<()> {
     }
     Ok(())
 }
+
+/// `stmr docs`: the man pages and completions of each of `names`, asked of the binaries
+/// themselves (in `bin_dir`), written under `out` (`man/`, `completions/<shell>/`). Returns the
+/// number of completion scripts written.
+pub fn collect(bin_dir: &std::path::Path, out: &std::path::Path, names: &[&str]) -> std::io::Result<usize> {
+    use std::io::{Error, ErrorKind};
+    // Where each shell looks for them: bash-completion's name, zsh's `_name`, fish's `name.fish`.
+    let shells = [("bash", "", ""), ("zsh", "_", ""), ("fish", "", ".fish")];
+    let mut written = 0;
+    for name in names {
+        let bin = bin_dir.join(name);
+        let run = |args: &[&std::ffi::OsStr]| -> std::io::Result<Vec<u8>> {
+            let o = std::process::Command::new(&bin).args(args).output().map_err(|e| {
+                Error::new(e.kind(), format!("running {} (build every binary first: cargo build): {e}", bin.display()))
+            })?;
+            if !o.status.success() {
+                let err = String::from_utf8_lossy(&o.stderr);
+                return Err(Error::other(format!("{}: {}", bin.display(), err.trim())));
+            }
+            Ok(o.stdout)
+        };
+        let man = out.join("man");
+        std::fs::create_dir_all(&man)?;
+        run(&["--man-page".as_ref(), man.as_os_str()])?;
+        for (shell, prefix, suffix) in shells {
+            let path = out.join("completions").join(shell).join(format!("{prefix}{name}{suffix}"));
+            let bytes = run(&["--completions".as_ref(), shell.as_ref()])?;
+            let parent = path.parent().ok_or_else(|| Error::new(ErrorKind::InvalidInput, "no parent"))?;
+            std::fs::create_dir_all(parent)?;
+            std::fs::write(&path, bytes)
+                .map_err(|e| Error::new(e.kind(), format!("writing {}: {e}", path.display())))?;
+            written += 1;
+        }
+    }
+    Ok(written)
+}

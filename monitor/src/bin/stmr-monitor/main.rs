@@ -15,9 +15,13 @@ use stmr_monitor::live::{self, Display, Options};
 use stmr_net::{Mode, ZenohArgs, init_logging, init_logging_to, seconds, shutdown_signal};
 use stmr_rundir::metrics_csv::MetricsWriter;
 
-mod compare;
-mod export;
-mod report;
+mod offline;
+
+/// A line on standard output; a closed stdout (`| head`) is the reader's choice, not an error.
+fn say(line: &str) {
+    use std::io::Write as _;
+    let _ = writeln!(std::io::stdout(), "{line}");
+}
 
 #[derive(Debug, Parser)]
 #[command(name = "stmr-monitor", version, about = "STMR swarm monitor: live, or a report from a recorded run")]
@@ -31,11 +35,11 @@ struct Cli {
 #[derive(Debug, clap::Subcommand)]
 enum Command {
     /// Recompute every metric of a recorded run from its `run.log` and write a report.
-    Report(report::ReportArgs),
+    Report(offline::ReportArgs),
     /// Overlay the time series of several recorded runs in one set of plots.
-    Compare(compare::CompareArgs),
+    Compare(offline::CompareArgs),
     /// Write a recorded run as an MCAP file for Foxglove: scene, metrics, events.
-    Export(export::ExportArgs),
+    Export(offline::ExportArgs),
 }
 
 /// The live monitor (no subcommand).
@@ -101,9 +105,9 @@ fn main() -> ExitCode {
         None => init_logging(),
     }
     match cli.command {
-        Some(Command::Report(args)) => return report::main(&args),
-        Some(Command::Compare(args)) => return compare::main(&args),
-        Some(Command::Export(args)) => return export::main(&args),
+        Some(Command::Report(args)) => return offline::report_main(&args),
+        Some(Command::Compare(args)) => return offline::compare_main(&args),
+        Some(Command::Export(args)) => return offline::export_main(&args),
         None => {}
     }
     // The live monitor takes one frame and N reports per tick: Zenoh's runtimes on one thread.

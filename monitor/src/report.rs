@@ -1,4 +1,5 @@
-//! `stmr-monitor report RUN_DIR`: everything recomputed from the run's `run.log` alone — the
+//! A report of a recorded run (`stmr-monitor report RUN_DIR`, and `stmr sim`/`stmr up` after a
+//! run): everything recomputed from the run's `run.log` alone — the
 //! metrics of every tick (the same `Tracker` the live monitor and the world use, so the result
 //! equals the run's `metrics.csv` byte for byte), per-agent switching statistics, events and
 //! drops — written as `metrics.csv`, `report.md` and PNG/SVG plots in `plots/` (and printed as
@@ -6,67 +7,78 @@
 
 use std::fmt::Write as _;
 use std::fs::File;
-use std::io::{BufWriter, Write as _};
+use std::io::BufWriter;
 use std::path::{Path, PathBuf};
-use std::process::ExitCode;
 
-use anyhow::Context;
+use crate::plot::{LinePlot, PlotError, Series, Trajectory, line_plot, step_plot, trajectory_plot};
 use stmr_config::Scenario;
 use stmr_config::scenario::{FlowAlgorithm, FlowForm, RenderModel};
 use stmr_metrics::{MetricsRow, Tracker};
-use stmr_monitor::plot::{LinePlot, PlotError, Series, Trajectory, line_plot, step_plot, trajectory_plot};
 use stmr_proto::{AgentId, EdgeWeight};
 use stmr_rundir::metrics_csv::MetricsWriter;
 use stmr_rundir::runlog::{LogError, Record, read_log};
 
-#[derive(Debug, clap::Args)]
-pub struct ReportArgs {
+/// What to report on and where.
+#[derive(Debug, Clone)]
+pub struct ReportOptions {
     /// A run directory (it holds `run.log`).
-    run_dir: PathBuf,
-    /// Where to write the report [default: RUN_DIR/report/]. A report there is not replaced
-    /// without --force.
-    #[arg(long)]
-    out: Option<PathBuf>,
-    /// Replace an earlier report in --out: only a report's own files are removed, and a
-    /// directory holding anything else is refused.
-    #[arg(long)]
-    force: bool,
-    /// Print the report's summary as JSON.
-    #[arg(long)]
-    json: bool,
+    pub run_dir: PathBuf,
+    /// Where to write the report [default: RUN_DIR/report/].
+    pub out: Option<PathBuf>,
     /// The agent whose switching signal is detailed.
-    #[arg(long, default_value_t = 0)]
-    agent: AgentId,
-    /// Which weight of the attention edges the graphs (λ₂, G∪, attentional work) use:
-    /// `coupling` (the laws' coupling coefficients) or `feedback` (the magnitude of the term
-    /// each agent took from each neighbour) [default: the run's `[monitor] weights`].
-    #[arg(long, value_name = "WEIGHTS")]
-    weights: Option<EdgeWeight>,
+    pub agent: AgentId,
+    /// The weight of the attention edges the graphs use (the run's own when `None`).
+    pub weights: Option<EdgeWeight>,
+    /// Replace an earlier report in `out` (the overwrite rule of `stmr_rundir::output`).
+    pub force: bool,
 }
 
-/// Exit code of a report made from a damaged log (everything before the damage is reported).
-const DAMAGED: u8 = 3;
-
-pub fn main(args: &ReportArgs) -> ExitCode {
-    match report(args) {
-        Ok(None) => ExitCode::SUCCESS,
-        Ok(Some(e)) => {
-            eprintln!(
-                "stmr-monitor: {}: damaged at {e}; the report covers everything before that record",
-                args.run_dir.join("run.log").display()
-            );
-            ExitCode::from(DAMAGED)
-        }
-        Err(e) => {
-            eprintln!("stmr-monitor: error: {e:#}");
-            ExitCode::FAILURE
-        }
-    }
+/// A report written.
+#[derive(Debug)]
+pub struct Report {
+    /// The directory it was written to.
+    pub out: PathBuf,
+    /// Ticks recomputed.
+    pub ticks: usize,
+    /// Where the log is damaged, if it is: the report covers the records before.
+    pub damage: Option<LogError>,
+    /// The report's summary as JSON (what `--json` prints).
+    pub json: String,
 }
 
-pub(crate) struct Recomputed {
-    pub(crate) scenario: Scenario,
-    pub(crate) rows: Vec<MetricsRow>,
+/// Why a report (or a comparison, or an export) could not be made.
+#[derive(Debug, thiserror::Error)]
+pub enum ReportError {
+    #[error("{what} {}: {source}", .path.display())]
+    Io { what: &'static str, path: PathBuf, source: std::io::Error },
+    #[error("{}: no header record", .0.display())]
+    NoHeader(PathBuf),
+    #[error("{}: a second header record", .0.display())]
+    SecondHeader(PathBuf),
+    #[error("drawing {what}: {source}")]
+    Plot { what: String, source: PlotError },
+    #[error(transparent)]
+    Output(#[from] stmr_rundir::output::OutputError),
+    #[error("{0}")]
+    Other(String),
+}
+
+pub(crate) fn io<'a>(what: &'static str, path: &'a Path) -> impl FnOnce(std::io::Error) -> ReportError + 'a {
+    move |source| ReportError::Io { what, path: path.to_owned(), source }
+}
+
+/// A run's log, read: its records and where it is damaged, if it is.
+pub fn read_run_log(dir: &Path) -> Result<stmr_rundir::runlog::Log, ReportError> {
+    let path = dir.join("run.log");
+    let file = File::open(&path).map_err(io("opening", &path))?;
+    read_log(file).map_err(io("reading", &path))
+}
+
+/// The monitor's quantities of a recorded run, recomputed from its log.
+#[derive(Debug)]
+pub struct Recomputed {
+    pub scenario: Scenario,
+    pub rows: Vec<MetricsRow>,
     /// Per agent: (t, x, y, θ) of every tick.
     paths: Vec<Vec<(f64, f64, f64, f64)>>,
     /// Switches of `--agent` so far, per tick: (t, N_σ).
@@ -82,13 +94,11 @@ pub(crate) struct Recomputed {
 
 /// The monitor's quantities of a recorded run, recomputed from its log, with the graphs weighted
 /// by `weights` (the run's own weighting when `None`).
-pub(crate) fn recompute(
-    records: Vec<Record>,
-    agent: AgentId,
-    weights: Option<EdgeWeight>,
-) -> anyhow::Result<Recomputed> {
+pub fn recompute(records: Vec<Record>, agent: AgentId, weights: Option<EdgeWeight>) -> Result<Recomputed, ReportError> {
     let mut it = records.into_iter();
-    let Some(Record::Header { scenario, .. }) = it.next() else { anyhow::bail!("run.log has no header record") };
+    let Some(Record::Header { scenario, .. }) = it.next() else {
+        return Err(ReportError::NoHeader(PathBuf::from("run.log")));
+    };
     let scenario = *scenario;
     let ids: Vec<AgentId> = (0..scenario.agents).collect();
     let mut out = Recomputed {
@@ -129,35 +139,30 @@ pub(crate) fn recompute(
                 out.drops.extend(counts.into_iter().map(|(k, n)| (process.clone(), k, n)));
             }
             Record::End { .. } => out.ended = true,
-            Record::Header { .. } => anyhow::bail!("a second header record"),
+            Record::Header { .. } => return Err(ReportError::SecondHeader(PathBuf::from("run.log"))),
         }
     }
     Ok(out)
 }
 
-fn report(args: &ReportArgs) -> anyhow::Result<Option<LogError>> {
-    let path = args.run_dir.join("run.log");
-    let file = File::open(&path).with_context(|| format!("opening {}", path.display()))?;
-    let log = read_log(file).with_context(|| format!("reading {}", path.display()))?;
-    let r = recompute(log.records, args.agent, args.weights)?;
-    let out = args.out.clone().unwrap_or_else(|| args.run_dir.join("report"));
-    let out = stmr_rundir::output::claim(&out, stmr_rundir::output::Layout::report(), args.force)?.dir;
+/// Recompute everything of a recorded run from its `run.log` and write the report: `metrics.csv`,
+/// `report.md` and the plots.
+pub fn report(opts: &ReportOptions) -> Result<Report, ReportError> {
+    let log = read_run_log(&opts.run_dir)?;
+    let r = recompute(log.records, opts.agent, opts.weights)?;
+    let out = opts.out.clone().unwrap_or_else(|| opts.run_dir.join("report"));
+    let out = stmr_rundir::output::claim(&out, stmr_rundir::output::Layout::report(), opts.force)?.dir;
     write_metrics(&out.join("metrics.csv"), &r.rows)?;
-    let plots = plots(&r, args.agent, &out.join("plots")).context("drawing the plots")?;
-    let mut md = markdown(&r, args, log.error.as_ref());
+    let plots = plots(&r, opts.agent, &out.join("plots"))
+        .map_err(|source| ReportError::Plot { what: "the plots".to_owned(), source })?;
+    let mut md = markdown(&r, opts, log.error.as_ref());
     md.push_str("\n## Plots\n\nEach as PNG and SVG in `plots/`.\n\n");
     for (name, title) in &plots {
         let _ = writeln!(md, "![{title}](plots/{name}.png)\n");
     }
-    std::fs::write(out.join("report.md"), md).with_context(|| out.join("report.md").display().to_string())?;
-    // A closed stdout (`| head`) is not an error of the report.
-    let mut stdout = std::io::stdout();
-    let _ = if args.json {
-        writeln!(stdout, "{}", json(&r, log.error.as_ref()))
-    } else {
-        writeln!(stdout, "wrote {}/{{report.md,metrics.csv}} ({} ticks)", out.display(), r.rows.len())
-    };
-    Ok(log.error)
+    let md_path = out.join("report.md");
+    std::fs::write(&md_path, md).map_err(io("writing", &md_path))?;
+    Ok(Report { json: json(&r, log.error.as_ref()), ticks: r.rows.len(), damage: log.error, out })
 }
 
 /// Every plot of the report; returns (file stem, title) in order.
@@ -269,17 +274,17 @@ enum Kind {
     Paths,
 }
 
-fn write_metrics(path: &Path, rows: &[MetricsRow]) -> anyhow::Result<()> {
-    let file = File::create(path).with_context(|| path.display().to_string())?;
-    let mut w = MetricsWriter::new(BufWriter::new(file)).with_context(|| path.display().to_string())?;
+fn write_metrics(path: &Path, rows: &[MetricsRow]) -> Result<(), ReportError> {
+    let file = File::create(path).map_err(io("creating", path))?;
+    let mut w = MetricsWriter::new(BufWriter::new(file)).map_err(io("writing", path))?;
     for row in rows {
-        w.write_row(row).with_context(|| path.display().to_string())?;
+        w.write_row(row).map_err(io("writing", path))?;
     }
-    w.finish().with_context(|| path.display().to_string())?;
+    w.finish().map_err(io("writing", path))?;
     Ok(())
 }
 
-fn markdown(r: &Recomputed, args: &ReportArgs, damage: Option<&LogError>) -> String {
+fn markdown(r: &Recomputed, args: &ReportOptions, damage: Option<&LogError>) -> String {
     let s = &r.scenario;
     let mut md = String::new();
     let _ = writeln!(md, "# Run report: {} (seed {})\n", s.name, s.seed);

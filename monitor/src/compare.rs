@@ -1,52 +1,20 @@
-//! `stmr-monitor compare RUN_DIR...`: the time series of several recorded runs (e.g. one per
+//! A comparison of recorded runs (`stmr-monitor compare RUN_DIR...`): the time series of several recorded runs (e.g. one per
 //! controller) overlaid in one set of plots, plus a table of their final metrics.
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::fmt::Write as _;
-use std::fs::File;
-use std::path::PathBuf;
-use std::process::ExitCode;
+use std::path::{Path, PathBuf};
 
-use anyhow::Context;
 use stmr_metrics::MetricsRow;
-use stmr_monitor::plot::{LinePlot, Series, line_plot};
-use stmr_rundir::runlog::read_log;
+use stmr_rundir::runlog::LogError;
 
-use crate::report::{Recomputed, recompute};
+use crate::plot::{LinePlot, Series, line_plot};
+use crate::report::{Recomputed, ReportError, io, read_run_log, recompute};
 
-#[derive(Debug, clap::Args)]
-pub struct CompareArgs {
-    /// Run directories (each holds `run.log`).
-    #[arg(required = true, num_args = 1..)]
-    runs: Vec<PathBuf>,
-    /// Where to write `compare.md` and the plots. A comparison there is not replaced without
-    /// --force.
-    #[arg(long, default_value = "compare")]
-    out: PathBuf,
-    /// Replace an earlier comparison in --out: only a comparison's own files are removed, and a
-    /// directory holding anything else is refused.
-    #[arg(long)]
-    force: bool,
-}
-
-pub fn main(args: &CompareArgs) -> ExitCode {
-    match compare(args) {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("stmr-monitor: error: {e:#}");
-            ExitCode::FAILURE
-        }
-    }
-}
-
-fn load(dir: &std::path::Path) -> anyhow::Result<Recomputed> {
-    let path = dir.join("run.log");
-    let log = read_log(File::open(&path).with_context(|| format!("opening {}", path.display()))?)
-        .with_context(|| format!("reading {}", path.display()))?;
-    if let Some(e) = &log.error {
-        eprintln!("warning: {}: damaged at {e}; comparing the records before it", path.display());
-    }
-    recompute(log.records, 0, None)
+/// A run recomputed, and where its log is damaged if it is (the records before are used).
+fn load(dir: &std::path::Path) -> Result<(Recomputed, Option<LogError>), ReportError> {
+    let log = read_run_log(dir)?;
+    Ok((recompute(log.records, 0, None)?, log.error))
 }
 
 /// Every leaf of a JSON value as `dotted.key` → value.
@@ -113,13 +81,22 @@ fn labels(runs: &[(PathBuf, Recomputed)]) -> Vec<String> {
         .collect()
 }
 
-fn compare(args: &CompareArgs) -> anyhow::Result<()> {
-    let loaded: Vec<(PathBuf, Recomputed)> =
-        args.runs.iter().map(|d| Ok((d.clone(), load(d)?))).collect::<anyhow::Result<_>>()?;
+/// Overlay `runs` (run directories) in `out`: `compare.md` and the plots. Returns the runs whose
+/// log is damaged, with where (each is compared up to its damage).
+pub fn compare(runs: &[PathBuf], out: &Path, force: bool) -> Result<Vec<(PathBuf, LogError)>, ReportError> {
+    let mut loaded: Vec<(PathBuf, Recomputed)> = Vec::new();
+    let mut damaged = Vec::new();
+    for d in runs {
+        let (r, damage) = load(d)?;
+        if let Some(e) = damage {
+            damaged.push((d.clone(), e));
+        }
+        loaded.push((d.clone(), r));
+    }
     let runs: Vec<(String, Recomputed)> = labels(&loaded).into_iter().zip(loaded.into_iter().map(|(_, r)| r)).collect();
-    stmr_rundir::output::claim(&args.out, stmr_rundir::output::Layout::compare(), args.force)?;
-    let plots = args.out.join("plots");
-    std::fs::create_dir_all(&plots).with_context(|| plots.display().to_string())?;
+    stmr_rundir::output::claim(out, stmr_rundir::output::Layout::compare(), force)?;
+    let plots = out.join("plots");
+    std::fs::create_dir_all(&plots).map_err(io("creating", &plots))?;
     let mut md = String::from(
         "# Comparison\n\n| run | ticks | λ₂(G) | λ₂(G∪) | attentional work | polarisation | heading variance |\n|---|---|---|---|---|---|---|\n",
     );
@@ -154,15 +131,10 @@ fn compare(args: &CompareArgs) -> anyhow::Result<()> {
             .collect();
         let plot = LinePlot { title: title.to_owned(), x_label: "time (s)".to_owned(), y_label: y.to_owned(), series };
         line_plot(&plot, &plots.join(format!("{stem}.png")), &plots.join(format!("{stem}.svg")))
-            .with_context(|| format!("drawing {stem}"))?;
+            .map_err(|source| ReportError::Plot { what: stem.to_owned(), source })?;
         let _ = writeln!(md, "![{title}](plots/{stem}.png)\n");
     }
-    std::fs::write(args.out.join("compare.md"), md)
-        .with_context(|| args.out.join("compare.md").display().to_string())?;
-    let runs = match runs.len() {
-        1 => "1 run".to_owned(),
-        n => format!("{n} runs"),
-    };
-    println!("wrote {}/{{compare.md,plots/}} for {runs}", args.out.display());
-    Ok(())
+    let md_path = out.join("compare.md");
+    std::fs::write(&md_path, md).map_err(io("writing", &md_path))?;
+    Ok(damaged)
 }
