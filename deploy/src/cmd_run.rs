@@ -243,15 +243,17 @@ pub async fn up_cmd(args: UpArgs) -> anyhow::Result<()> {
         if let Some(line) = stmr_world::runtime::rejected_line(&rt.drops) {
             eprintln!("warning: {line} (by process and reason: summary.json, runtime.drops)");
         }
-        if !rt.problems.is_empty() {
-            eprintln!("run degraded: {}", rt.problems.join("; "));
+        // An interrupt is said once, below; what else went wrong is the run's.
+        let other: Vec<&String> = rt.problems.iter().filter(|p| !p.starts_with("interrupted")).collect();
+        if !other.is_empty() {
+            eprintln!("run degraded: {}", other.iter().map(|p| p.as_str()).collect::<Vec<_>>().join("; "));
         }
     }
-    if outcome.failed.iter().any(|(n, _)| n == "stmr up") {
+    if outcome.interrupted {
         match &summary {
             Some(s) => eprintln!(
-                "interrupted: the {} ticks that ran are in {} (summary.json{}); `stmr-monitor report {}` reports on them",
-                s.ticks + 1,
+                "interrupted: ticks 0–{} are recorded in {} (summary.json{}); `stmr-monitor report {}` reports on them",
+                s.ticks,
                 out.display(),
                 if args.no_report { "" } else { ", report/" },
                 out.display()
@@ -263,6 +265,10 @@ pub async fn up_cmd(args: UpArgs) -> anyhow::Result<()> {
         }
     }
     if outcome.failed.is_empty() {
+        if outcome.interrupted {
+            // 128 + SIGINT, as a shell reports an interrupted command (and `stmr sweep` exits).
+            std::process::exit(130);
+        }
         return Ok(());
     }
     let list: Vec<String> = outcome.failed.iter().take(3).map(|(n, s)| format!("{n}: {s}")).collect();

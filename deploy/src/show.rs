@@ -68,7 +68,7 @@ pub fn print_table(s: &Summary, dir: &std::path::Path) {
     let min_dwell = s.agents.iter().filter_map(|a| a.average_dwell_time).fold(f64::INFINITY, f64::min);
     let max_switches = s.agents.iter().map(|a| a.switches).max().unwrap_or(0);
     let mode = s.runtime.as_ref().map_or("in-process".to_owned(), |rt| json_name(&rt.mode));
-    out!("run        {} (seed {}), {} agents, {ticks} ticks of {dt} s, {mode}", sc.name, s.seed, s.n);
+    out!("run        {} (seed {}), {} agents, ticks 0–{ticks} of {dt} s, {mode}", sc.name, s.seed, s.n);
     let gain = json_name(&sc.controller.gain);
     let flow = match sc.render.flow {
         stmr_config::scenario::FlowForm::Image => {

@@ -305,3 +305,46 @@ async fn a_monitor_that_joins_late_says_since_when_it_counts() {
     assert!(line.contains(&format!("since tick {since}: joined late")), "{line}");
     assert_eq!(seen.rows.last().map(|r| r.tick), Some(summary.ticks));
 }
+
+// The guard serialises whole tests, each on a runtime of its own: no task of this runtime
+// ever waits for it.
+#[allow(clippy::await_holding_lock)]
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn absurd_commands_inside_the_run_are_refused_and_the_run_stays_the_simulators() {
+    use stmr_proto::{CmdMsg, FrameMsg, VelocityCommand, decode, encode};
+    let _serial = serial();
+    let tmp = tempfile::tempdir().unwrap();
+    let net = Net::new().await;
+    let s = scenario("turtlebot-5", &["duration=4", "seed=3"]);
+    let out = tmp.path().join("run");
+    let swarm = LocalSwarm::start(&net, &s, &out, Clock::Lockstep { deadline: Duration::from_secs(20) }).await;
+    // A forger who listens first: every frame it hears, it answers for agents 0–2 with the
+    // current tick, the run's id and a command no agent could send.
+    let hostile = net.session().await;
+    let frames = hostile.declare_subscriber(net.swarm.key(Key::Frame)).await.unwrap();
+    let mut forged = 0u64;
+    while let Ok(Ok(sample)) = tokio::time::timeout(Duration::from_secs(3), frames.recv_async()).await {
+        let Ok(heard) = decode::<FrameMsg>(&sample.payload().to_bytes()) else { continue };
+        for agent in 0..3 {
+            let command = VelocityCommand { agent, tick: heard.frame.tick, v: 1e9, omega: -1e9 };
+            let msg = CmdMsg { run: heard.run, command, attention: None };
+            hostile.put(net.swarm.key(Key::Cmd(agent)), encode(&msg).unwrap()).await.unwrap();
+            forged += 1;
+        }
+        if heard.frame.tick >= s.ticks() {
+            break;
+        }
+    }
+    drop(frames);
+    let (summary, _) = swarm.finish().await;
+    let summary = summary.unwrap();
+    hostile.close().await.unwrap();
+    assert!(forged > 30, "the forger heard only {forged} frames");
+    assert_same_run(&out, &simulate(&s, &tmp.path().join("sim")));
+    let world = &summary.runtime.unwrap().drops["world"];
+    let refused = world.get("cmd/out-of-limits").copied().unwrap_or(0);
+    // A forged command is refused as out of limits, or, when it came after the world moved on,
+    // as stale (or not heard at all after the run's end): never taken, never counted twice.
+    assert!(refused > 0, "{world:?}");
+    assert!(refused + world.get("cmd/stale").copied().unwrap_or(0) <= forged, "{world:?}");
+}

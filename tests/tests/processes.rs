@@ -261,3 +261,42 @@ fn an_agent_runs_zenoh_on_one_thread_unless_its_user_says_otherwise() {
         finish(p, &log, Duration::from_secs(60));
     }
 }
+
+#[test]
+fn ctrl_c_stops_the_run_with_status_130_and_blames_no_agent() {
+    use std::os::unix::process::CommandExt as _;
+    let _serial = serial();
+    let tmp = tempfile::tempdir().unwrap();
+    let (out, log) = (tmp.path().join("run"), tmp.path().join("up.log"));
+    let f = std::fs::File::create(&log).unwrap();
+    // Its own process group, as a terminal's foreground job: Ctrl-C reaches every process in it.
+    let child = std::process::Command::new(stmr_tests::bin("stmr"))
+        .args(["up", "turtlebot-5", "--realtime", "--seconds", "120", "--out", out.to_str().unwrap()])
+        .stdin(std::process::Stdio::null())
+        .stdout(f.try_clone().unwrap())
+        .stderr(f)
+        .process_group(0)
+        .spawn()
+        .unwrap();
+    let pgid = child.id();
+    let mut p = Reaped(child);
+    // Whatever happens, nothing of the group outlives the test.
+    struct Group(u32);
+    impl Drop for Group {
+        fn drop(&mut self) {
+            let _ = std::process::Command::new("kill").args(["-KILL", "--", &format!("-{}", self.0)]).status();
+        }
+    }
+    let _group = Group(pgid);
+    assert!(wait_until(Duration::from_secs(30), || children(p.pid()).len() == 7), "{:?}", children(p.pid()));
+    std::thread::sleep(Duration::from_secs(2));
+    let ok = std::process::Command::new("kill").args(["-INT", "--", &format!("-{pgid}")]).status().unwrap();
+    assert!(ok.success());
+    let status = p.wait_for(Duration::from_secs(20)).expect("stmr up did not exit");
+    let text = std::fs::read_to_string(&log).unwrap();
+    assert_eq!(status.code(), Some(130), "{text}");
+    assert_eq!(text.matches("interrupted").count(), 1, "said once: {text}");
+    assert!(text.contains("interrupted: ticks 0–"), "{text}");
+    assert!(!text.contains("failed") && !text.contains("never back") && !text.contains("degraded"), "{text}");
+    assert!(out.join("summary.json").is_file());
+}

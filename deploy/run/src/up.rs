@@ -78,8 +78,17 @@ pub struct UpOptions {
 #[derive(Debug)]
 pub struct UpOutcome {
     pub summary: PathBuf,
-    /// Children that exited unsuccessfully: (name, status).
+    /// Children that exited unsuccessfully: (name, status). After an interrupt, those that
+    /// stopped because of it are not listed.
     pub failed: Vec<(String, String)>,
+    /// Stopped by Ctrl-C or SIGTERM (of `stmr up`, or of its terminal's whole process group).
+    pub interrupted: bool,
+}
+
+/// Did a child stop as an interrupted process does (SIGINT or SIGTERM, or 128 + either)?
+fn stopped_by_interrupt(status: Option<ExitStatus>) -> bool {
+    use std::os::unix::process::ExitStatusExt as _;
+    status.is_some_and(|s| s.success() || matches!(s.code(), Some(130 | 143)) || matches!(s.signal(), Some(2 | 15)))
 }
 
 /// A free TCP port on 127.0.0.1 (the OS picks it; there is a small window before the router
@@ -350,6 +359,7 @@ pub async fn up(
     };
     match world_status {
         Some(s) if s.success() => {}
+        other if interrupted && stopped_by_interrupt(other) => {}
         other => failed.push(("world".to_owned(), status_text(other, &world.log))),
     }
     if let Some(m) = monitor.as_mut() {
@@ -359,7 +369,7 @@ pub async fn up(
             Ok(Ok(s)) => Some(s),
             _ => stop(m, Duration::from_secs(2)).await,
         };
-        if !status.is_some_and(|s| s.success()) {
+        if !(status.is_some_and(|s| s.success()) || (interrupted && stopped_by_interrupt(status))) {
             failed.push(("monitor".to_owned(), status_text(status, &m.log)));
         }
     }
@@ -369,16 +379,13 @@ pub async fn up(
     }
     for a in &mut agents {
         let status = stop(a, Duration::from_secs(5)).await;
-        if !status.is_some_and(|s| s.success()) {
+        if !(status.is_some_and(|s| s.success()) || (interrupted && stopped_by_interrupt(status))) {
             failed.push((a.name.clone(), status_text(status, &a.log)));
         }
     }
     drop(clock);
     router.close().await.context("closing the router")?;
-    if interrupted {
-        failed.push(("stmr up".to_owned(), "interrupted".to_owned()));
-    }
-    Ok(UpOutcome { summary: opts.out.join("summary.json"), failed })
+    Ok(UpOutcome { summary: opts.out.join("summary.json"), failed, interrupted })
 }
 
 fn status_text(status: Option<ExitStatus>, log: &Path) -> String {

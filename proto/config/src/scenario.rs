@@ -481,6 +481,15 @@ impl Limits {
         let clamp = |x: f64, m: f64| if x.is_finite() { x.clamp(-m, m) } else { 0.0 };
         (clamp(v, self.v_max), clamp(omega, self.omega_max))
     }
+
+    /// Could an agent of this run have sent (v, ω)? Agents saturate their own commands to these
+    /// limits, so anything beyond them (by more than rounding) or not finite is no agent's.
+    #[must_use]
+    pub fn within(&self, v: f64, omega: f64) -> bool {
+        const TOLERANCE: f64 = 1e-9;
+        let ok = |x: f64, m: f64| x.is_finite() && x.abs() <= m * (1.0 + TOLERANCE) + TOLERANCE;
+        ok(v, self.v_max) && ok(omega, self.omega_max)
+    }
 }
 
 /// Imperfect perception, as on a real robot: every agent perceives the poses of `latency`
@@ -890,6 +899,17 @@ pub(crate) mod tests {
     use super::*;
 
     pub(crate) const MINIMAL: &str = "name = \"minimal\"\nagents = 3\ndt = 0.05\nduration = 1.0\nspeed = 0.1\n";
+
+    #[test]
+    fn within_accepts_every_saturated_command_and_nothing_beyond_the_limits() {
+        let l = Limits { v_max: 0.22, omega_max: 2.84 };
+        for (v, w) in [(0.5, -3.0), (1e9, -1e9), (-0.22, 2.84), (0.1, 0.0), (f64::NAN, 1.0), (0.0, f64::INFINITY)] {
+            let (sv, sw) = l.saturate(v, w);
+            assert!(l.within(sv, sw), "saturate({v}, {w}) = ({sv}, {sw})");
+        }
+        assert!(!l.within(1e9, 0.0) && !l.within(0.0, -1e9) && !l.within(0.2201, 0.0) && !l.within(0.0, 2.841));
+        assert!(!l.within(f64::NAN, 0.0) && !l.within(0.0, f64::NEG_INFINITY));
+    }
 
     #[test]
     fn saturate_clamps_finite_commands_and_zeroes_non_finite_ones() {

@@ -58,6 +58,11 @@ pub(super) async fn run<S: Future<Output = ()>>(
             match msg {
                 Err(_) => break,
                 Ok(None) => return Ok(ended(RunError::ChannelClosed)),
+                // Beyond the limits every agent saturates to: no agent's, refused (not saturated).
+                Ok(Some(Inbound::Cmd { cmd, .. })) if cmd.tick == k && !scenario.limits.within(cmd.v, cmd.omega) => {
+                    let detail = format!("agent {} tick {k}: v {} ω {}", cmd.agent, cmd.v, cmd.omega);
+                    dropped(drops, "cmd", "out-of-limits", &detail);
+                }
                 Ok(Some(Inbound::Cmd { cmd, attention, .. })) if cmd.tick == k => {
                     if presence.lost.remove(&cmd.agent) && presence.alive.contains(&cmd.agent) {
                         events.push(k, cmd.agent, "rejoined", "answered again");

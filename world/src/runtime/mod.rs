@@ -39,6 +39,9 @@ use zenoh::qos::CongestionControl;
 
 use inbound::{Inbound, declare};
 
+/// How long before an interrupt an agent's loss is taken to be the interrupt's doing.
+const INTERRUPT_GRACE: Duration = Duration::from_secs(2);
+
 /// How long the world waits at the end of a run for every process's drop counters.
 pub const DROPS_TIMEOUT: Duration = Duration::from_secs(2);
 
@@ -123,9 +126,19 @@ pub const MISSED_FLOOR: u64 = 3;
 /// [`MISSED_FLOOR`]) of the
 /// agent-ticks missed (`missed` counted by the real-time loop; in lockstep the ticks agents were
 /// lost for), an interruption. Empty for a healthy run.
-fn problems(agents: u32, ticks: u64, events: &[Event], missed: Option<u64>, interrupted: Option<u64>) -> Vec<String> {
+///
+/// `interrupted` is the tick the run was interrupted at and how many ticks before it an agent may
+/// have been lost to the same interrupt (a Ctrl-C reaches every process of the terminal at once):
+/// those agents are not blamed.
+fn problems(
+    agents: u32,
+    ticks: u64,
+    events: &[Event],
+    missed: Option<u64>,
+    interrupted: Option<(u64, u64)>,
+) -> Vec<String> {
     let mut out = Vec::new();
-    if let Some(k) = interrupted {
+    if let Some((k, _)) = interrupted {
         out.push(format!("interrupted at tick {k}"));
     }
     // Each agent's state along the events: lost since (tick), or present.
@@ -145,6 +158,9 @@ fn problems(agents: u32, ticks: u64, events: &[Event], missed: Option<u64>, inte
         }
     }
     for (agent, t) in &lost_since {
+        if interrupted.is_some_and(|(k, grace)| *t + grace >= k) {
+            continue;
+        }
         out.push(format!("agent {agent} lost at tick {t} and never back"));
         lost_ticks += (ticks + 1).saturating_sub(*t);
     }
@@ -399,7 +415,9 @@ pub async fn run(session: &Session, options: Options, shutdown: impl Future<Outp
     events.flush(&mut recorder)?;
     let dropped_total = drops_by.values().flat_map(BTreeMap::values).sum();
     let missed = ending.latency.as_ref().map(|l| l.missed_ticks);
-    let interrupted = ending.interrupted.then_some(ending.tick);
+    // Agents lost within the last two seconds of an interrupted run went with the interrupt.
+    let grace = (INTERRUPT_GRACE.as_secs_f64() / scenario.dt).ceil() as u64;
+    let interrupted = ending.interrupted.then_some((ending.tick, grace));
     let problems = problems(scenario.agents, ending.tick, &events.list, missed, interrupted);
     if let Some(line) = rejected_line(&drops_by) {
         warn!("{line}");
@@ -462,7 +480,17 @@ mod tests {
         assert!(problems(5, 300, &ev, None, None).is_empty());
         // In real time the loop's own count decides.
         assert_eq!(problems(5, 300, &ev, Some(16), None), ["16 of 1505 agent-ticks missed (1.1 %, more than 1 %)"]);
-        assert_eq!(problems(5, 300, &ev, Some(0), Some(42)), ["interrupted at tick 42"]);
+        assert_eq!(problems(5, 300, &ev, Some(0), Some((42, 40))), ["interrupted at tick 42"]);
+        // Agents lost by the same Ctrl-C as the world are not blamed; one lost long before is.
+        let mut ctrl_c: Vec<Event> = (0..5).map(|a| e(0, a, "joined")).collect();
+        ctrl_c.push(e(150, 3, "lost"));
+        ctrl_c.push(e(154, 4, "lost"));
+        assert_eq!(problems(5, 155, &ctrl_c, Some(0), Some((155, 40))), ["interrupted at tick 155"]);
+        ctrl_c.push(e(20, 1, "lost"));
+        assert_eq!(
+            problems(5, 155, &ctrl_c, Some(0), Some((155, 40))),
+            ["interrupted at tick 155", "agent 1 lost at tick 20 and never back"]
+        );
         // A short run of one robot: one or two late commands are not a degraded run, three are.
         let one: Vec<Event> = vec![e(0, 0, "joined")];
         assert!(problems(1, 60, &one, Some(2), None).is_empty());

@@ -137,6 +137,11 @@ pub(super) async fn run<B: Backend, S: Future<Output = ()>>(
                         Some(Inbound::Cmd { cmd, .. }) if cmd.tick > k + 1 || cmd.tick.saturating_add(window) < k => {
                                                         dropped(drops, "cmd", unwanted(cmd.tick, k), &format!("agent {} tick {} at tick {k}", cmd.agent, cmd.tick));
                         }
+                        // Beyond the limits every agent saturates to: no agent's, refused.
+                        Some(Inbound::Cmd { cmd, .. }) if !scenario.limits.within(cmd.v, cmd.omega) => {
+                            let detail = format!("agent {} tick {}: v {} ω {}", cmd.agent, cmd.tick, cmd.v, cmd.omega);
+                            dropped(drops, "cmd", "out-of-limits", &detail);
+                        }
                         Some(Inbound::Cmd { cmd, attention, at }) => {
                             let taken = backend.command(k, cmd, at, events, drops).await;
                             // Each agent-tick's first command only (the relay's repeats are
