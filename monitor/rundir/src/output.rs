@@ -339,6 +339,15 @@ pub fn free_run_dir(base: &Path) -> Result<PathBuf, OutputError> {
         .ok_or_else(|| OutputError::Taken(base.to_path_buf(), "a run directory, as do the next 9,998"))
 }
 
+/// The directory a recording process writes: `out` under [`claim_for_recording`], else the
+/// first free of [`numbered`] `base`.
+pub fn recording_dir(out: Option<&Path>, base: &Path, force: bool) -> Result<PathBuf, OutputError> {
+    match out {
+        Some(out) => claim_for_recording(out, force).map(|()| out.to_path_buf()),
+        None => free_run_dir(base),
+    }
+}
+
 /// Claim a run directory for a process that records into it, perhaps one its launcher has
 /// started (a scenario file and logs, no recorded run): as [`claim`], except that what holds no
 /// recorded run is left as it is. Only a recorded run needs `--force`.

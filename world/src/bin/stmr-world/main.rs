@@ -132,15 +132,9 @@ async fn start(args: Args) -> anyhow::Result<()> {
     let scenario = args.scenario.load(&[])?;
     let swarm = args.zenoh.swarm()?;
     let session = args.zenoh.open(Mode::Client).await?;
-    let out = match &args.out {
-        Some(out) => {
-            stmr_rundir::output::claim_for_recording(out, args.force).map_err(|e| anyhow!("--out {e}"))?;
-            out.clone()
-        }
-        None => stmr_rundir::output::free_run_dir(
-            &PathBuf::from("runs").join(format!("{}-{}", scenario.name, scenario.seed)),
-        )?,
-    };
+    let base = PathBuf::from("runs").join(format!("{}-{}", scenario.name, scenario.seed));
+    let out =
+        stmr_rundir::output::recording_dir(args.out.as_deref(), &base, args.force).map_err(|e| anyhow!("--out {e}"))?;
     let clock = if args.realtime {
         Clock::Realtime { watchdog: Duration::from_millis(args.watchdog_ms) }
     } else {

@@ -75,13 +75,9 @@ pub async fn main(args: RelayArgs) -> anyhow::Result<()> {
     let zargs = fleet_client(&fleet, args.connect.as_deref(), args.config.as_deref());
     let swarm = zargs.swarm()?;
     let session = zargs.open(Mode::Client).await?;
-    let out = match &args.out {
-        Some(out) => {
-            stmr_rundir::output::claim_for_recording(out, args.force).map_err(|e| anyhow!("--out {e}"))?;
-            out.clone()
-        }
-        None => stmr_rundir::output::free_run_dir(&PathBuf::from("runs").join(format!("{}-relay", scenario.name)))?,
-    };
+    let base = PathBuf::from("runs").join(format!("{}-relay", scenario.name));
+    let out =
+        stmr_rundir::output::recording_dir(args.out.as_deref(), &base, args.force).map_err(|e| anyhow!("--out {e}"))?;
     std::fs::write(out.join("fleet.toml"), &text).with_context(|| format!("writing {}/fleet.toml", out.display()))?;
     let watchdog = Duration::from_millis(args.watchdog_ms.unwrap_or(fleet.watchdog_ms));
     let options = Options {
