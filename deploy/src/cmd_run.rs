@@ -19,6 +19,8 @@ pub struct SimArgs {
     /// The scenario [default: `default`], its overrides and seed.
     #[command(flatten)]
     scenario: ScenarioArgs,
+    #[command(flatten)]
+    size: SizeArgs,
     /// Run directory [default: runs/<scenario>-<seed>/, or the first free runs/<scenario>-<seed>-run<k>/].
     #[arg(long)]
     out: Option<PathBuf>,
@@ -78,12 +80,8 @@ pub struct UpArgs {
     /// The scenario [default: `default`], its overrides and seed.
     #[command(flatten)]
     scenario: ScenarioArgs,
-    /// Number of agents (overrides the scenario's).
-    #[arg(long)]
-    agents: Option<u32>,
-    /// Simulated duration in seconds (overrides the scenario's).
-    #[arg(long, value_parser = positive_seconds)]
-    seconds: Option<f64>,
+    #[command(flatten)]
+    size: SizeArgs,
     /// Real-time world instead of lockstep.
     #[arg(long)]
     realtime: bool,
@@ -123,6 +121,31 @@ pub struct UpArgs {
     json: bool,
 }
 
+/// `--agents` and `--seconds`, as `stmr sim` and `stmr up` take them.
+#[derive(Debug, clap::Args)]
+pub struct SizeArgs {
+    /// Number of agents (overrides the scenario's).
+    #[arg(long, allow_negative_numbers = true, value_parser = clap::value_parser!(u32).range(1..=10_000))]
+    agents: Option<u32>,
+    /// Simulated duration in seconds (overrides the scenario's).
+    #[arg(long, allow_negative_numbers = true, value_parser = positive_seconds)]
+    seconds: Option<f64>,
+}
+
+impl SizeArgs {
+    /// The overrides they stand for, applied after `--set`.
+    fn overrides(&self) -> Vec<String> {
+        let mut after = Vec::new();
+        if let Some(n) = self.agents {
+            after.push(format!("agents={n}"));
+        }
+        if let Some(t) = self.seconds {
+            after.push(format!("duration={t:?}"));
+        }
+        after
+    }
+}
+
 /// A `--seconds` value: a finite number of seconds > 0.
 pub fn positive_seconds(s: &str) -> Result<f64, String> {
     match s.trim().parse::<f64>() {
@@ -159,7 +182,7 @@ fn write_report(dir: &Path, json: bool) {
 }
 
 pub fn sim(args: &SimArgs) -> anyhow::Result<()> {
-    let scenario = args.scenario.load(&[])?;
+    let scenario = args.scenario.load(&args.size.overrides())?;
     let claimed = claim_run_dir(args.out.as_deref(), &scenario, args.force).map_err(out_error)?;
     let dir = claimed.dir.clone();
     let bar = progress_bar(scenario.ticks() + 1, format!("{} seed {}", scenario.name, scenario.seed));
@@ -188,14 +211,7 @@ pub fn sim(args: &SimArgs) -> anyhow::Result<()> {
 }
 
 pub async fn up_cmd(args: UpArgs) -> anyhow::Result<()> {
-    let mut after = Vec::new();
-    if let Some(n) = args.agents {
-        after.push(format!("agents={n}"));
-    }
-    if let Some(t) = args.seconds {
-        after.push(format!("duration={t:?}"));
-    }
-    let scenario = args.scenario.load(&after)?;
+    let scenario = args.scenario.load(&args.size.overrides())?;
     let claimed = claim_run_dir(args.out.as_deref(), &scenario, args.force).map_err(out_error)?;
     let out = claimed.dir.clone();
     let exe = std::env::current_exe().context("locating the stmr binary")?;

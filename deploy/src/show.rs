@@ -63,7 +63,8 @@ fn json_name<T: serde::Serialize>(value: &T) -> String {
 pub fn print_table(s: &Summary, dir: &std::path::Path) {
     let sc = &s.scenario;
     let (ticks, dt) = (s.ticks, s.dt);
-    let sim_seconds = ticks as f64 * dt;
+    // Rounded to the nanosecond: 3 ticks of 0.3 s are 0.9 s, not 0.8999999999999999 s.
+    let sim_seconds = (ticks as f64 * dt * 1e9).round() / 1e9;
     let wall = s.wall_seconds;
     let min_dwell = s.agents.iter().filter_map(|a| a.average_dwell_time).fold(f64::INFINITY, f64::min);
     let max_switches = s.agents.iter().map(|a| a.switches).max().unwrap_or(0);

@@ -343,7 +343,15 @@ pub async fn up(
     let world_status = loop {
         tokio::select! {
             s = world.child.wait() => break s.ok(),
-            () = &mut shutdown => { interrupted = true; break stop(&mut world, Duration::from_secs(3)).await; }
+            () = &mut shutdown => {
+                interrupted = true;
+                // A terminal's Ctrl-C reached the world too: let it stop on its own signal (and
+                // say so in its status) before its stdin is closed.
+                break match tokio::time::timeout(Duration::from_secs(1), world.child.wait()).await {
+                    Ok(Ok(s)) => Some(s),
+                    _ => stop(&mut world, Duration::from_secs(3)).await,
+                };
+            }
             c = clock.recv_async() => {
                 // Progress only from clocks that can be this run's (a forged one of another
                 // length or beyond its end is ignored).

@@ -582,6 +582,10 @@ impl Scenario {
                         toml::Value::Table(t).try_into::<Self>().is_err().then(|| key.clone())
                     })
                 });
+                // The message names the leaf (`gian`): say the key as it was given (`controller.gian`).
+                let field = field.map(|f| {
+                    overridden.iter().find(|k| **k == f || k.ends_with(&format!(".{f}"))).cloned().unwrap_or(f)
+                });
                 let message = match &field {
                     Some(f) => format!("{} (in --set {f}=…)", e.message().trim_end()),
                     None => e.message().to_owned(),
@@ -678,6 +682,10 @@ impl Scenario {
         positive("limits.v_max", self.limits.v_max)?;
         positive("limits.omega_max", self.limits.omega_max)?;
         finite("speed", self.speed)?;
+        // The laws steer a unicycle that drives forwards: a negative speed is a sign error.
+        if self.speed < 0.0 {
+            return Err(Invalid::new("speed", format!("must be ≥ 0 m/s (agents drive forwards), got {}", self.speed)));
+        }
         if self.speed.abs() > self.limits.v_max {
             return Err(Invalid::new(
                 "speed",
