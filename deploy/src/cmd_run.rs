@@ -103,6 +103,9 @@ pub struct UpArgs {
     /// Use an existing router (e.g. `stmr router`) instead of embedding one.
     #[arg(long, value_name = "ENDPOINT")]
     connect: Option<String>,
+    /// How long to wait for the router of --connect before giving up (s).
+    #[arg(long, value_name = "SECONDS", default_value_t = stmr_net::DEFAULT_CONNECT_TIMEOUT, requires = "connect")]
+    connect_timeout: f64,
     /// Which process hosts the router: the world (one hop from each agent to the world, the
     /// fastest) or the launcher (two hops, every process a client).
     #[arg(long, value_enum, default_value = "world", conflicts_with = "connect")]
@@ -227,6 +230,7 @@ pub async fn up_cmd(args: UpArgs) -> anyhow::Result<()> {
         swarm: args.swarm.clone(),
         port: args.port,
         connect: args.connect.clone(),
+        connect_timeout: args.connect_timeout,
         topology: args.router,
         bin_dir,
         no_monitor: args.no_monitor,

@@ -41,7 +41,10 @@ fn without_a_router_clients_say_so_and_stop_after_their_connect_timeout() {
     std::fs::write(&scenario, stmr_config::builtin::BUILTIN[0].1).unwrap();
     let out = tmp.path().join("run");
     let (scenario, out) = (scenario.to_str().unwrap(), out.to_str().unwrap());
-    let cases: [(&str, Vec<&str>); 3] = [
+    let up_out = tmp.path().join("up");
+    let up_out = up_out.to_str().unwrap();
+    let cases: [(&str, Vec<&str>); 4] = [
+        ("stmr", vec!["up", "default", "--connect", &endpoint, "--connect-timeout", "1", "--out", up_out]),
         ("stmr-agent", vec!["--id", "0", "--connect", &endpoint, "--connect-timeout", "1"]),
         ("stmr-monitor", vec!["--once", "--connect", &endpoint, "--connect-timeout", "1"]),
         ("stmr-world", vec!["--scenario", scenario, "--out", out, "--connect", &endpoint, "--connect-timeout", "1"]),
@@ -53,6 +56,7 @@ fn without_a_router_clients_say_so_and_stop_after_their_connect_timeout() {
         assert!(took < Duration::from_secs(15), "{name} took {took:?}: {text}");
         assert!(text.contains(&format!("no router answered at {endpoint} within 1 s")), "{name}: {text}");
     }
+    assert!(!std::path::Path::new(up_out).exists(), "a start that found no router leaves nothing behind");
 }
 
 #[test]

@@ -237,6 +237,7 @@ fn run_options(opts: &BenchOptions, agents: u32, seconds: f64, realtime: bool, d
         swarm: swarm.to_owned(),
         port: None,
         connect: None,
+        connect_timeout: stmr_net::DEFAULT_CONNECT_TIMEOUT,
         topology: opts.topology,
         bin_dir: opts.bin_dir.clone(),
         no_monitor: false,

@@ -62,6 +62,8 @@ pub struct UpOptions {
     pub port: Option<u16>,
     /// Use this external router instead of embedding one.
     pub connect: Option<String>,
+    /// How long to wait for that router before giving up (s).
+    pub connect_timeout: f64,
     /// Where the router lives when there is no `connect`.
     pub topology: Topology,
     /// Where `stmr-world`, `stmr-agent` and `stmr-monitor` are.
@@ -294,7 +296,11 @@ pub async fn up(
     let connect = |e: &str| vec!["--connect".to_owned(), e.to_owned()];
     let (router, endpoint, mut world) = match (&opts.connect, opts.topology) {
         (Some(e), _) => {
-            let session = stmr_net::ZenohArgs::client(e, &opts.swarm).open(stmr_net::Mode::Client).await?;
+            let zenoh = stmr_net::ZenohArgs {
+                connect_timeout: opts.connect_timeout,
+                ..stmr_net::ZenohArgs::client(e, &opts.swarm)
+            };
+            let session = zenoh.open(stmr_net::Mode::Client).await?;
             (session, e.clone(), spawn("world", &world_exe, &world_args(connect(e)), &logs)?)
         }
         (None, Topology::Launcher) => {
