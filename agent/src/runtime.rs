@@ -228,11 +228,13 @@ pub async fn run(
         .declare_token(swarm.writer_key(Role::Agent, Key::AliveAgent(id))?)
         .await
         .context("declaring liveliness")?;
-    // With exit_when_done, the world's last clock message ends the agent too.
+    // The world's last clock message: with exit_when_done it ends the agent too; without, the
+    // agent says once per run that it stays for the next one (it is not stuck).
     let done = Arc::new(tokio::sync::Notify::new());
-    let _clock = if exit_when_done {
-        let (n, c, d) = (done.clone(), core.clone(), drops.clone());
-        let sub = session
+    let said = Arc::new(std::sync::atomic::AtomicU64::new(0));
+    let _clock = {
+        let (n, c, d, said) = (done.clone(), core.clone(), drops.clone(), said.clone());
+        session
             .declare_subscriber(swarm.reader_key(Role::Agent, Key::Clock)?)
             .callback(move |s| {
                 let Ok(clock) = decode::<ClockTick>(&payload(&s)) else { return };
@@ -246,7 +248,16 @@ pub async fn run(
                     (core.last_tick, core.run)
                 };
                 if clock.run == run && last.is_some_and(|l| clock.tick == l || Some(clock.tick) == l.checked_add(1)) {
-                    n.notify_one();
+                    if exit_when_done {
+                        n.notify_one();
+                    } else if said.swap(run, std::sync::atomic::Ordering::Relaxed) != run {
+                        info!(
+                            agent = id,
+                            tick = clock.tick,
+                            "the world finished its run; staying for the next one (Ctrl-C stops this agent; \
+                             --exit-when-done makes it leave with the run)"
+                        );
+                    }
                 } else if d.count("clock", if clock.run == run { "implausible-tick" } else { "other-run" }) {
                     warn!(
                         agent = id,
@@ -257,10 +268,7 @@ pub async fn run(
                 }
             })
             .await
-            .context("subscribing to the clock")?;
-        Some(sub)
-    } else {
-        None
+            .context("subscribing to the clock")?
     };
     info!(agent = id, scenario = %scenario.name, "agent ready");
     let ended = tokio::select! {

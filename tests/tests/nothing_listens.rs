@@ -146,3 +146,29 @@ fn a_start_that_fails_before_its_first_tick_leaves_a_directory_the_retry_takes()
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(here.join("runs/default-1/summary.json").is_file(), "the retry went elsewhere");
 }
+
+#[test]
+fn agents_started_by_hand_say_when_the_world_finished_and_that_they_stay() {
+    let port = free_port();
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let tmp = tempfile::tempdir().unwrap();
+    let _router = Reaped::spawn("stmr", &["router", "--listen", &endpoint], None);
+    assert!(wait_until(Duration::from_secs(10), || std::net::TcpStream::connect(("127.0.0.1", port)).is_ok()));
+    // The several-machine recipe: a world, and agents without --exit-when-done.
+    let logs: Vec<_> = (0..2).map(|i| tmp.path().join(format!("agent-{i}.log"))).collect();
+    let _agents: Vec<Reaped> = (0..2)
+        .map(|i| Reaped::spawn("stmr-agent", &["--id", &i.to_string(), "--connect", &endpoint], Some(&logs[i])))
+        .collect();
+    let out = tmp.path().join("run");
+    let world =
+        ["default", "--set", "agents=2", "--set", "duration=1", "--connect", &endpoint, "--out", out.to_str().unwrap()];
+    let (o, _) = run("stmr-world", &world, Duration::from_secs(60));
+    assert!(o.status.success(), "{}", stderr(&o));
+    for log in &logs {
+        let said = wait_until(Duration::from_secs(10), || {
+            std::fs::read_to_string(log)
+                .is_ok_and(|t| t.contains("the world finished its run; staying for the next one"))
+        });
+        assert!(said, "{}", std::fs::read_to_string(log).unwrap_or_default());
+    }
+}
