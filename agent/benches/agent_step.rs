@@ -134,5 +134,31 @@ fn camera(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, agent_step, camera);
+/// The state snapshot an agent process takes before each decision (so that a second, different
+/// frame for one tick is decided on from the same state): one `Agent::clone` per agent-step, for
+/// a disc agent of 20 and a camera agent at the robots' 640 pixels, each after a few decisions.
+fn snapshot(c: &mut Criterion) {
+    let mut group = c.benchmark_group("snapshot");
+    group.sample_size(20).warm_up_time(Duration::from_millis(500)).measurement_time(Duration::from_secs(2));
+    let n = 20;
+    let camera = format!(
+        "name = \"bench\"\nagents = {n}\ndt = {DT}\nduration = 1.0\nspeed = {SPEED}\n[controller]\nkind = \"stmr-pursuit\"\n\
+         [render]\nmodel = \"disc\"\nradius = 0.1\nflow = \"image\"\n[camera]\npixels = 640\n"
+    );
+    for (name, scenario) in
+        [("disc", scenario("disc", n)), ("camera", Scenario::from_toml_str(&camera, "bench").unwrap())]
+    {
+        let mut agent = Agent::new(0, &scenario);
+        let mut frame = random_frame(n, 0x534e_4150);
+        for tick in 1..5 {
+            frame.tick = tick;
+            agent.decide(&frame).unwrap();
+        }
+        group.throughput(Throughput::Elements(1));
+        group.bench_function(BenchmarkId::new("clone", name), |b| b.iter(|| black_box(black_box(&agent).clone())));
+    }
+    group.finish();
+}
+
+criterion_group!(benches, agent_step, camera, snapshot);
 criterion_main!(benches);

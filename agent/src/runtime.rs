@@ -71,14 +71,23 @@ pub enum Ended {
     WorldFinished,
 }
 
-/// How far ahead of the last frame a frame may be (s of simulated time), and how many
-/// consecutive frames elsewhere make the agent follow its world there (a restarted world).
-const FRAME_WINDOW_S: f64 = 2.0;
+/// How many consecutive frames elsewhere make the agent follow its world there (a restarted
+/// world); how far ahead a frame may be is [`stmr_proto::ticks::FRAME_WINDOW_S`].
 const FRAME_CONFIRM: u32 = 3;
+
+/// How many different frames for one tick an agent decides on: the real one and a few forged ones;
+/// a flood of them costs one comparison each.
+const COPIES_DECIDED: u32 = 4;
 
 /// The agent's state and its outputs, driven from the frame callback.
 struct Core {
     agent: Agent,
+    /// The state before the last decision, and the frame it was taken on (its bytes): a different
+    /// frame for the same tick (one of them forged) is decided on again from that state, so a
+    /// forged frame that came first costs no tick of the real one.
+    before: Option<Agent>,
+    taken: Vec<u8>,
+    copies: u32,
     scenario: Scenario,
     /// Frames are taken only from the run followed, as their ticks move forward plausibly.
     ticks: TickGate,
@@ -91,8 +100,24 @@ struct Core {
 impl Core {
     /// Decide on one frame and publish the command with its attention report, in one message.
     /// Errors are (drop reason, message).
-    fn decide(&mut self, msg: &FrameMsg) -> Result<(), (&'static str, String)> {
+    fn decide(&mut self, msg: &FrameMsg, bytes: &[u8], drops: &SharedDrops) -> Result<(), (&'static str, String)> {
         let frame = &msg.frame;
+        if msg.run == self.run && self.last_tick == Some(frame.tick) {
+            if bytes == self.taken.as_slice() {
+                return Err(("stale", format!("frame of tick {} again", frame.tick)));
+            }
+            let detail = format!("two different frames for tick {} of run {:x}: possible forgery", frame.tick, msg.run);
+            if drops.count("frame", "conflict") {
+                warn!(agent = self.agent.id(), "{detail} (further ones counted, logged at most every 5 s)");
+            }
+            self.copies += 1;
+            let Some(before) = self.before.clone().filter(|_| self.copies <= COPIES_DECIDED) else {
+                return Ok(());
+            };
+            // A copy that cannot be decided on (no pose for this agent) leaves the state as it was.
+            let current = std::mem::replace(&mut self.agent, before);
+            return self.publish(msg, bytes).inspect_err(|_| self.agent = current);
+        }
         let verdict = self.ticks.check_run(msg.run, frame.tick);
         match verdict {
             Verdict::Next => {}
@@ -120,6 +145,14 @@ impl Core {
                 ));
             }
         }
+        self.copies = 1;
+        self.publish(msg, bytes)
+    }
+
+    /// Decide on `msg` (taken) from the current state, and publish the command.
+    fn publish(&mut self, msg: &FrameMsg, bytes: &[u8]) -> Result<(), (&'static str, String)> {
+        let frame = &msg.frame;
+        let before = self.agent.clone();
         let decision = self.agent.decide(frame).map_err(|e| {
             let why = match e {
                 AgentError::MissingSelf { .. } => "missing-self",
@@ -127,6 +160,9 @@ impl Core {
             };
             (why, e.to_string())
         })?;
+        self.before = Some(before);
+        self.taken.clear();
+        self.taken.extend_from_slice(bytes);
         self.last_tick = Some(frame.tick);
         self.run = msg.run;
         let out = CmdMsg { run: msg.run, command: decision.command, attention: Some(decision.attention) };
@@ -168,7 +204,7 @@ pub async fn run(
         }
     }
     let agent = Agent::new(id, &scenario);
-    let window = (FRAME_WINDOW_S / scenario.dt).ceil().max(1.0) as u64;
+    let window = stmr_proto::ticks::frame_window(scenario.dt);
     let block = CongestionControl::Block;
     let cmd_pub = session
         .declare_publisher(swarm.writer_key(Role::Agent, Key::Cmd(id))?)
@@ -181,6 +217,9 @@ pub async fn run(
     let drops = SharedDrops::default();
     let core = Arc::new(Mutex::new(Core {
         agent,
+        before: None,
+        taken: Vec::new(),
+        copies: 0,
         scenario: scenario.clone(),
         ticks: TickGate::new(window, FRAME_CONFIRM),
         last_tick: None,
@@ -199,7 +238,8 @@ pub async fn run(
                 }
                 return;
             }
-            let frame = match decode::<FrameMsg>(&payload(&s)) {
+            let bytes = payload(&s);
+            let frame = match decode::<FrameMsg>(&bytes) {
                 Ok(f) => f,
                 Err(e) => {
                     if d.count("frame", e.label()) {
@@ -209,7 +249,7 @@ pub async fn run(
                 }
             };
             let mut core = c.lock().unwrap_or_else(PoisonError::into_inner);
-            if let Err((why, e)) = core.decide(&frame)
+            if let Err((why, e)) = core.decide(&frame, &bytes, &d)
                 && d.count("frame", why)
             {
                 warn!(agent = id, error = %e, "ignored a frame (further cases counted, logged at most every 5 s)");

@@ -361,7 +361,8 @@ fn markdown(r: &Recomputed, args: &ReportOptions, damage: Option<&LogError>) -> 
         let _ = writeln!(md, "None.");
     }
     for (tick, agent, kind, detail) in &r.events {
-        let _ = writeln!(md, "- tick {tick}: agent {agent} {kind} ({detail})");
+        let who = if *agent == stmr_rundir::NO_AGENT { "the run".to_owned() } else { format!("agent {agent}") };
+        let _ = writeln!(md, "- tick {tick}: {who} {kind} ({detail})");
     }
     let _ = writeln!(md, "\n## Dropped inbound samples\n");
     if r.drops.is_empty() {
@@ -380,7 +381,10 @@ fn json(r: &Recomputed, damage: Option<&LogError>) -> String {
     let events: Vec<_> = r
         .events
         .iter()
-        .map(|(tick, agent, kind, detail)| json!({"tick": tick, "agent": agent, "kind": kind, "detail": detail}))
+        .map(|(tick, agent, kind, detail)| {
+            let agent = (*agent != stmr_rundir::NO_AGENT).then_some(*agent);
+            json!({"tick": tick, "agent": agent, "kind": kind, "detail": detail})
+        })
         .collect();
     let value = json!({
         "scenario": r.scenario.name,

@@ -197,7 +197,8 @@ impl Key {
                 Kind::Publication,
                 "FrameMsg",
                 &[World],
-                &[Agent, Monitor],
+                // The world too: a frame of its run that it did not publish is forged.
+                &[World, Agent, Monitor],
                 "the run, and all raw poses of tick k sorted by id: **one message per agent per tick**",
             ),
             Self::Cmd(_) => (
@@ -651,6 +652,7 @@ mod tests {
         assert_eq!(
             pairs(s.reads(Role::World)),
             [
+                "stmr/s/frame",
                 "stmr/s/cmd/*",
                 "stmr/s/alive/agent/*",
                 "stmr/s/alive/monitor",

@@ -8,6 +8,20 @@
 
 use crate::RunId;
 
+/// How far ahead of the last frame taken a frame may be, in simulated seconds: what agents and
+/// the monitor take (a world heard again after a short partition), and what the world watches
+/// for forgeries of its own frames.
+pub const FRAME_WINDOW_S: f64 = 2.0;
+
+/// [`FRAME_WINDOW_S`] in ticks of `dt` (at least 1).
+#[must_use]
+pub fn frame_window(dt: f64) -> u64 {
+    // A validated dt is finite and positive; the ratio is a small whole number of ticks.
+    #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)]
+    let n = (FRAME_WINDOW_S / dt).ceil().max(1.0) as u64;
+    n
+}
+
 /// What [`TickGate::check`] made of a tick.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Verdict {

@@ -215,7 +215,8 @@ async fn garbage_on_every_key_is_counted_and_changes_nothing() {
     for reason in ["cmd/decode", "cmd/other-run"] {
         assert!(drops["monitor"][reason].as_u64().is_some_and(|n| n > 0), "monitor counted no {reason}: {drops}");
     }
-    assert!(drops["world"].get("frame/version").is_none(), "the world does not hear frames: {drops}");
+    // The world hears its frame key only for forgeries of its own run: garbage is the agents'.
+    assert!(drops["world"].get("frame/version").is_none(), "{drops}");
     assert!(drops.get("agent/77").is_none(), "{drops}");
     assert!(total < 1_000_000, "the ghost's counts were taken: {drops}");
     // The run log has them too: the report recomputed from it lists the agents' drops.

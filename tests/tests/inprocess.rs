@@ -343,8 +343,8 @@ async fn absurd_commands_inside_the_run_are_refused_and_the_run_stays_the_simula
     assert_same_run(&out, &simulate(&s, &tmp.path().join("sim")));
     let world = &summary.runtime.unwrap().drops["world"];
     let refused = world.get("cmd/out-of-limits").copied().unwrap_or(0);
-    // A forged command is refused as out of limits, or, when it came after the world moved on,
-    // as stale (or not heard at all after the run's end): never taken, never counted twice.
-    assert!(refused > 0, "{world:?}");
-    assert!(refused + world.get("cmd/stale").copied().unwrap_or(0) <= forged, "{world:?}");
+    // Every forged command is refused as out of limits, whenever it came, except the last
+    // frame's three, which may come after the world's end: never taken, never counted twice.
+    assert!((forged - 3..=forged).contains(&refused), "{refused} of {forged}: {world:?}");
+    assert_eq!(world.get("cmd/stale"), None, "{world:?}");
 }

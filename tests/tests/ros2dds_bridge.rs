@@ -257,8 +257,6 @@ struct Run {
     fleet: Fleet,
     relay_started: f64,
     relay_ended: f64,
-    /// zenoh-link-tls closed a link during the run (its known fault, see tls.rs).
-    tls_link_closed: bool,
 }
 
 /// Renders the two-robot site (open, or secured with TLS and access control), installs every
@@ -408,16 +406,7 @@ fn run_site(dir: &Path, secured: bool) -> Run {
     };
     let relay_status = relay.wait_for(Duration::from_secs(120 + SECONDS as u64));
     let relay_ended = unix_now();
-    // zenoh-link-tls 1.10.2 sometimes closes a link under load (see tls.rs): the router says
-    // so, and the relay may then call its run degraded (exit status 1, with the reason).
-    let tls_link_closed = secured
-        && std::fs::read_to_string(dir.join("router.log"))
-            .unwrap_or_default()
-            .contains("TX task failed: handshake not complete");
-    let degraded_by_upstream = tls_link_closed
-        && relay_status.is_some_and(|s| s.code() == Some(1))
-        && std::fs::read_to_string(&relay_log).unwrap_or_default().contains("run degraded: ");
-    assert!(relay_status.is_some_and(|s| s.success()) || degraded_by_upstream, "relay: {relay_status:?}\n{}", logs());
+    assert!(relay_status.is_some_and(|s| s.success()), "relay: {relay_status:?}\n{}", logs());
     for (i, a) in agents.iter_mut().enumerate() {
         let status = a.wait_for(Duration::from_secs(10));
         assert!(status.is_some_and(|s| s.success()), "agent {i}: {status:?}");
@@ -432,7 +421,12 @@ fn run_site(dir: &Path, secured: bool) -> Run {
     }
     // Anything still in flight arrives (and would be caught below) before the robots stop.
     std::thread::sleep(Duration::from_millis(300));
-    Run { dir: dir.to_path_buf(), fleet, relay_started, relay_ended, tls_link_closed }
+    if secured {
+        // The patched zenoh-link-tls closes no secured link (docs/upstream/zenoh-link-tls-race.md).
+        let router = std::fs::read_to_string(dir.join("router.log")).unwrap_or_default();
+        assert!(!router.contains("handshake not complete"), "a secured link closed:\n{}", logs());
+    }
+    Run { dir: dir.to_path_buf(), fleet, relay_started, relay_ended }
 }
 
 /// The checks of a run: the relay's own record, and what each DDS robot received and published.
@@ -444,16 +438,7 @@ fn check(run: &Run) {
     eprintln!("relay: events {}, drops {}", sum["runtime"]["events"], sum["runtime"]["drops"]);
     assert_eq!(sum["runtime"]["dropped_total"], 0, "{}", sum["runtime"]);
     let events = sum["runtime"]["events"].as_array().unwrap();
-    if run.tls_link_closed {
-        // What the closed link carried is lost and liveliness tokens go and come back: every
-        // robot held then must have been resumed.
-        eprintln!("zenoh-link-tls closed a link during the run: {events:?}");
-        let held = events.iter().filter(|e| e["kind"] != "resumed").count();
-        let resumed = events.iter().filter(|e| e["kind"] == "resumed").count();
-        assert_eq!(held, resumed, "a robot stayed held: {events:?}");
-    } else {
-        assert!(events.is_empty(), "nothing went wrong, yet: {events:?}");
-    }
+    assert!(events.is_empty(), "nothing went wrong, yet: {events:?}");
 
     let traj = csv_rows(&run.dir.join("run/trajectories.csv"));
     for r in &run.fleet.robots {
@@ -520,47 +505,6 @@ fn an_open_site_steers_real_dds_robots_through_real_bridges_with_the_rendered_co
 #[test]
 fn a_secured_site_steers_real_dds_robots_through_real_bridges_with_the_rendered_configs() {
     let _serial = serial();
-    // About one secured run in five here, the relay loses every agent at one tick and never
-    // gets them back, with nothing in any log: its own TLS link to the router closed (the
-    // zenoh-link-tls 1.10.2 fault tls.rs describes, which did not reconnect within the run).
-    // That one signature, and only on the first run, earns a second run; any other failure,
-    // or the same one twice, fails the test.
-    for attempt in 1..=2 {
-        let tmp = tempfile::tempdir().unwrap();
-        let outcome = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| check(&run_site(tmp.path(), true))));
-        match outcome {
-            Ok(()) => return,
-            Err(_) if attempt == 1 && relay_lost_its_link(&tmp.path().join("relay.log")) => {
-                eprintln!("the relay's link closed during the run (every agent lost at one tick): running it again");
-            }
-            Err(e) => std::panic::resume_unwind(e),
-        }
-    }
-}
-
-/// Whether the relay's log ends its run degraded with every agent lost at the same tick and
-/// none back: what the relay sees when its own link to the router closes.
-fn relay_lost_its_link(log: &Path) -> bool {
-    let text = std::fs::read_to_string(log).unwrap_or_default();
-    let Some(line) = text.lines().find(|l| l.contains("run degraded: ")) else { return false };
-    let ticks: Vec<&str> =
-        line.split("lost at tick ").skip(1).filter_map(|rest| rest.split_whitespace().next()).collect();
-    ticks.len() >= 2 && ticks.iter().all(|t| *t == ticks[0]) && line.matches("and never back").count() == ticks.len()
-}
-
-#[test]
-fn the_relays_own_link_loss_is_told_apart_from_agents_lost() {
     let tmp = tempfile::tempdir().unwrap();
-    let log = tmp.path().join("relay.log");
-    let case = |line: &str| {
-        std::fs::write(&log, format!("INFO world finished\nstmr-world: error: {line}\n")).unwrap();
-        relay_lost_its_link(&log)
-    };
-    assert!(case(
-        "run degraded: agent 0 lost at tick 110 and never back; agent 1 lost at tick 110 and never back; 102 of 322 agent-ticks missed (31.7 %, more than 1 %)"
-    ));
-    assert!(!case("run degraded: agent 0 lost at tick 110 and never back; agent 1 lost at tick 97 and never back"));
-    assert!(!case("run degraded: agent 0 lost at tick 110 and never back"));
-    assert!(!case("run degraded: 20 of 322 agent-ticks missed (6.2 %, more than 1 %)"));
-    assert!(!case("all fine"));
+    check(&run_site(tmp.path(), true));
 }

@@ -167,32 +167,22 @@ async fn only_agent_k_may_publish_cmd_k_and_strangers_cannot_connect() {
     tokio::time::timeout(Duration::from_secs(60), delivered)
         .await
         .unwrap_or_else(|_| panic!("allowed messages not delivered: relay got {got:?}, bridge 0 got {got_vel:?}"));
-    // More rounds of the forged one, each followed by an allowed marker on the same session,
-    // until a marker arrives: a forgery the router let through would have arrived before it.
-    // (Rounds repeat because a TLS link can drop and come back under load, losing what it carried:
-    // see the whole-run test below.)
-    let marked = async {
-        loop {
-            robot1.put(&cmd0, "robot 1 on cmd/0").await.unwrap();
-            robot1.put(&cmd1, "marker").await.unwrap();
-            if has(&got, &cmd1, "marker") {
-                break;
-            }
-            tokio::time::sleep(Duration::from_millis(100)).await;
-        }
-    };
-    tokio::time::timeout(Duration::from_secs(30), marked).await.unwrap_or_else(|_| {
-        panic!(
-            "robot 1's marker on cmd/1 never arrived: {got:?}\nrouter:\n{}",
-            std::fs::read_to_string(&log).unwrap_or_default()
-        )
-    });
+    // Once more, the forged one followed by an allowed marker on the same session: a forgery the
+    // router let through would have arrived before it. Sent once: a secured link loses nothing.
+    robot1.put(&cmd0, "robot 1 on cmd/0").await.unwrap();
+    robot1.put(&cmd1, "marker").await.unwrap();
+    assert!(
+        wait_until(Duration::from_secs(30), || has(&got, &cmd1, "marker")),
+        "robot 1's marker on cmd/1 never arrived: {got:?}\nrouter:\n{}",
+        std::fs::read_to_string(&log).unwrap_or_default()
+    );
     assert!(!has(&got, &cmd0, "robot 1 on cmd/0"), "robot 1 published on cmd/0: {got:?}");
     assert!(got.lock().unwrap().iter().all(|(k, _)| k == &cmd0 || k == &cmd1), "{got:?}");
     assert!(!has(&got_vel, "tb0/cmd_vel", "robot 1 on tb0/cmd_vel"), "robot 1 drove robot 0 directly: {got_vel:?}");
 
-    // A client with the CA but no certificate of its own, and one whose certificate (CN
-    // `robot-0`, even) comes from another site's CA, cannot open a link at all.
+    // A client with the CA but no certificate of its own, and one that trusts this site's router
+    // but whose certificate (CN `robot-0`, even) comes from another site's CA, cannot open a link
+    // at all: the router's own check of client certificates refuses the second.
     let no_cert = out.join("no-cert.json5");
     std::fs::write(
         &no_cert,
@@ -208,6 +198,10 @@ async fn only_agent_k_may_publish_cmd_k_and_strangers_cannot_connect() {
     let other = tempfile::tempdir().unwrap();
     let other_out = render(other.path(), port);
     let stranger = install(&other_out, "robot-0", "zenoh-client.json5");
+    let (theirs, ours) = (other_out.join("robot-0/tls/ca.pem"), out.join("robot-0/tls/ca.pem"));
+    let text = std::fs::read_to_string(&stranger).unwrap();
+    assert!(text.contains(theirs.to_str().unwrap()), "{text}");
+    std::fs::write(&stranger, text.replace(theirs.to_str().unwrap(), ours.to_str().unwrap())).unwrap();
     assert!(open(&stranger).await.is_err(), "robot 0 of another CA connected");
     let plain = out.join("plain.json5");
     std::fs::write(
@@ -332,40 +326,19 @@ fn a_relay_run_completes_under_the_rendered_access_control() {
         Some(&log("monitor")),
     );
     let status = relay.wait_for(Duration::from_secs(120));
-    // zenoh-link-tls 1.10.2 sometimes closes a link under load (see below). When it closed the
-    // agent's link often enough that more than 1 % of the agent-ticks were missed, the relay
-    // rightly reports the run degraded (exit status 1, with the reason); anything else fails.
-    let upstream = read("router").contains("TX task failed: handshake not complete");
-    let degraded_by_upstream =
-        upstream && status.is_some_and(|s| s.code() == Some(1)) && read("relay").contains("run degraded: ");
-    assert!(
-        status.is_some_and(|s| s.success()) || degraded_by_upstream,
-        "relay: {status:?}\n{}\nrouter:\n{}",
-        read("relay"),
-        read("router")
-    );
+    assert!(status.is_some_and(|s| s.success()), "relay: {status:?}\n{}\nrouter:\n{}", read("relay"), read("router"));
     let status = agent.wait_for(Duration::from_secs(30));
     assert!(status.is_some_and(|s| s.success()), "agent: {status:?}\n{}", read("agent"));
     let status = monitor.wait_for(Duration::from_secs(30));
     assert!(status.is_some_and(|s| s.success()), "monitor: {status:?}\n{}", read("monitor"));
     let summary = stmr_tests::summary(&run);
     assert_eq!(summary["ticks"], 60, "{summary}");
-    // A clean run: no drops, no robot held. The one exception is a link that zenoh-link-tls
-    // 1.10.2 closes under load ("TX task failed: handshake not complete" in the router's log: it
-    // reads and writes one rustls connection from two tasks without a common lock; about one run
-    // in five on a saturated 2-core machine). The client reconnects at once, but what the link
-    // carried meanwhile is lost, and liveliness subscribers see tokens go and come back. Then
-    // every robot that was held must have been resumed.
+    // A clean run: no drops, no robot held, and no secured link closed (the patched
+    // zenoh-link-tls: docs/upstream/zenoh-link-tls-race.md).
     let events = summary["runtime"]["events"].as_array().unwrap();
-    if upstream {
-        eprintln!("zenoh-link-tls closed a link during the run: {events:?}; {}", summary["runtime"]["drops"]);
-        let held = events.iter().filter(|e| e["kind"] != "resumed").count();
-        let resumed = events.iter().filter(|e| e["kind"] == "resumed").count();
-        assert_eq!(held, resumed, "a robot stayed held: {events:?}");
-    } else {
-        assert_eq!(summary["runtime"]["dropped_total"], 0, "{}", summary["runtime"]);
-        assert!(events.is_empty(), "{events:?}\nagent:\n{}\nrouter:\n{}", read("agent"), read("router"));
-    }
+    assert_eq!(summary["runtime"]["dropped_total"], 0, "{}", summary["runtime"]);
+    assert!(events.is_empty(), "{events:?}\nagent:\n{}\nrouter:\n{}", read("agent"), read("router"));
+    assert!(!read("router").contains("handshake not complete"), "router:\n{}", read("router"));
     // The agent's and the monitor's drop counters reached the relay (queries and replies allowed).
     let drops = summary["runtime"]["drops"].as_object().map(|d| d.keys().cloned().collect::<Vec<_>>());
     assert!(

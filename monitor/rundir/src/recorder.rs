@@ -28,14 +28,19 @@ fn io(path: &Path) -> impl Fn(std::io::Error) -> RunDirError + '_ {
     move |source| RunDirError::Io { path: path.to_owned(), source }
 }
 
-/// Something that happened to an agent during a distributed run.
+/// An [`Event`]'s `agent` when it concerns the whole run (a forged frame), not one agent.
+pub const NO_AGENT: AgentId = AgentId::MAX;
+
+/// Something that happened to an agent (or, with [`NO_AGENT`], to the run) during a distributed run.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Event {
     pub tick: u64,
     pub agent: AgentId,
     /// `lost` (liveliness gone or deadline missed: the agent is stopped), `joined`, `rejoined`,
     /// `watchdog` (real time: its command went stale and it was stopped), `left`; the relay adds
-    /// `odometry-lost` (its robot's odometry stopped: stopped) and `resumed` (moving again).
+    /// `odometry-lost` (its robot's odometry stopped: stopped) and `resumed` (moving again);
+    /// `conflict` (two different commands for the agent and one tick) and `forged-frame` (a frame
+    /// of the run the world did not publish) are possible forgeries.
     pub kind: String,
     pub detail: String,
 }

@@ -188,9 +188,6 @@ struct Pending {
     reports: BTreeMap<AgentId, AttentionReport>,
 }
 
-/// How far from the latest frame (s of simulated time) a frame or a report may be.
-const TICK_WINDOW_S: f64 = 2.0;
-
 /// Where the live view goes. Plain and JSON output skip a line equal to the one before (a
 /// finished or stalled run does not repeat itself every second).
 enum Output {
@@ -335,8 +332,7 @@ pub async fn run(
     let mut first_frame: Option<u64> = None;
     // Frames are taken only as their ticks move forward plausibly, reports only for ticks near
     // the frames': no forged tick can hold up the view, and what waits is bounded by the run.
-    #[allow(clippy::cast_possible_truncation, clippy::cast_sign_loss)] // dt > 0: a validated scenario
-    let window = ((TICK_WINDOW_S / scenario.dt).ceil() as u64).max(1);
+    let window = stmr_proto::ticks::frame_window(scenario.dt);
     let mut frames = TickGate::new(window, 3);
     let max_pending = usize::try_from(2 * window + 4).unwrap_or(usize::MAX);
     let mut rows: Vec<MetricsRow> = Vec::new();
@@ -366,7 +362,11 @@ pub async fn run(
                     Item::Frame(run, f) => {
                         let verdict = frames.check_run(run, f.tick);
                         if !verdict.taken() {
-                            dropped(&drops, "frame", verdict.reason(), &format!("run {run:x} tick {} after {:?}", f.tick, frames.last()));
+                            // A different frame for a tick still pending: one of the two is forged
+                            // (the first one heard is kept).
+                            let other = pending.get(&f.tick).and_then(|p| p.frame.as_ref()).is_some_and(|p| *p != f);
+                            let why = if other && frames.run() == Some(run) { "conflict" } else { verdict.reason() };
+                            dropped(&drops, "frame", why, &format!("run {run:x} tick {} after {:?}", f.tick, frames.last()));
                             continue;
                         }
                         if let Verdict::Resynced { new_run: true, .. } = verdict {

@@ -10,12 +10,14 @@ use stmr_config::fleet::Fleet;
 use stmr_net::{NetError, ZenohArgs, ZenohContext, payload, serve_drops};
 use stmr_proto::drops::SharedDrops;
 use stmr_proto::keys::{self, Key, Role, Swarm};
-use stmr_proto::{AgentId, AttentionReport, CmdMsg, Message, RunId, VelocityCommand, decode, encode};
+use stmr_proto::{AgentId, AttentionReport, CmdMsg, FrameMsg, Message, RunId, VelocityCommand, decode, encode};
 use stmr_ros2::{Odometry, decode_cdr};
 use tokio::sync::mpsc::Sender;
 use tracing::warn;
 use zenoh::sample::{Sample, SampleKind};
 use zenoh::{Session, Wait};
+
+use super::conflicts::Published;
 
 /// Something the run loop must handle.
 #[derive(Debug)]
@@ -25,6 +27,12 @@ pub enum Inbound {
         cmd: VelocityCommand,
         attention: Option<AttentionReport>,
         at: Instant,
+        /// As it arrived: two different messages for one agent and tick are a conflict.
+        bytes: Box<[u8]>,
+    },
+    /// A frame of this run, of tick `tick`, that the world did not publish.
+    ForgedFrame {
+        tick: u64,
     },
     Agent {
         agent: AgentId,
@@ -64,6 +72,7 @@ fn hand_over(tx: &Sender<Inbound>, drops: &SharedDrops, key: &'static str, msg: 
 /// be one of the scenario's, and the message must name the same agent as its key.
 fn keyed<M: Message>(
     sample: &Sample,
+    bytes: &[u8],
     n: u32,
     family: fn(Key) -> Option<AgentId>,
     agent_of: fn(&M) -> AgentId,
@@ -74,7 +83,7 @@ fn keyed<M: Message>(
     if id >= n {
         return Err(("unknown-agent", key.to_owned()));
     }
-    let msg: M = decode(&payload(sample)).map_err(|e| (e.label(), format!("{key}: {e}")))?;
+    let msg: M = decode(bytes).map_err(|e| (e.label(), format!("{key}: {e}")))?;
     if agent_of(&msg) != id {
         return Err(("id-mismatch", format!("{key} carries agent {}", agent_of(&msg))));
     }
@@ -86,6 +95,7 @@ fn keyed<M: Message>(
 #[derive(Debug)]
 pub struct Inputs {
     _cmd: zenoh::pubsub::Subscriber<()>,
+    _frames: zenoh::pubsub::Subscriber<()>,
     _agents: zenoh::pubsub::Subscriber<()>,
     _monitor: zenoh::pubsub::Subscriber<()>,
     _scenario: zenoh::query::Queryable<()>,
@@ -95,9 +105,12 @@ pub struct Inputs {
 
 /// Declare everything the world hears in its run `run` (and, with a `fleet`, every robot's
 /// odometry), feeding `tx`; malformed samples, and commands of other runs, are counted in `drops`.
+/// Frames on its own key that are not among `published` are someone else's.
+#[allow(clippy::too_many_arguments)]
 pub async fn declare(
     session: &Session,
     run: RunId,
+    published: &Published,
     swarm: &Swarm,
     scenario: &Scenario,
     fleet: Option<&Fleet>,
@@ -117,7 +130,8 @@ pub async fn declare(
                 return dropped(&d, "cmd", "too-large", &format!("{} bytes on {}", s.payload().len(), s.key_expr()));
             }
             let family = |k| if let Key::Cmd(i) = k { Some(i) } else { None };
-            let m = match keyed::<CmdMsg>(&s, n, family, |m| m.command.agent) {
+            let bytes = payload(&s);
+            let m = match keyed::<CmdMsg>(&s, &bytes, n, family, |m| m.command.agent) {
                 Ok(m) => m,
                 Err((why, detail)) => return dropped(&d, "cmd", why, &detail),
             };
@@ -128,7 +142,31 @@ pub async fn declare(
             if m.run != run {
                 return dropped(&d, "cmd", "other-run", &format!("agent {agent}: run {:x}, this is {run:x}", m.run));
             }
-            hand_over(&t, &d, "cmd", Inbound::Cmd { cmd: m.command, attention: m.attention, at });
+            let bytes = bytes.into_owned().into_boxed_slice();
+            hand_over(&t, &d, "cmd", Inbound::Cmd { cmd: m.command, attention: m.attention, at, bytes });
+        })
+        .await
+        .context("declaring the world's inputs")?;
+
+    // Its own frame key: the world is the only writer of frames, so a frame of this run that it
+    // did not publish, at a tick agents would take, is forged. Garbage, other runs' frames and
+    // implausible ticks are the agents' to count (and harmless).
+    let (t, d, p) = (tx.clone(), drops.clone(), published.clone());
+    let max_frame = stmr_proto::max_frame_len(n);
+    let ahead = stmr_proto::ticks::frame_window(scenario.dt);
+    let frames = session
+        .declare_subscriber(swarm.reader_key(Role::World, Key::Frame)?)
+        .callback(move |s| {
+            let bytes = payload(&s);
+            if bytes.len() > max_frame || p.contains(&bytes) {
+                return;
+            }
+            if let Ok(f) = decode::<FrameMsg>(&bytes)
+                && f.run == run
+                && p.within_reach(f.frame.tick, ahead)
+            {
+                hand_over(&t, &d, "frame", Inbound::ForgedFrame { tick: f.frame.tick });
+            }
         })
         .await
         .context("declaring the world's inputs")?;
@@ -182,6 +220,7 @@ pub async fn declare(
 
     Ok(Inputs {
         _cmd: cmd,
+        _frames: frames,
         _agents: agents,
         _monitor: monitor,
         _scenario: scenario_q,

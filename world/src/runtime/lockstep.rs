@@ -9,10 +9,14 @@ use std::time::Duration;
 
 use stmr_proto::{AgentId, AttentionReport, VelocityCommand};
 
+use super::conflicts::{Commands, Seen};
 use super::inbound::{Inbound, dropped};
 use super::presence::Presence;
 use super::{Ctx, Ending, RunError, sim, unwanted};
 use crate::World;
+
+/// How many ticks back a command is still compared with the one used.
+const COMMANDS_KEPT: u64 = 8;
 
 /// Whether agent `a` needs nothing more for this tick: it has sent its command (with its
 /// report), or it (re)joined after the frame went out.
@@ -35,6 +39,8 @@ pub(super) async fn run<S: Future<Output = ()>>(
     let mut world = World::new(scenario, scenario.seed);
     let ticks = scenario.ticks();
     let deadline_ms = deadline.as_millis();
+    // A late copy of a tick already integrated is still told from a conflicting one.
+    let mut seen = Commands::new(COMMANDS_KEPT);
     loop {
         let k = world.frame().tick;
         let stamp = world.frame().stamp;
@@ -42,6 +48,7 @@ pub(super) async fn run<S: Future<Output = ()>>(
         if let Err(e) = outputs.publish(world.frame()).await {
             return Ok(ended(e));
         }
+        seen.advance(k);
         let deadline = tokio::time::Instant::now() + deadline;
         let mut cmds: BTreeMap<AgentId, VelocityCommand> = BTreeMap::new();
         let mut reports: BTreeMap<AgentId, AttentionReport> = BTreeMap::new();
@@ -58,12 +65,21 @@ pub(super) async fn run<S: Future<Output = ()>>(
             match msg {
                 Err(_) => break,
                 Ok(None) => return Ok(ended(RunError::ChannelClosed)),
-                // Beyond the limits every agent saturates to: no agent's, refused (not saturated).
-                Ok(Some(Inbound::Cmd { cmd, .. })) if cmd.tick == k && !scenario.limits.within(cmd.v, cmd.omega) => {
-                    let detail = format!("agent {} tick {k}: v {} ω {}", cmd.agent, cmd.v, cmd.omega);
+                // Beyond the limits every agent saturates to: no agent's, refused (not saturated),
+                // whatever its tick; it claims no slot.
+                Ok(Some(Inbound::Cmd { cmd, .. })) if !scenario.limits.within(cmd.v, cmd.omega) => {
+                    let detail = format!("agent {} tick {}: v {} ω {}", cmd.agent, cmd.tick, cmd.v, cmd.omega);
                     dropped(drops, "cmd", "out-of-limits", &detail);
                 }
-                Ok(Some(Inbound::Cmd { cmd, attention, .. })) if cmd.tick == k => {
+                Ok(Some(Inbound::Cmd { cmd, attention, bytes, .. })) if cmd.tick == k => {
+                    match seen.check(cmd.agent, k, &bytes) {
+                        Seen::First => {}
+                        Seen::Again => continue,
+                        Seen::Conflict => {
+                            events.command_conflict(drops, k, cmd.agent, k);
+                            continue;
+                        }
+                    }
                     if presence.lost.remove(&cmd.agent) && presence.alive.contains(&cmd.agent) {
                         events.push(k, cmd.agent, "rejoined", "answered again");
                     }
@@ -71,6 +87,14 @@ pub(super) async fn run<S: Future<Output = ()>>(
                     if let Some(a) = attention {
                         reports.insert(a.agent, a);
                     }
+                }
+                // A late copy of an earlier tick's command that differs from the one used.
+                Ok(Some(Inbound::Cmd { cmd, bytes, .. }))
+                    if cmd.tick < k
+                        && seen.covers(cmd.tick, k)
+                        && seen.check(cmd.agent, cmd.tick, &bytes) == Seen::Conflict =>
+                {
+                    events.command_conflict(drops, k, cmd.agent, cmd.tick);
                 }
                 // Before this tick's frame went out (late, or forged), or after the next one
                 // (forged: an agent's parting stop says k + 1): counted, and nothing else.
@@ -92,6 +116,7 @@ pub(super) async fn run<S: Future<Output = ()>>(
                     }
                 }
                 Ok(Some(Inbound::Monitor { .. })) => {}
+                Ok(Some(Inbound::ForgedFrame { tick })) => events.forged_frame(drops, k, tick),
             }
         }
         for a in presence.expected() {

@@ -12,6 +12,7 @@
 //! The caller owns the session and the shutdown future, so a test can run a world inside its
 //! own process next to its agents and monitor.
 
+pub mod conflicts;
 pub mod fake_robots;
 pub mod inbound;
 mod lockstep;
@@ -199,6 +200,7 @@ pub fn rejected_line(drops: &BTreeMap<String, BTreeMap<String, u64>>) -> Option<
 struct Events {
     list: Vec<Event>,
     logged: usize,
+    conflicts: conflicts::Conflicts,
 }
 
 impl Events {
@@ -206,6 +208,20 @@ impl Events {
         let detail = detail.into();
         info!(tick, agent, kind, %detail, "agent event");
         self.list.push(Event { tick, agent, kind: kind.to_owned(), detail });
+    }
+
+    /// Two different commands for agent `agent` and tick `tick`, seen at tick `k`.
+    fn command_conflict(&mut self, drops: &SharedDrops, k: u64, agent: AgentId, tick: u64) {
+        if let Some((agent, kind, detail)) = self.conflicts.command(drops, agent, tick) {
+            self.push(k, agent, kind, detail);
+        }
+    }
+
+    /// A frame of this run that the world did not publish, of tick `tick`, seen at tick `k`.
+    fn forged_frame(&mut self, drops: &SharedDrops, k: u64, tick: u64) {
+        if let Some((agent, kind, detail)) = self.conflicts.frame(drops, tick) {
+            self.push(k, agent, kind, detail);
+        }
     }
 
     /// Write the events not yet in the run log.
@@ -230,6 +246,7 @@ struct Outputs {
     /// of the run and the last frame, and otherwise at most every [`CLOCK_EVERY`] (nothing but
     /// progress and the run's mode depends on it; the end of a run is always announced).
     clock_sent: std::sync::Mutex<Option<Instant>>,
+    published: conflicts::Published,
 }
 
 /// How often the clock goes out with a frame: a progress bar's pace, not every tick's (which
@@ -265,8 +282,10 @@ impl Outputs {
             };
             self.clock.put(encode(&clock)?).await.context("publishing the clock")?;
         }
-        let msg = FrameMsg { run: self.run, frame: f.clone() };
-        self.frame.put(encode(&msg)?).await.context("publishing the frame")?;
+        let bytes = encode(&FrameMsg { run: self.run, frame: f.clone() })?;
+        // Known before it goes out: the world hears its own frames too, and only its own.
+        self.published.add(f.tick, &bytes);
+        self.frame.put(bytes).await.context("publishing the frame")?;
         Ok(())
     }
 
@@ -354,7 +373,8 @@ pub async fn run(session: &Session, options: Options, shutdown: impl Future<Outp
     let (tx, mut rx) = tokio::sync::mpsc::channel(inbound::capacity(scenario.agents));
     let drops = SharedDrops::default();
     let run = new_run_id();
-    let _inputs = declare(session, run, &swarm, &scenario, fleet, &tx, &drops).await?;
+    let published = conflicts::Published::default();
+    let _inputs = declare(session, run, &published, &swarm, &scenario, fleet, &tx, &drops).await?;
     let block = CongestionControl::Block;
     let outputs = Outputs {
         run,
@@ -372,6 +392,7 @@ pub async fn run(session: &Session, options: Options, shutdown: impl Future<Outp
         ticks: scenario.ticks(),
         dt: scenario.dt,
         clock_sent: std::sync::Mutex::new(None),
+        published,
     };
     let _token = session
         .liveliness()
@@ -418,7 +439,8 @@ pub async fn run(session: &Session, options: Options, shutdown: impl Future<Outp
     // Agents lost within the last two seconds of an interrupted run went with the interrupt.
     let grace = (INTERRUPT_GRACE.as_secs_f64() / scenario.dt).ceil() as u64;
     let interrupted = ending.interrupted.then_some((ending.tick, grace));
-    let problems = problems(scenario.agents, ending.tick, &events.list, missed, interrupted);
+    let mut problems = problems(scenario.agents, ending.tick, &events.list, missed, interrupted);
+    problems.extend(events.conflicts.problems(&drops_by));
     if let Some(line) = rejected_line(&drops_by) {
         warn!("{line}");
     }

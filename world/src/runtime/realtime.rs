@@ -15,6 +15,7 @@ use stmr_ros2::Odometry;
 use stmr_rundir::LatencyHistogram;
 use tokio::sync::mpsc::Receiver;
 
+use super::conflicts::{Commands, Seen};
 use super::inbound::{Inbound, dropped};
 use super::{Ctx, Ending, Events, RunError, unwanted};
 use stmr_config::Scenario;
@@ -102,6 +103,8 @@ pub(super) async fn run<B: Backend, S: Future<Output = ()>>(
         published.push_back((frame.tick, Instant::now()));
         // The newest tick each agent's latency was taken for (ids are the run's own: < N).
         let mut timed: BTreeMap<AgentId, u64> = BTreeMap::new();
+        // The first command of each agent-tick within the watchdog's reach (and one tick ahead).
+        let mut seen = Commands::new(window + 1);
         let result = async {
             outputs.publish(&frame).await?;
             loop {
@@ -123,6 +126,7 @@ pub(super) async fn run<B: Backend, S: Future<Output = ()>>(
                             return Ok(false);
                         }
                         frame = backend.advance(k, &applied, events).await;
+                        seen.advance(frame.tick);
                         outputs.publish(&frame).await?;
                         if published.len() > window as usize {
                             published.pop_front();
@@ -131,10 +135,15 @@ pub(super) async fn run<B: Backend, S: Future<Output = ()>>(
                     }
                     m = rx.recv() => match m {
                         None => return Err(RunError::ChannelClosed),
-                        // Decided on a frame not yet published (an agent's parting stop says k + 1):
-                        // forged. Or older than the watchdog: no use. Either way it cannot block
-                        // the agent's real commands.
-                        Some(Inbound::Cmd { cmd, .. }) if cmd.tick > k + 1 || cmd.tick.saturating_add(window) < k => {
+                        // Decided on a frame not yet published: forged, or decided on a forged
+                        // frame (only an agent's parting stop says k + 1 before frame k + 1 is
+                        // out). Or older than the watchdog: no use. Either way it cannot take the
+                        // place of the agent's real commands.
+                        Some(Inbound::Cmd { cmd, attention, .. })
+                            if cmd.tick > k + 1
+                                || (cmd.tick == k + 1 && (attention.is_some() || cmd.v != 0.0 || cmd.omega != 0.0))
+                                || cmd.tick.saturating_add(window) < k =>
+                        {
                                                         dropped(drops, "cmd", unwanted(cmd.tick, k), &format!("agent {} tick {} at tick {k}", cmd.agent, cmd.tick));
                         }
                         // Beyond the limits every agent saturates to: no agent's, refused.
@@ -142,26 +151,33 @@ pub(super) async fn run<B: Backend, S: Future<Output = ()>>(
                             let detail = format!("agent {} tick {}: v {} ω {}", cmd.agent, cmd.tick, cmd.v, cmd.omega);
                             dropped(drops, "cmd", "out-of-limits", &detail);
                         }
-                        Some(Inbound::Cmd { cmd, attention, at }) => {
-                            let taken = backend.command(k, cmd, at, events, drops).await;
-                            // Each agent-tick's first command only (the relay's repeats are
-                            // refused, and the simulator keeps the newest).
-                            if taken
-                                && let Some((_, sent)) = published.iter().find(|(t, _)| *t == cmd.tick)
-                                && timed.get(&cmd.agent).is_none_or(|t| cmd.tick > *t)
-                            {
-                                timed.insert(cmd.agent, cmd.tick);
-                                latencies.record(at.saturating_duration_since(*sent).as_secs_f64() * 1e3);
+                        // The first command of an agent-tick is the one used; the same one again
+                        // is a repeat, another one a conflict.
+                        Some(Inbound::Cmd { cmd, attention, at, bytes }) => match seen.check(cmd.agent, cmd.tick, &bytes) {
+                            Seen::Conflict => events.command_conflict(drops, k, cmd.agent, cmd.tick),
+                            Seen::Again => {}
+                            Seen::First => {
+                                let taken = backend.command(k, cmd, at, events, drops).await;
+                                // Each agent-tick's first command only (the relay's repeats are
+                                // refused, and the simulator keeps the newest).
+                                if taken
+                                    && let Some((_, sent)) = published.iter().find(|(t, _)| *t == cmd.tick)
+                                    && timed.get(&cmd.agent).is_none_or(|t| cmd.tick > *t)
+                                {
+                                    timed.insert(cmd.agent, cmd.tick);
+                                    latencies.record(at.saturating_duration_since(*sent).as_secs_f64() * 1e3);
+                                }
+                                if let Some(a) = attention
+                                    && reports.get(&a.agent).is_none_or(|r| a.tick >= r.tick)
+                                {
+                                    reports.insert(a.agent, a);
+                                }
                             }
-                            if let Some(a) = attention
-                                && reports.get(&a.agent).is_none_or(|r| a.tick >= r.tick)
-                            {
-                                reports.insert(a.agent, a);
-                            }
-                        }
+                        },
                         Some(Inbound::Agent { agent, up }) => backend.presence(k, agent, up, events).await,
                         Some(Inbound::Odometry { robot, odom, at }) => backend.odometry(robot, odom, at),
                         Some(Inbound::Monitor { .. }) => {}
+                        Some(Inbound::ForgedFrame { tick }) => events.forged_frame(drops, k, tick),
                     },
                 }
                 events.flush(recorder)?;
