@@ -1,4 +1,4 @@
-//! The average-dwell-time gate (paper Eqs. 7–8) as a token bucket.
+//! The average-dwell-time gate (paper Eqs. 15–16) as a token bucket.
 //!
 //! Tokens live in [0, N₀] and start at N₀. Each step first refills
 //! `tokens = min(N₀, tokens + elapsed / N_a)`, then decides: a switch of the tracked target needs

@@ -223,8 +223,9 @@ async fn only_agent_k_may_publish_cmd_k_and_strangers_cannot_connect() {
     assert!(router.wait_for(Duration::ZERO).is_none(), "router exited");
 }
 
-/// The whole real-robot path under the rendered ACL: relay, agent, monitor and a fake Turtlebot
-/// (with robot 0's bridge certificate) each with its own identity, through the secured router.
+/// The whole real-robot path under the rendered ACL: relay, two agents, monitor and two fake
+/// Turtlebots (each a process of its own with its robot's bridge certificate, as on a secured
+/// site), each with its own identity, through the secured router.
 /// Every declaration, query, reply and liveliness token the processes really use must be allowed,
 /// or the run does not complete cleanly.
 #[test]
@@ -236,7 +237,8 @@ fn a_relay_run_completes_under_the_rendered_access_control() {
         tmp.path(),
         &format!(
             "swarm = \"{SWARM}\"\nrouter = \"tcp/127.0.0.1:{port}\"\nscenario = \"turtlebot-5\"\n\
-             set = [\"agents=1\", \"duration=3.0\"]\n\n[[robots]]\nid = 0\nnamespace = \"/tb0\"\n"
+             set = [\"agents=2\", \"duration=3.0\"]\n\n[[robots]]\nid = 0\nnamespace = \"/tb0\"\n\n\
+             [[robots]]\nid = 1\nnamespace = \"/tb1\"\n"
         ),
     );
     let fleet = tmp.path().join("fleet.toml");
@@ -255,23 +257,18 @@ fn a_relay_run_completes_under_the_rendered_access_control() {
         Some(&log("router")),
     );
     let f = fleet.to_str().unwrap();
-    let fake_out = tmp.path().join("fake");
-    let bridge = install(&out, "robot-0", "zenoh-bridge-ros2dds.json5");
-    let mut fake = Reaped::spawn(
-        "stmr-world",
-        &[
-            "fake-robots",
-            "--fleet",
-            f,
-            "--connect",
-            &endpoint,
-            "--config",
-            bridge.to_str().unwrap(),
-            "--out",
-            fake_out.to_str().unwrap(),
-        ],
-        Some(&log("fake")),
-    );
+    let fake_out = |k: u32| tmp.path().join(format!("fake-{k}"));
+    let mut fakes: Vec<Reaped> = (0..2)
+        .map(|k: u32| {
+            let bridge = install(&out, &format!("robot-{k}"), "zenoh-bridge-ros2dds.json5");
+            let (id, out) = (k.to_string(), fake_out(k));
+            let args =
+                ["fake-robots", "--fleet", f, "--robot", id.as_str(), "--connect", endpoint.as_str(), "--config"];
+            let mut args: Vec<&str> = args.to_vec();
+            args.extend([bridge.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+            Reaped::spawn("stmr-world", &args, Some(&log(&format!("fake-{k}"))))
+        })
+        .collect();
     let relay_config = install(&out, "base", "zenoh-client.json5");
     let run = tmp.path().join("run");
     let mut relay = Reaped::spawn(
@@ -292,22 +289,25 @@ fn a_relay_run_completes_under_the_rendered_access_control() {
         ],
         Some(&log("relay")),
     );
-    let agent_config = install(&out, "robot-0", "zenoh-client.json5");
-    let mut agent = Reaped::spawn(
-        "stmr-agent",
-        &[
-            "--id",
-            "0",
-            "--connect",
-            &endpoint,
-            "--swarm",
-            SWARM,
-            "--config",
-            agent_config.to_str().unwrap(),
-            "--exit-when-done",
-        ],
-        Some(&log("agent")),
-    );
+    let mut agents: Vec<Reaped> = (0..2)
+        .map(|k: u32| {
+            let config = install(&out, &format!("robot-{k}"), "zenoh-client.json5");
+            let id = k.to_string();
+            let args = [
+                "--id",
+                id.as_str(),
+                "--connect",
+                endpoint.as_str(),
+                "--swarm",
+                SWARM,
+                "--config",
+                config.to_str().unwrap(),
+            ];
+            let mut args: Vec<&str> = args.to_vec();
+            args.push("--exit-when-done");
+            Reaped::spawn("stmr-agent", &args, Some(&log(&format!("agent-{k}"))))
+        })
+        .collect();
     let monitor_config = install(&out, "base", "zenoh-monitor.json5");
     let live = tmp.path().join("live.csv");
     let mut monitor = Reaped::spawn(
@@ -327,8 +327,10 @@ fn a_relay_run_completes_under_the_rendered_access_control() {
     );
     let status = relay.wait_for(Duration::from_secs(120));
     assert!(status.is_some_and(|s| s.success()), "relay: {status:?}\n{}\nrouter:\n{}", read("relay"), read("router"));
-    let status = agent.wait_for(Duration::from_secs(30));
-    assert!(status.is_some_and(|s| s.success()), "agent: {status:?}\n{}", read("agent"));
+    for (k, agent) in agents.iter_mut().enumerate() {
+        let status = agent.wait_for(Duration::from_secs(30));
+        assert!(status.is_some_and(|s| s.success()), "agent {k}: {status:?}\n{}", read(&format!("agent-{k}")));
+    }
     let status = monitor.wait_for(Duration::from_secs(30));
     assert!(status.is_some_and(|s| s.success()), "monitor: {status:?}\n{}", read("monitor"));
     let summary = stmr_tests::summary(&run);
@@ -337,21 +339,29 @@ fn a_relay_run_completes_under_the_rendered_access_control() {
     // zenoh-link-tls: docs/upstream/zenoh-link-tls-race.md).
     let events = summary["runtime"]["events"].as_array().unwrap();
     assert_eq!(summary["runtime"]["dropped_total"], 0, "{}", summary["runtime"]);
-    assert!(events.is_empty(), "{events:?}\nagent:\n{}\nrouter:\n{}", read("agent"), read("router"));
+    assert!(events.is_empty(), "{events:?}\nagent 0:\n{}\nrouter:\n{}", read("agent-0"), read("router"));
     assert!(!read("router").contains("handshake not complete"), "router:\n{}", read("router"));
-    // The agent's and the monitor's drop counters reached the relay (queries and replies allowed).
+    // The agents' and the monitor's drop counters reached the relay (queries and replies allowed).
     let drops = summary["runtime"]["drops"].as_object().map(|d| d.keys().cloned().collect::<Vec<_>>());
     assert!(
-        drops.as_ref().is_some_and(|d| ["agent/0", "monitor"].iter().all(|p| d.contains(&(*p).to_owned()))),
-        "no drop counters of agent 0 or the monitor in {}",
+        drops.as_ref().is_some_and(|d| ["agent/0", "agent/1", "monitor"].iter().all(|p| d.contains(&(*p).to_owned()))),
+        "no drop counters of the agents or the monitor in {}",
         summary["runtime"]
     );
-    // The fake robot received the agent's commands through the relay: it was steered.
-    let commands = std::fs::read_to_string(fake_out.join("commands.csv")).unwrap_or_default();
-    let moving = commands.lines().skip(1).filter_map(|l| l.split(',').nth(2)?.parse::<f64>().ok()).any(|v| v != 0.0);
-    assert!(moving, "robot 0 never got a non-zero command:\n{commands}");
+    // Each fake robot, under its own bridge's identity, received its agent's commands through the
+    // relay (and only its own robot's: one robot per process).
+    for k in 0..2 {
+        let commands = std::fs::read_to_string(fake_out(k).join("commands.csv")).unwrap_or_default();
+        let rows: Vec<Vec<&str>> = commands.lines().skip(1).map(|l| l.split(',').collect()).collect();
+        assert!(rows.iter().all(|r| r.get(1) == Some(&k.to_string().as_str())), "robot {k}'s process:\n{commands}");
+        let moving = rows.iter().filter_map(|r| r.get(2)?.parse::<f64>().ok()).any(|v| v != 0.0);
+        assert!(moving, "robot {k} never got a non-zero command:\n{commands}");
+    }
     // The monitor followed the run.
     assert!(std::fs::read_to_string(&live).unwrap_or_default().lines().count() > 10, "{}", read("monitor"));
-    fake.signal("TERM");
-    assert!(fake.wait_for(Duration::from_secs(10)).is_some_and(|s| s.success()), "{}", read("fake"));
+    for (k, fake) in fakes.iter_mut().enumerate() {
+        fake.signal("TERM");
+        let name = format!("fake-{k}");
+        assert!(fake.wait_for(Duration::from_secs(10)).is_some_and(|s| s.success()), "{}", read(&name));
+    }
 }

@@ -1,4 +1,4 @@
-//! Unicycle kinematics (paper Eq. 11): ẋ = v cos θ, ẏ = v sin θ, θ̇ = ω, integrated exactly over a
+//! Unicycle kinematics (paper Eq. 5): ẋ = v cos θ, ẏ = v sin θ, θ̇ = ω, integrated exactly over a
 //! step for constant (v, ω).
 
 use stmr_proto::wrap_angle;

@@ -299,7 +299,7 @@ pub struct Override {
     pub controller: Controller,
 }
 
-/// Average-dwell-time gate (paper Eqs. 7–9).
+/// Average-dwell-time gate (paper Eqs. 15–16, and the unnumbered N̄_a bound after them).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Dwell {

@@ -16,6 +16,10 @@ pub struct FakeArgs {
     /// One fake robot per entry of the fleet file, starting at its offset.
     #[command(flatten)]
     fleet: FleetArgs,
+    /// Play only this robot of the fleet (repeat for several): on a secured site each robot's
+    /// bridge has its own certificate, so one process per robot, each with its own --config.
+    #[arg(long = "robot", value_name = "ID")]
+    robots: Vec<u32>,
     /// Router endpoint, instead of the fleet file's `router`.
     #[arg(long, value_name = "ENDPOINT")]
     connect: Option<String>,
@@ -51,7 +55,14 @@ pub struct FakeArgs {
 }
 
 pub async fn main(args: FakeArgs) -> anyhow::Result<()> {
-    let (fleet, _) = args.fleet.load()?;
+    let (mut fleet, _) = args.fleet.load()?;
+    if !args.robots.is_empty() {
+        let ids: Vec<u32> = fleet.robots.iter().map(|r| r.id).collect();
+        if let Some(missing) = args.robots.iter().find(|id| !ids.contains(id)) {
+            anyhow::bail!("--robot {missing}: the fleet has robots {ids:?} only");
+        }
+        fleet.robots.retain(|r| args.robots.contains(&r.id));
+    }
     let opts = FakeOptions {
         rate: args.rate,
         noise: Noise { xy: args.noise_xy, theta: args.noise_theta },
