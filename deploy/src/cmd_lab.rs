@@ -45,6 +45,9 @@ pub struct BenchArgs {
     /// Which process hosts the router of the runs (as `stmr up --router`).
     #[arg(long, value_enum, default_value = "world")]
     router: Topology,
+    /// Run every case secured, as `stmr up --secure` (to measure what TLS and access control cost).
+    #[arg(long)]
+    secure: bool,
     /// Directory of the runs and the report [default: runs/bench/, or the first free
     /// runs/bench-run<k>/]. An earlier bench there is not replaced without --force.
     #[arg(long)]
@@ -258,6 +261,7 @@ async fn bench_cmd(args: BenchArgs, out: PathBuf) -> anyhow::Result<()> {
         realtime: args.realtime.clone(),
         seconds: args.seconds.unwrap_or(20.0),
         topology: args.router,
+        secure: args.secure,
     };
     let json = args.json;
     if let Some(minutes) = args.soak {

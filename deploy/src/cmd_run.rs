@@ -110,6 +110,11 @@ pub struct UpArgs {
     /// fastest) or the launcher (two hops, every process a client).
     #[arg(long, value_enum, default_value = "world", conflicts_with = "connect")]
     router: Topology,
+    /// Mutual TLS on loopback with a throwaway CA and one certificate per process, and the key
+    /// table's access control (only the world puts frames, agent k only cmd/k): no process
+    /// without the run's credentials can join. The credentials are removed when the run ends.
+    #[arg(long, conflicts_with = "connect")]
+    secure: bool,
     /// Start no monitor process.
     #[arg(long)]
     no_monitor: bool,
@@ -236,6 +241,7 @@ pub async fn up_cmd(args: UpArgs) -> anyhow::Result<()> {
         no_monitor: args.no_monitor,
         deadline_ms: args.deadline_ms,
         announce: true,
+        secure: args.secure,
     };
     let outcome = up(&opts, stmr_net::shutdown_signal(false), |tick, _| bar.set_position(tick + 1)).await;
     bar.finish_and_clear();

@@ -42,6 +42,8 @@ pub struct BenchOptions {
     pub seconds: f64,
     /// Where the runs' router lives.
     pub topology: Topology,
+    /// Run secured (`stmr up --secure`): TLS and access control on loopback.
+    pub secure: bool,
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -243,6 +245,7 @@ fn run_options(opts: &BenchOptions, agents: u32, seconds: f64, realtime: bool, d
         no_monitor: false,
         deadline_ms: None,
         announce: false,
+        secure: opts.secure,
     }
 }
 

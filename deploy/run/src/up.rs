@@ -11,9 +11,10 @@ use std::process::{ExitStatus, Stdio};
 use std::time::Duration;
 
 use stmr_config::Scenario;
-use stmr_net::{NetError, ZenohContext, payload, router_config, router_config_file};
+use stmr_net::{NetError, ZenohContext, payload, router_config_file};
 use stmr_proto::keys::{Key, KeyError, Role, Swarm};
 use stmr_proto::{ClockTick, decode};
+use stmr_site::local::LocalSecurity;
 use tokio::process::{Child, Command};
 use tracing::{debug, warn};
 
@@ -38,6 +39,10 @@ pub enum UpError {
     NoBinary(PathBuf),
     #[error("{what} {}: {source}", .path.display())]
     Io { what: &'static str, path: PathBuf, source: std::io::Error },
+    #[error("securing the run: {0}")]
+    Secure(#[from] stmr_site::write::SiteError),
+    #[error("--secure makes the run's own router and credentials: it cannot use --connect")]
+    SecureConnect,
 }
 
 /// Where the router of a local run lives.
@@ -74,6 +79,9 @@ pub struct UpOptions {
     pub deadline_ms: Option<u64>,
     /// Print the router's endpoint and how to attach a monitor (on stderr).
     pub announce: bool,
+    /// Mutual TLS on loopback with a throwaway CA, one certificate per process and the key
+    /// table's access control; the credentials are removed when the run ends.
+    pub secure: bool,
 }
 
 /// How the run ended.
@@ -113,10 +121,19 @@ fn port_or_free(port: Option<u16>) -> Result<u16, UpError> {
 
 /// Open an embedded router on `port` (or on a free port, retrying on conflicts).
 pub async fn open_router(port: Option<u16>) -> Result<(zenoh::Session, u16), UpError> {
+    open_router_with(port, None).await
+}
+
+/// [`open_router`], secured by `security` when given (TLS and the run's access control).
+async fn open_router_with(
+    port: Option<u16>,
+    security: Option<&LocalSecurity>,
+) -> Result<(zenoh::Session, u16), UpError> {
     let mut last = String::new();
     for _ in 0..5 {
         let p = port_or_free(port)?;
-        let config = router_config(&[format!("tcp/127.0.0.1:{p}")])?;
+        let listen = [format!("{}/127.0.0.1:{p}", scheme(security))];
+        let config = router_config_file(&listen, security.map(LocalSecurity::router_config).as_deref())?;
         match zenoh::open(config).await {
             Ok(s) => return Ok((s, p)),
             Err(e) => {
@@ -201,6 +218,24 @@ pub fn check_capacity(agents: u32) -> Result<(), UpError> {
     }
 }
 
+/// The link protocol of a run: TLS when it is secured.
+fn scheme(security: Option<&LocalSecurity>) -> &'static str {
+    if security.is_some() { "tls" } else { "tcp" }
+}
+
+/// `--config FILE` of identity `cn` of a secured run; nothing for an open one.
+fn config_arg(security: Option<&LocalSecurity>, cn: &str) -> Vec<String> {
+    security.map_or_else(Vec::new, |s| vec!["--config".to_owned(), s.client_config(cn).display().to_string()])
+}
+
+/// A client of `endpoint` for the launcher (with its certificate, in a secured run).
+fn launcher_client(opts: &UpOptions, endpoint: &str, security: Option<&LocalSecurity>) -> stmr_net::ZenohArgs {
+    stmr_net::ZenohArgs {
+        config: security.map(|s| s.client_config(stmr_site::tls::LAUNCHER_CN)),
+        ..stmr_net::ZenohArgs::client(endpoint, &opts.swarm)
+    }
+}
+
 /// Start the world as the run's router on a free loopback port (or `opts.port`) and connect the
 /// launcher to it; a port taken in the meantime by someone else is retried with another.
 async fn world_router(
@@ -208,12 +243,13 @@ async fn world_router(
     exe: &Path,
     args: &dyn Fn(Vec<String>) -> Vec<String>,
     logs: &Path,
+    security: Option<&LocalSecurity>,
 ) -> Result<(zenoh::Session, String, Proc), UpError> {
     let mut attempt = 0;
     loop {
         attempt += 1;
         let port = port_or_free(opts.port)?;
-        let endpoint = format!("tcp/127.0.0.1:{port}");
+        let endpoint = format!("{}/127.0.0.1:{port}", scheme(security));
         // A port someone else listens on would accept the launcher's connection and then never
         // answer it: it is refused here, before the world starts.
         if let Err(e) = std::net::TcpListener::bind(("127.0.0.1", port)) {
@@ -222,9 +258,12 @@ async fn world_router(
             }
             continue;
         }
-        let net = vec!["--mode".to_owned(), "router".to_owned(), "--listen".to_owned(), endpoint.clone()];
+        let mut net = vec!["--mode".to_owned(), "router".to_owned(), "--listen".to_owned(), endpoint.clone()];
+        if let Some(s) = security {
+            net.extend(["--config".to_owned(), s.router_config().display().to_string()]);
+        }
         let mut world = spawn("world", exe, &args(net), logs)?;
-        let client = stmr_net::ZenohArgs::client(&endpoint, &opts.swarm);
+        let client = launcher_client(opts, &endpoint, security);
         // A task of its own: opening a session may hold its thread while it retries, and the
         // world's early exit must still be seen.
         let mut open = tokio::spawn(async move { client.open(stmr_net::Mode::Client).await });
@@ -261,6 +300,16 @@ pub async fn up(
     tokio::pin!(shutdown);
     check_capacity(opts.scenario.agents)?;
     let swarm = Swarm::new(&opts.swarm)?;
+    if opts.secure && opts.connect.is_some() {
+        return Err(UpError::SecureConnect);
+    }
+    // Held to the end of the run: dropping it removes the keys, whatever ends the run.
+    let security = if opts.secure {
+        Some(LocalSecurity::create(&std::env::temp_dir(), &swarm, opts.scenario.agents)?)
+    } else {
+        None
+    };
+    let security = security.as_ref();
     let logs = opts.out.join("logs");
     std::fs::create_dir_all(&logs).map_err(|source| UpError::Io { what: "creating", path: logs.clone(), source })?;
     let scenario_path = opts.out.join("scenario.toml");
@@ -293,7 +342,8 @@ pub async fn up(
         }
         a
     };
-    let connect = |e: &str| vec!["--connect".to_owned(), e.to_owned()];
+    let connect =
+        |e: &str| [vec!["--connect".to_owned(), e.to_owned()], config_arg(security, stmr_site::tls::WORLD_CN)].concat();
     let (router, endpoint, mut world) = match (&opts.connect, opts.topology) {
         (Some(e), _) => {
             let zenoh = stmr_net::ZenohArgs {
@@ -304,18 +354,27 @@ pub async fn up(
             (session, e.clone(), spawn("world", &world_exe, &world_args(connect(e)), &logs)?)
         }
         (None, Topology::Launcher) => {
-            let (session, port) = open_router(opts.port).await?;
-            let e = format!("tcp/127.0.0.1:{port}");
+            let (session, port) = open_router_with(opts.port, security).await?;
+            let e = format!("{}/127.0.0.1:{port}", scheme(security));
             let world = spawn("world", &world_exe, &world_args(connect(&e)), &logs)?;
             (session, e, world)
         }
-        (None, Topology::World) => world_router(opts, &world_exe, &world_args, &logs).await?,
+        (None, Topology::World) => world_router(opts, &world_exe, &world_args, &logs, security).await?,
     };
     debug!(%endpoint, "router up");
     if opts.announce {
         eprintln!(
-            "stmr up: router at {endpoint}, swarm {}; attach a monitor with `stmr-monitor --connect {endpoint} --swarm {}`",
-            opts.swarm, opts.swarm
+            "stmr up: router at {endpoint}, swarm {}; attach a monitor with `stmr-monitor --connect {endpoint} --swarm {}{}`{}",
+            opts.swarm,
+            opts.swarm,
+            security.map_or(String::new(), |s| format!(
+                " --config {}",
+                s.client_config(stmr_site::tls::MONITOR_CN).display()
+            )),
+            security.map_or(String::new(), |s| format!(
+                " (credentials in {}, removed when the run ends)",
+                s.dir().display()
+            ))
         );
     }
     let common = vec!["--connect".to_owned(), endpoint.clone(), "--swarm".to_owned(), opts.swarm.clone()];
@@ -328,7 +387,7 @@ pub async fn up(
     let mut monitor = if opts.no_monitor {
         None
     } else {
-        let mut a = common.clone();
+        let mut a = [common.clone(), config_arg(security, stmr_site::tls::MONITOR_CN)].concat();
         a.extend([
             "--exit-when-done".to_owned(),
             "--out".to_owned(),
@@ -339,7 +398,7 @@ pub async fn up(
     let agent_exe = binary(&opts.bin_dir, "stmr-agent")?;
     let mut agents = Vec::new();
     for id in 0..opts.scenario.agents {
-        let mut a = common.clone();
+        let mut a = [common.clone(), config_arg(security, &stmr_site::tls::agent_cn(id))].concat();
         a.extend(["--id".to_owned(), id.to_string()]);
         agents.push(spawn(&format!("agent-{id}"), &agent_exe, &a, &logs)?);
     }

@@ -317,8 +317,36 @@ fn identities(fleet: &Fleet) -> Result<Vec<(String, Vec<Grant>)>, TlsError> {
 /// identity (certificate common name) gets exactly the allow rules the key table
 /// ([`stmr_proto::keys::TABLE`]) and the fleet's robots give it.
 pub fn access_control(fleet: &Fleet) -> Result<Value, TlsError> {
+    Ok(acl(identities(fleet)?))
+}
+
+/// Common name of the world of a local run (`stmr up --secure`).
+pub const WORLD_CN: &str = "world";
+/// Common name of the launcher of a local run (it follows the clock for its progress bar).
+pub const LAUNCHER_CN: &str = "launcher";
+
+/// Common name of agent `id` of a local run.
+#[must_use]
+pub fn agent_cn(id: u32) -> String {
+    format!("agent-{id}")
+}
+
+/// The access control of a local run of `agents` agents in `swarm` (no robots): the world, the
+/// monitor, the launcher and each agent, each with what the key table gives its role.
+pub fn local_access_control(swarm: &Swarm, agents: u32) -> Value {
+    let mut all = vec![
+        (WORLD_CN.to_owned(), grants_keys(swarm, Role::World, None)),
+        (MONITOR_CN.to_owned(), grants_keys(swarm, Role::Monitor, None)),
+        (LAUNCHER_CN.to_owned(), grants_keys(swarm, Role::Launcher, None)),
+    ];
+    all.extend((0..agents).map(|k| (agent_cn(k), grants_keys(swarm, Role::Agent, Some(k)))));
+    acl(all.into_iter().map(|(cn, grants)| (cn, merged(grants))).collect())
+}
+
+/// Deny by default, and each identity's grants as allow rules.
+fn acl(identities: Vec<(String, Vec<Grant>)>) -> Value {
     let (mut rules, mut subjects, mut policies) = (Vec::new(), Vec::new(), Vec::new());
-    for (cn, grants) in identities(fleet)? {
+    for (cn, grants) in identities {
         let mut ids = Vec::new();
         for (flow, messages, keys) in grants {
             // Unique: `merged` leaves no identity two grants of the same flow and messages.
@@ -331,13 +359,13 @@ pub fn access_control(fleet: &Fleet) -> Result<Value, TlsError> {
         subjects.push(json!({ "id": cn, "cert_common_names": [cn] }));
         policies.push(json!({ "id": cn, "rules": ids, "subjects": [cn] }));
     }
-    Ok(json!({
+    json!({
         "enabled": true,
         "default_permission": "deny",
         "rules": rules,
         "subjects": subjects,
         "policies": policies,
-    }))
+    })
 }
 
 #[cfg(test)]
