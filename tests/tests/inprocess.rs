@@ -143,9 +143,13 @@ async fn garbage_is_counted_by_whoever_hears_it_and_changes_nothing() {
     assert!(monitor_drops.get("cmd/version").copied().unwrap_or(0) > 0, "{:?}", seen.view.drops);
 }
 
+// A real-time run: its ticks must not wait for another test's swarm (the guard serialises whole
+// tests, each on a runtime of its own).
+#[allow(clippy::await_holding_lock)]
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn forged_ticks_do_no_more_than_their_own_ticks_worth_of_harm() {
     use stmr_proto::{AttentionReport, CmdMsg, FrameMsg, PoseFrame, VelocityCommand, decode, encode};
+    let _serial = serial();
     let tmp = tempfile::tempdir().unwrap();
     let net = Net::new().await;
     let s = scenario("turtlebot-5", &["duration=6"]);
@@ -274,8 +278,12 @@ async fn a_second_agent_with_the_same_id_refuses_to_start() {
     assert_eq!(again.stop().await, agent::Ended::Shutdown);
 }
 
+// A real-time run: its ticks must not wait for another test's swarm (the guard serialises whole
+// tests, each on a runtime of its own).
+#[allow(clippy::await_holding_lock)]
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_monitor_that_joins_late_says_since_when_it_counts() {
+    let _serial = serial();
     let tmp = tempfile::tempdir().unwrap();
     let net = Net::new().await;
     let s = scenario("turtlebot-5", &["duration=4"]);
