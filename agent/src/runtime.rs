@@ -209,6 +209,9 @@ pub async fn run(
     let cmd_pub = session
         .declare_publisher(swarm.writer_key(Role::Agent, Key::Cmd(id))?)
         .congestion_control(block)
+        // The control loop's own queue on every link, as the world's frames (a flood at the
+        // default priority cannot hold it up).
+        .priority(zenoh::qos::Priority::InteractiveHigh)
         .await
         .context("declaring the command publisher")?;
     // Each frame is decided on in Zenoh's own callback: decode, decide, publish, with no hop to

@@ -40,6 +40,10 @@ use zenoh::qos::CongestionControl;
 
 use inbound::{Inbound, declare};
 
+/// The priority of the control loop's messages (frames, clocks, commands): a queue of their
+/// own on every link, so that a flood at the default priority cannot hold them up behind it.
+pub const CONTROL: zenoh::qos::Priority = zenoh::qos::Priority::InteractiveHigh;
+
 /// How long before an interrupt an agent's loss is taken to be the interrupt's doing.
 const INTERRUPT_GRACE: Duration = Duration::from_secs(2);
 
@@ -381,11 +385,13 @@ pub async fn run(session: &Session, options: Options, shutdown: impl Future<Outp
         frame: session
             .declare_publisher(swarm.writer_key(Role::World, Key::Frame)?)
             .congestion_control(block)
+            .priority(CONTROL)
             .await
             .context("declaring the frame publisher")?,
         clock: session
             .declare_publisher(swarm.writer_key(Role::World, Key::Clock)?)
             .congestion_control(block)
+            .priority(CONTROL)
             .await
             .context("declaring the clock publisher")?,
         mode,
