@@ -9,7 +9,7 @@ use std::collections::BTreeSet;
 use std::time::Duration;
 
 use stmr_proto::keys::Key;
-use stmr_proto::{CmdMsg, FrameMsg, PoseFrame, VelocityCommand, decode, encode};
+use stmr_proto::{FrameMsg, PoseFrame, decode, encode};
 use stmr_tests::serial;
 use stmr_world::runtime::Clock;
 
@@ -129,25 +129,7 @@ async fn plausible_forged_commands_fail_the_run_with_a_reason_that_names_the_con
     let s = scenario("turtlebot-5", &["duration=4", "seed=3"]);
     let out = tmp.path().join("run");
     let swarm = LocalSwarm::start(&net, &s, &out, Clock::Lockstep { deadline: Duration::from_secs(20) }).await;
-    let hostile = net.session().await;
-    let frames = hostile.declare_subscriber(net.swarm.key(Key::Frame)).await.unwrap();
-    let mut forged = 0u64;
-    while let Ok(Ok(sample)) = tokio::time::timeout(Duration::from_secs(3), frames.recv_async()).await {
-        let Ok(heard) = decode::<FrameMsg>(&sample.payload().to_bytes()) else { continue };
-        if heard.frame.tick >= s.ticks() {
-            break;
-        }
-        if heard.frame.tick < 10 {
-            continue;
-        }
-        for agent in 0..3 {
-            let command = VelocityCommand { agent, tick: heard.frame.tick, v: 0.05, omega: 0.5 };
-            let msg = CmdMsg { run: heard.run, command, attention: None };
-            hostile.put(net.swarm.key(Key::Cmd(agent)), encode(&msg).unwrap()).await.unwrap();
-            forged += 1;
-        }
-    }
-    drop(frames);
+    let (hostile, forged) = forge_commands(&net, 10, s.ticks() - 1, 0.05, 0.5).await;
     let (result, _) = swarm.finish().await;
     hostile.close().await.unwrap();
     assert!(forged >= 3 * (s.ticks() - 10), "the forger heard only {forged} frames");

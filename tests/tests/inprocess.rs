@@ -319,7 +319,6 @@ async fn a_monitor_that_joins_late_says_since_when_it_counts() {
 #[allow(clippy::await_holding_lock)]
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn absurd_commands_inside_the_run_are_refused_and_the_run_stays_the_simulators() {
-    use stmr_proto::{CmdMsg, FrameMsg, VelocityCommand, decode, encode};
     let _serial = serial();
     let tmp = tempfile::tempdir().unwrap();
     let net = Net::new().await;
@@ -328,22 +327,7 @@ async fn absurd_commands_inside_the_run_are_refused_and_the_run_stays_the_simula
     let swarm = LocalSwarm::start(&net, &s, &out, Clock::Lockstep { deadline: Duration::from_secs(20) }).await;
     // A forger who listens first: every frame it hears, it answers for agents 0–2 with the
     // current tick, the run's id and a command no agent could send.
-    let hostile = net.session().await;
-    let frames = hostile.declare_subscriber(net.swarm.key(Key::Frame)).await.unwrap();
-    let mut forged = 0u64;
-    while let Ok(Ok(sample)) = tokio::time::timeout(Duration::from_secs(3), frames.recv_async()).await {
-        let Ok(heard) = decode::<FrameMsg>(&sample.payload().to_bytes()) else { continue };
-        for agent in 0..3 {
-            let command = VelocityCommand { agent, tick: heard.frame.tick, v: 1e9, omega: -1e9 };
-            let msg = CmdMsg { run: heard.run, command, attention: None };
-            hostile.put(net.swarm.key(Key::Cmd(agent)), encode(&msg).unwrap()).await.unwrap();
-            forged += 1;
-        }
-        if heard.frame.tick >= s.ticks() {
-            break;
-        }
-    }
-    drop(frames);
+    let (hostile, forged) = forge_commands(&net, 0, s.ticks(), 1e9, -1e9).await;
     let (summary, _) = swarm.finish().await;
     let summary = summary.unwrap();
     hostile.close().await.unwrap();

@@ -166,3 +166,32 @@ impl LocalSwarm {
         (summary, seen)
     }
 }
+
+/// A forger who listens first, on a session of its own: every frame of tick `from..=to` it hears,
+/// it answers for agents 0–2 with that tick, the run's id and (`v`, `omega`); it stops after
+/// tick `to` (or 3 s of silence). Returns the session (close it after the run) and how many
+/// commands it forged.
+pub async fn forge_commands(net: &Net, from: u64, to: u64, v: f64, omega: f64) -> (zenoh::Session, u64) {
+    use stmr_proto::keys::Key;
+    use stmr_proto::{CmdMsg, FrameMsg, VelocityCommand, decode, encode};
+    let hostile = net.session().await;
+    let frames = hostile.declare_subscriber(net.swarm.key(Key::Frame)).await.unwrap();
+    let mut forged = 0u64;
+    while let Ok(Ok(sample)) = tokio::time::timeout(Duration::from_secs(3), frames.recv_async()).await {
+        let Ok(heard) = decode::<FrameMsg>(&sample.payload().to_bytes()) else { continue };
+        let tick = heard.frame.tick;
+        if (from..=to).contains(&tick) {
+            for agent in 0..3 {
+                let msg =
+                    CmdMsg { run: heard.run, command: VelocityCommand { agent, tick, v, omega }, attention: None };
+                hostile.put(net.swarm.key(Key::Cmd(agent)), encode(&msg).unwrap()).await.unwrap();
+                forged += 1;
+            }
+        }
+        if tick >= to {
+            break;
+        }
+    }
+    drop(frames);
+    (hostile, forged)
+}
