@@ -9,7 +9,7 @@
 
 use std::future::Future;
 use std::sync::{Arc, Mutex, PoisonError};
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use stmr_config::Scenario;
 use stmr_net::{NetError, ZenohContext, fetch_scenario, payload, serve_drops};
@@ -79,15 +79,31 @@ const FRAME_CONFIRM: u32 = 3;
 /// a flood of them costs one comparison each.
 const COPIES_DECIDED: u32 = 4;
 
+/// The least time between two copies of one command sent for a repeated frame.
+const RESEND_GAP: Duration = Duration::from_millis(50);
+
+/// How many of its last answers an agent can send again: a forged frame k + 1 taken before the
+/// world asks again for tick k leaves the answer to k one back.
+const ANSWERS_KEPT: usize = 4;
+
+/// A frame decided on (its bytes), and the command sent for it.
+struct Answer {
+    tick: u64,
+    frame: Vec<u8>,
+    command: Vec<u8>,
+    sent_at: Instant,
+}
+
 /// The agent's state and its outputs, driven from the frame callback.
 struct Core {
     agent: Agent,
-    /// The state before the last decision, and the frame it was taken on (its bytes): a different
-    /// frame for the same tick (one of them forged) is decided on again from that state, so a
-    /// forged frame that came first costs no tick of the real one.
+    /// The state before the last decision: a different frame for the same tick (one of them
+    /// forged) is decided on again from it, so a forged frame that came first costs no tick of
+    /// the real one.
     before: Option<Agent>,
-    taken: Vec<u8>,
     copies: u32,
+    /// The last frames decided on (their bytes) and the commands sent for them.
+    answers: std::collections::VecDeque<Answer>,
     scenario: Scenario,
     /// Frames are taken only from the run followed, as their ticks move forward plausibly.
     ticks: TickGate,
@@ -102,10 +118,11 @@ impl Core {
     /// Errors are (drop reason, message).
     fn decide(&mut self, msg: &FrameMsg, bytes: &[u8], drops: &SharedDrops) -> Result<(), (&'static str, String)> {
         let frame = &msg.frame;
+        // A frame already answered (whichever of a tick's copies was decided on last).
+        if msg.run == self.run && self.answers.iter().any(|a| a.tick == frame.tick && a.frame == bytes) {
+            return self.answer_again(frame.tick, bytes);
+        }
         if msg.run == self.run && self.last_tick == Some(frame.tick) {
-            if bytes == self.taken.as_slice() {
-                return Err(("stale", format!("frame of tick {} again", frame.tick)));
-            }
             let detail = format!("two different frames for tick {} of run {:x}: possible forgery", frame.tick, msg.run);
             if drops.count("frame", "conflict") {
                 warn!(agent = self.agent.id(), "{detail} (further ones counted, logged at most every 5 s)");
@@ -149,6 +166,18 @@ impl Core {
         self.publish(msg, bytes)
     }
 
+    /// A frame already answered, again: the world asking for a command that did not arrive. The
+    /// same command again, at most once per [`RESEND_GAP`] (a replayed frame costs no more).
+    fn answer_again(&mut self, tick: u64, bytes: &[u8]) -> Result<(), (&'static str, String)> {
+        let stale = || ("stale", format!("frame of tick {tick} again"));
+        let answer = self.answers.iter_mut().find(|a| a.tick == tick && a.frame == bytes).ok_or_else(stale)?;
+        if answer.sent_at.elapsed() < RESEND_GAP {
+            return Err(stale());
+        }
+        answer.sent_at = Instant::now();
+        self.cmd_pub.put(answer.command.clone()).wait().map_err(|e| ("publish", e.to_string()))
+    }
+
     /// Decide on `msg` (taken) from the current state, and publish the command.
     fn publish(&mut self, msg: &FrameMsg, bytes: &[u8]) -> Result<(), (&'static str, String)> {
         let frame = &msg.frame;
@@ -161,13 +190,17 @@ impl Core {
             (why, e.to_string())
         })?;
         self.before = Some(before);
-        self.taken.clear();
-        self.taken.extend_from_slice(bytes);
         self.last_tick = Some(frame.tick);
         self.run = msg.run;
         let out = CmdMsg { run: msg.run, command: decision.command, attention: Some(decision.attention) };
-        let bytes = encode(&out).map_err(|e| ("encode", e.to_string()))?;
-        self.cmd_pub.put(bytes).wait().map_err(|e| ("publish", e.to_string()))
+        let out_bytes = encode(&out).map_err(|e| ("encode", e.to_string()))?;
+        if self.answers.len() == ANSWERS_KEPT {
+            self.answers.pop_front();
+        }
+        let answer = Answer { tick: frame.tick, frame: bytes.to_vec(), command: out_bytes, sent_at: Instant::now() };
+        let put = self.cmd_pub.put(answer.command.clone()).wait().map_err(|e| ("publish", e.to_string()));
+        self.answers.push_back(answer);
+        put
     }
 }
 
@@ -221,8 +254,8 @@ pub async fn run(
     let core = Arc::new(Mutex::new(Core {
         agent,
         before: None,
-        taken: Vec::new(),
         copies: 0,
+        answers: std::collections::VecDeque::with_capacity(ANSWERS_KEPT),
         scenario: scenario.clone(),
         ticks: TickGate::new(window, FRAME_CONFIRM),
         last_tick: None,

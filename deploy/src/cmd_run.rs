@@ -115,6 +115,11 @@ pub struct UpArgs {
     /// without the run's credentials can join. The credentials are removed when the run ends.
     #[arg(long, conflicts_with = "connect")]
     secure: bool,
+    /// The router's limit per client link on `frame` and on `cmd/*`, in messages a second
+    /// (0: none): a client flooding those keys gets only this many through. A lockstep tick is
+    /// a round trip, far slower than this; a command lost anyway is asked for again.
+    #[arg(long, value_name = "HZ", default_value_t = stmr_net::LINK_LIMIT_HZ, conflicts_with = "connect")]
+    link_limit: f64,
     /// Start no monitor process.
     #[arg(long)]
     no_monitor: bool,
@@ -242,6 +247,7 @@ pub async fn up_cmd(args: UpArgs) -> anyhow::Result<()> {
         deadline_ms: args.deadline_ms,
         announce: true,
         secure: args.secure,
+        link_limit: args.link_limit,
     };
     let outcome = up(&opts, stmr_net::shutdown_signal(false), |tick, _| bar.set_position(tick + 1)).await;
     bar.finish_and_clear();

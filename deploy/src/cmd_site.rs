@@ -120,6 +120,10 @@ pub struct RouterArgs {
     /// `base/zenoh-router.json5` of `stmr deploy render`).
     #[arg(long, value_name = "FILE")]
     config: Option<PathBuf>,
+    /// The most messages a second one client's link may put on `frame` and on `cmd/*` (0:
+    /// none); a configuration file's own `downsampling` wins.
+    #[arg(long, value_name = "HZ", default_value_t = stmr_net::LINK_LIMIT_HZ)]
+    link_limit: f64,
 }
 
 /// The four binaries' man pages and completions, each asked of the binary itself (installed
@@ -189,5 +193,5 @@ pub fn bundle(args: &BundleArgs) -> anyhow::Result<()> {
 
 pub async fn router(args: RouterArgs) -> anyhow::Result<()> {
     let shutdown = stmr_net::shutdown_signal(false);
-    Ok(stmr_run::up::router(&args.listen, args.config.as_deref(), shutdown).await?)
+    Ok(stmr_run::up::router(&args.listen, args.config.as_deref(), args.link_limit, shutdown).await?)
 }

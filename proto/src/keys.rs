@@ -436,6 +436,12 @@ impl Swarm {
         format!("{ROOT}/{}/{}", self.0, key.spec().pattern.replace("<id>", "*"))
     }
 
+    /// [`Swarm::wildcard`] in every swarm (`stmr/*/cmd/*`): a router's rules for all of them.
+    #[must_use]
+    pub fn any_swarm(key: Key) -> String {
+        format!("{ROOT}/*/{}", key.spec().pattern.replace("<id>", "*"))
+    }
+
     /// The key expression readers of `key`'s family subscribe to or query: its
     /// [`KeySpec::read_as`] (`stmr/<swarm>/cmd/*`, `…/frame`, `…/drops/**`).
     #[must_use]
@@ -607,6 +613,8 @@ mod tests {
         assert_eq!(s.key(Key::AgentDrops(3)), "stmr/default/drops/agent/3");
         assert_eq!(s.wildcard(Key::AgentDrops(0)), "stmr/default/drops/agent/*");
         assert_eq!(s.all_drops(), "stmr/default/drops/**");
+        assert_eq!(Swarm::any_swarm(Key::Cmd(3)), "stmr/*/cmd/*");
+        assert_eq!(Swarm::any_swarm(Key::Frame), "stmr/*/frame");
         assert_eq!(Key::AgentDrops(3).drops_process().as_deref(), Some("agent/3"));
         assert_eq!(Key::WorldDrops.drops_process().as_deref(), Some("world"));
         assert_eq!(Key::MonitorDrops.drops_process().as_deref(), Some("monitor"));

@@ -46,11 +46,12 @@ async fn forge_next_frames(clock: Clock, s: &stmr_config::Scenario, first: u64) 
     let swarm = LocalSwarm::start(&net, s, &out, clock).await;
     let hostile = net.session().await;
     let frames = hostile.declare_subscriber(net.swarm.key(Key::Frame)).await.unwrap();
-    let mut forged = BTreeSet::new();
+    let (mut forged, mut answered) = (BTreeSet::new(), BTreeSet::new());
     while let Ok(Ok(sample)) = tokio::time::timeout(Duration::from_secs(5), frames.recv_async()).await {
         let bytes = sample.payload().to_bytes().to_vec();
         let Ok(heard) = decode::<FrameMsg>(&bytes) else { continue };
-        if forged.contains(&bytes) || heard.frame.tick < first {
+        // Its own, or a real frame sent again (the world asking for a command): not forged upon.
+        if forged.contains(&bytes) || heard.frame.tick < first || !answered.insert(heard.frame.tick) {
             continue;
         }
         if forged.len() == 20 || heard.frame.tick >= s.ticks() {

@@ -69,6 +69,10 @@ async fn garbage_on_every_key_is_counted_and_changes_nothing() {
             // lockstep deadline is no part of what this test measures.
             "--deadline-ms",
             "20000",
+            // What the processes themselves refuse, each payload: the router's per-link limit
+            // would let only a sample of this flood through (tests/link_limit.rs tests it).
+            "--link-limit",
+            "0",
         ],
         Some(&log),
     );

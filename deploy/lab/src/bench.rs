@@ -246,6 +246,7 @@ fn run_options(opts: &BenchOptions, agents: u32, seconds: f64, realtime: bool, d
         deadline_ms: None,
         announce: false,
         secure: opts.secure,
+        link_limit: stmr_net::LINK_LIMIT_HZ,
     }
 }
 

@@ -82,6 +82,8 @@ pub struct UpOptions {
     /// Mutual TLS on loopback with a throwaway CA, one certificate per process and the key
     /// table's access control; the credentials are removed when the run ends.
     pub secure: bool,
+    /// The router's per-link limit on `frame` and `cmd/*` (messages a second; 0: none).
+    pub link_limit: f64,
 }
 
 /// How the run ended.
@@ -121,19 +123,20 @@ fn port_or_free(port: Option<u16>) -> Result<u16, UpError> {
 
 /// Open an embedded router on `port` (or on a free port, retrying on conflicts).
 pub async fn open_router(port: Option<u16>) -> Result<(zenoh::Session, u16), UpError> {
-    open_router_with(port, None).await
+    open_router_with(port, None, stmr_net::LINK_LIMIT_HZ).await
 }
 
 /// [`open_router`], secured by `security` when given (TLS and the run's access control).
 async fn open_router_with(
     port: Option<u16>,
     security: Option<&LocalSecurity>,
+    link_limit: f64,
 ) -> Result<(zenoh::Session, u16), UpError> {
     let mut last = String::new();
     for _ in 0..5 {
         let p = port_or_free(port)?;
         let listen = [format!("{}/127.0.0.1:{p}", scheme(security))];
-        let config = router_config_file(&listen, security.map(LocalSecurity::router_config).as_deref())?;
+        let config = router_config_file(&listen, security.map(LocalSecurity::router_config).as_deref(), link_limit)?;
         match zenoh::open(config).await {
             Ok(s) => return Ok((s, p)),
             Err(e) => {
@@ -258,7 +261,14 @@ async fn world_router(
             }
             continue;
         }
-        let mut net = vec!["--mode".to_owned(), "router".to_owned(), "--listen".to_owned(), endpoint.clone()];
+        let mut net = vec![
+            "--mode".to_owned(),
+            "router".to_owned(),
+            "--listen".to_owned(),
+            endpoint.clone(),
+            "--link-limit".to_owned(),
+            opts.link_limit.to_string(),
+        ];
         if let Some(s) = security {
             net.extend(["--config".to_owned(), s.router_config().display().to_string()]);
         }
@@ -354,7 +364,7 @@ pub async fn up(
             (session, e.clone(), spawn("world", &world_exe, &world_args(connect(e)), &logs)?)
         }
         (None, Topology::Launcher) => {
-            let (session, port) = open_router_with(opts.port, security).await?;
+            let (session, port) = open_router_with(opts.port, security, opts.link_limit).await?;
             let e = format!("{}/127.0.0.1:{port}", scheme(security));
             let world = spawn("world", &world_exe, &world_args(connect(&e)), &logs)?;
             (session, e, world)
@@ -472,10 +482,11 @@ fn status_text(status: Option<ExitStatus>, log: &Path) -> String {
 pub async fn router(
     listen: &[String],
     config: Option<&std::path::Path>,
+    link_limit: f64,
     shutdown: impl std::future::Future<Output = ()>,
 ) -> Result<(), UpError> {
     let listen = if listen.is_empty() && config.is_none() { &["tcp/0.0.0.0:7447".to_owned()][..] } else { listen };
-    let config = router_config_file(listen, config)?;
+    let config = router_config_file(listen, config, link_limit)?;
     let endpoints = config.get_json("listen/endpoints").unwrap_or_default();
     let session = zenoh::open(config).await.map_err(|e| UpError::Router(stmr_net::reason(&e)))?;
     println!("stmr router listening on {endpoints}");

@@ -149,13 +149,27 @@ fn client_config(fleet: &Fleet, tls: Option<&Tls>, cn: &str) -> String {
     )
 }
 
+/// A site router's per-link limit on `frame` and `cmd/*` (messages a second): a site runs in real
+/// time, one frame or one agent's command a tick per link (20 Hz for the Turtlebots), so a
+/// flooding client gets 50 ticks' worth through and no more.
+pub const SITE_LINK_LIMIT_HZ: f64 = 1_000.0;
+
+fn site_link_limits() -> Value {
+    stmr_net::link_limits(SITE_LINK_LIMIT_HZ)
+}
+
 fn router_config(router: &RouterEndpoint, tls: Option<&Tls>) -> String {
     let (proto, port) = (router.protocol(), router.port);
     let scouting = json!({ "multicast": { "enabled": false }, "delay": 0 });
     let Some(tls) = tls else {
         return json5_file(
             &["The site's Zenoh router (one per site). Every robot and the base station connect to it.".to_owned()],
-            &json!({ "mode": "router", "listen": { "endpoints": [format!("{proto}/0.0.0.0:{port}")] }, "scouting": scouting }),
+            &json!({
+                "mode": "router",
+                "listen": { "endpoints": [format!("{proto}/0.0.0.0:{port}")] },
+                "scouting": scouting,
+                "downsampling": site_link_limits(),
+            }),
         );
     };
     let config = json!({
@@ -170,6 +184,7 @@ fn router_config(router: &RouterEndpoint, tls: Option<&Tls>) -> String {
             "close_link_on_expiration": true,
         } } },
         "access_control": tls.access_control,
+        "downsampling": site_link_limits(),
     });
     json5_file(
         &[
@@ -185,7 +200,7 @@ fn router_unit(router: &RouterEndpoint, tls: Option<&Tls>) -> String {
     let (proto, port) = (router.protocol(), router.port);
     let (proto, exec) = match tls {
         Some(_) => ("tls", format!("{BIN}/stmr router --config {ETC}/zenoh-router.json5")),
-        None => (proto, format!("{BIN}/stmr router --listen {proto}/0.0.0.0:{port}")),
+        None => (proto, format!("{BIN}/stmr router --listen {proto}/0.0.0.0:{port} --link-limit {SITE_LINK_LIMIT_HZ}")),
     };
     format!(
         "[Unit]\nDescription=STMR site Zenoh router ({proto}/0.0.0.0:{port})\nAfter=network-online.target\n\
@@ -592,6 +607,8 @@ mod tests {
             } else {
                 assert!(c.get_json("access_control/enabled").unwrap() == "true");
                 assert!(c.get_json("access_control/default_permission").unwrap() == "\"deny\"");
+                let limits = c.get_json("downsampling").unwrap();
+                assert!(limits.contains("stmr/*/cmd/*") && limits.contains("1000"), "{limits}");
             }
         }
     }

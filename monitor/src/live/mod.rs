@@ -184,6 +184,8 @@ fn decode_item(s: &zenoh::sample::Sample, agents: u32, drops: &SharedDrops) -> O
 #[derive(Debug, Default)]
 struct Pending {
     frame: Option<PoseFrame>,
+    /// Other frames heard for this tick (forged ones), each counted once as a conflict.
+    others: Vec<PoseFrame>,
     /// The first report of each agent for this tick.
     reports: BTreeMap<AgentId, AttentionReport>,
 }
@@ -364,8 +366,19 @@ pub async fn run(
                         if !verdict.taken() {
                             // A different frame for a tick still pending: one of the two is forged
                             // (the first one heard is kept).
-                            let other = pending.get(&f.tick).and_then(|p| p.frame.as_ref()).is_some_and(|p| *p != f);
-                            let why = if other && frames.run() == Some(run) { "conflict" } else { verdict.reason() };
+                            let ours = frames.run() == Some(run);
+                            // The same frame again (the world asking for a command that did not
+                            // arrive) is no new conflict.
+                            let why = match pending.get_mut(&f.tick).filter(|p| ours && p.frame.is_some()) {
+                                Some(p) if p.frame.as_ref() == Some(&f) || p.others.contains(&f) => "again",
+                                Some(p) => {
+                                    if p.others.len() < 8 {
+                                        p.others.push(f.clone());
+                                    }
+                                    "conflict"
+                                }
+                                None => verdict.reason(),
+                            };
                             dropped(&drops, "frame", why, &format!("run {run:x} tick {} after {:?}", f.tick, frames.last()));
                             continue;
                         }

@@ -57,6 +57,31 @@ pub struct ZenohArgs {
     /// How long a client waits for its router before giving up (s).
     #[arg(long, value_name = "SECONDS", default_value_t = 30.0)]
     pub connect_timeout: f64,
+    /// Routers: the most messages a second that one client's link may put on each of `frame`
+    /// and `cmd/*` (more are dropped at the router); 0 for no limit. A `--config` file's own
+    /// `downsampling` wins.
+    #[arg(long, value_name = "HZ", default_value_t = LINK_LIMIT_HZ)]
+    pub link_limit: f64,
+}
+
+/// A router's default per-link limit on `frame` and `cmd/*` (messages a second). One link
+/// carries one agent's commands, or the world's frames: one a tick, and a lockstep tick is a
+/// round trip, which takes well over the 50 µs between two messages this allows (`stmr bench`:
+/// about 400 µs at N = 1 in release on a 2-core VM). A flooding client loses all but this many.
+pub const LINK_LIMIT_HZ: f64 = 20_000.0;
+
+/// The `downsampling` section of a router's configuration: on every link, at most `hz` puts a
+/// second on each of `stmr/*/frame` and `stmr/*/cmd/*` (Zenoh keeps the time of the last message
+/// let through per link and rule: a minimum interval, not a bucket).
+#[must_use]
+pub fn link_limits(hz: f64) -> serde_json::Value {
+    let rule = |key: Key| serde_json::json!({ "key_expr": Swarm::any_swarm(key), "freq": hz });
+    serde_json::json!([{
+        "id": "stmr-link-limit",
+        "flows": ["ingress"],
+        "messages": ["put"],
+        "rules": [rule(Key::Frame), rule(Key::Cmd(0))],
+    }])
 }
 
 /// Why a configuration could not be built.
@@ -159,6 +184,7 @@ impl ZenohArgs {
             swarm: swarm.to_owned(),
             config: None,
             connect_timeout: DEFAULT_CONNECT_TIMEOUT,
+            link_limit: LINK_LIMIT_HZ,
         }
     }
 
@@ -227,6 +253,16 @@ impl ZenohArgs {
         if !self.listen.is_empty() {
             set(&mut config, "listen/endpoints", &endpoints(&self.listen))?;
         }
+        let file_limits = config.get_json("downsampling").is_ok_and(|j| !matches!(j.trim(), "" | "[]" | "null"));
+        if !(self.link_limit.is_finite() && self.link_limit >= 0.0) {
+            return Err(NetError::ConfigKey {
+                key: "--link-limit".to_owned(),
+                reason: format!("{} is not a rate (messages a second, 0 for none)", self.link_limit),
+            });
+        }
+        if mode == Mode::Router && !file_limits && self.link_limit > 0.0 {
+            set(&mut config, "downsampling", &link_limits(self.link_limit).to_string())?;
+        }
         if mode == Mode::Client {
             // Wait for the router up to --connect-timeout at start; retry quickly after a router
             // restart.
@@ -265,12 +301,17 @@ pub fn with_zenoh_runtime(spec: &str) {
 
 /// Configuration of an embedded router listening on `listen` (loopback by default).
 pub fn router_config(listen: &[String]) -> Result<zenoh::Config, NetError> {
-    router_config_file(listen, None)
+    router_config_file(listen, None, LINK_LIMIT_HZ)
 }
 
 /// Configuration of a router: the Zenoh JSON5 file `file` first (TLS, access control, its own
-/// listen endpoints), then `listen` when not empty, multicast scouting off.
-pub fn router_config_file(listen: &[String], file: Option<&std::path::Path>) -> Result<zenoh::Config, NetError> {
+/// listen endpoints), then `listen` when not empty, multicast scouting off, and the per-link
+/// limit `link_limit` ([`ZenohArgs::link_limit`]).
+pub fn router_config_file(
+    listen: &[String],
+    file: Option<&std::path::Path>,
+    link_limit: f64,
+) -> Result<zenoh::Config, NetError> {
     let args = ZenohArgs {
         connect: Vec::new(),
         listen: listen.to_vec(),
@@ -278,6 +319,7 @@ pub fn router_config_file(listen: &[String], file: Option<&std::path::Path>) -> 
         swarm: stmr_proto::keys::DEFAULT_SWARM.to_owned(),
         config: file.map(std::path::Path::to_path_buf),
         connect_timeout: DEFAULT_CONNECT_TIMEOUT,
+        link_limit,
     };
     args.config(Mode::Router)
 }
@@ -607,7 +649,7 @@ mod tests {
         assert!(kept.contains("tls/10.9.8.7:17449"), "{kept}");
         assert!(overridden.contains("tcp/10.1.1.1:1") && !overridden.contains("10.9.8.7"), "{overridden}");
         assert!(default.contains(DEFAULT_ENDPOINT), "{default}");
-        let r = router_config_file(&[], Some(&std::path::PathBuf::from("/nonexistent/stmr.json5")));
+        let r = router_config_file(&[], Some(&std::path::PathBuf::from("/nonexistent/stmr.json5")), LINK_LIMIT_HZ);
         assert!(r.is_err());
     }
 }

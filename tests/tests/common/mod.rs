@@ -9,7 +9,7 @@ use std::time::Duration;
 use stmr_agent::runtime::{self as agent, ScenarioSource};
 use stmr_config::Scenario;
 use stmr_monitor::live::{self, Display};
-use stmr_net::{Mode, ZenohArgs, router_config};
+use stmr_net::{Mode, ZenohArgs, router_config_file};
 use stmr_proto::keys::Swarm;
 use stmr_rundir::Summary;
 use stmr_tests::free_port;
@@ -33,7 +33,10 @@ pub struct Net {
 impl Net {
     pub async fn new() -> Self {
         let endpoint = format!("tcp/127.0.0.1:{}", free_port());
-        let router = zenoh::open(router_config(std::slice::from_ref(&endpoint)).unwrap()).await.unwrap();
+        // No per-link limit: these tests are about what each process makes of each message (a
+        // forger's burst would be thinned at the router); tests/link_limit.rs tests the limit.
+        let config = router_config_file(std::slice::from_ref(&endpoint), None, 0.0).unwrap();
+        let router = zenoh::open(config).await.unwrap();
         Self { endpoint, _router: router, swarm: Swarm::default() }
     }
 

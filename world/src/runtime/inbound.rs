@@ -272,5 +272,6 @@ pub fn fleet_client(fleet: &Fleet, connect: Option<&str>, config: Option<&std::p
         swarm: fleet.swarm.clone(),
         config: config.map(std::path::Path::to_path_buf),
         connect_timeout: stmr_net::DEFAULT_CONNECT_TIMEOUT,
+        link_limit: stmr_net::LINK_LIMIT_HZ,
     }
 }

@@ -18,6 +18,11 @@ use crate::World;
 /// How many ticks back a command is still compared with the one used.
 const COMMANDS_KEPT: u64 = 8;
 
+/// How long a lockstep tick waits for a command before the frame goes out again (a message
+/// lost on the way, e.g. to a router's per-link rate limit): at least this, and four times the
+/// last wait that needed no resend, at most a quarter of the deadline; doubling each time.
+const RESEND_AFTER: Duration = Duration::from_millis(200);
+
 /// Whether agent `a` needs nothing more for this tick: it has sent its command (with its
 /// report), or it (re)joined after the frame went out.
 fn answered(late: &BTreeSet<AgentId>, cmds: &BTreeMap<AgentId, VelocityCommand>, a: AgentId) -> bool {
@@ -26,7 +31,7 @@ fn answered(late: &BTreeSet<AgentId>, cmds: &BTreeMap<AgentId, VelocityCommand>,
 
 pub(super) async fn run<S: Future<Output = ()>>(
     ctx: Ctx<'_>,
-    deadline: Duration,
+    deadline_span: Duration,
     ready_by: tokio::time::Instant,
     wait_monitor: bool,
     shutdown: &mut Pin<&mut S>,
@@ -38,9 +43,10 @@ pub(super) async fn run<S: Future<Output = ()>>(
     }
     let mut world = World::new(scenario, scenario.seed);
     let ticks = scenario.ticks();
-    let deadline_ms = deadline.as_millis();
+    let deadline_ms = deadline_span.as_millis();
     // A late copy of a tick already integrated is still told from a conflicting one.
     let mut seen = Commands::new(COMMANDS_KEPT);
+    let mut clean_wait = Duration::ZERO;
     loop {
         let k = world.frame().tick;
         let stamp = world.frame().stamp;
@@ -49,7 +55,11 @@ pub(super) async fn run<S: Future<Output = ()>>(
             return Ok(ended(e));
         }
         seen.advance(k);
-        let deadline = tokio::time::Instant::now() + deadline;
+        let started = tokio::time::Instant::now();
+        let deadline = started + deadline_span;
+        let mut resend_in = RESEND_AFTER.max(clean_wait * 4).min(deadline_span / 4);
+        let mut resent = false;
+        let mut resend_at = started + resend_in;
         let mut cmds: BTreeMap<AgentId, VelocityCommand> = BTreeMap::new();
         let mut reports: BTreeMap<AgentId, AttentionReport> = BTreeMap::new();
         // Agents that (re)appear during tick k missed its frame: they are waited for from k + 1.
@@ -60,10 +70,21 @@ pub(super) async fn run<S: Future<Output = ()>>(
             }
             let msg = tokio::select! {
                 () = &mut *shutdown => return Ok(Ending { tick: k, stamp, interrupted: true, latency: None, error: None }),
-                m = tokio::time::timeout_at(deadline, rx.recv()) => m,
+                m = tokio::time::timeout_at(deadline.min(resend_at), rx.recv()) => m,
             };
             match msg {
-                Err(_) => break,
+                Err(_) if tokio::time::Instant::now() >= deadline => break,
+                Err(_) => {
+                    let missing = presence.expected().into_iter().filter(|a| !answered(&late, &cmds, *a)).count();
+                    let detail = format!("tick {k}: {missing} command(s) not in after {} ms", resend_in.as_millis());
+                    dropped(drops, "frame", "resent", &detail);
+                    if let Err(e) = outputs.resend(world.frame()).await {
+                        return Ok(ended(e));
+                    }
+                    resent = true;
+                    resend_in *= 2;
+                    resend_at = tokio::time::Instant::now() + resend_in;
+                }
                 Ok(None) => return Ok(ended(RunError::ChannelClosed)),
                 // Beyond the limits every agent saturates to: no agent's, refused (not saturated),
                 // whatever its tick; it claims no slot.
@@ -118,6 +139,9 @@ pub(super) async fn run<S: Future<Output = ()>>(
                 Ok(Some(Inbound::Monitor { .. })) => {}
                 Ok(Some(Inbound::ForgedFrame { tick })) => events.forged_frame(drops, k, tick),
             }
+        }
+        if !resent {
+            clean_wait = started.elapsed();
         }
         for a in presence.expected() {
             if !answered(&late, &cmds, a) {

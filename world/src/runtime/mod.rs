@@ -293,6 +293,14 @@ impl Outputs {
         Ok(())
     }
 
+    /// The frame of `f.tick` again, the same bytes (no clock): a lockstep tick whose command has
+    /// not arrived. An agent answers a repeated frame with the command it already sent.
+    async fn resend(&self, f: &PoseFrame) -> Result<(), RunError> {
+        let bytes = encode(&FrameMsg { run: self.run, frame: f.clone() })?;
+        self.frame.put(bytes).await.context("publishing the frame again")?;
+        Ok(())
+    }
+
     /// The last clock message: the run is over (agents with `exit_when_done` leave).
     async fn finished(&self, tick: u64, stamp: f64) -> Result<(), RunError> {
         let clock = ClockTick {
