@@ -95,9 +95,9 @@ fn the_quick_paper_suite_writes_every_figure_and_a_claims_table_that_agrees_with
     // verdict) but counted by the as-written criterion that replaces it, right below it.
     let current: Vec<&Value> = claims.iter().filter(|c| c["revised"].is_null()).collect();
     assert_eq!(table["total"].as_u64().unwrap() as usize, current.len());
-    // 29 claims, the 6 about the interaction graphs once more under the feedback weighting, and
-    // the 4 about the Turtlebots once more on the trials with camera perception.
-    assert_eq!(current.len(), 29 + 6 + 4, "the paper's claims");
+    // 30 claims, the 6 about the interaction graphs once more under the feedback weighting, and
+    // the 5 about the Turtlebots once more on the trials with camera perception.
+    assert_eq!(current.len(), 30 + 6 + 5, "the paper's claims");
     let reproduced = current.iter().filter(|c| c["reproduced"] == true).count();
     assert_eq!(table["reproduced"].as_u64().unwrap() as usize, reproduced);
     let first = claims.iter().filter(|c| c["replaces"].is_null()).filter(|c| c["reproduced"] == true).count();

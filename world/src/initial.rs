@@ -9,19 +9,44 @@ use stmr_config::Scenario;
 use stmr_config::scenario::{Headings, InitialKind};
 use stmr_proto::{Pose, wrap_angle};
 
+/// How many positions an agent draws before it takes the one farthest from the others.
+const ATTEMPTS: u32 = 10_000;
+
+/// A position at least `d` from every one `placed`: the first drawn that is, else (a square
+/// too full, which the scenario check makes unlikely) the farthest of [`ATTEMPTS`].
+fn apart(placed: &[(f64, f64)], d: f64, mut draw: impl FnMut() -> (f64, f64)) -> (f64, f64) {
+    let nearest =
+        |(x, y): (f64, f64)| placed.iter().map(|&(px, py)| (x - px).hypot(y - py)).fold(f64::INFINITY, f64::min);
+    let mut best = (f64::NEG_INFINITY, (0.0, 0.0));
+    for _ in 0..ATTEMPTS {
+        let p = draw();
+        let n = nearest(p);
+        if n >= d {
+            return p;
+        }
+        if n > best.0 {
+            best = (n, p);
+        }
+    }
+    best.1
+}
+
 /// Tick-0 poses of agents 0..N−1, in id order. The same scenario and seed always give the same
-/// poses (ChaCha8, drawn agent by agent: x, y, then θ).
+/// poses (ChaCha8, drawn agent by agent: x, y, then θ; x and y again while closer than
+/// `initial.min_separation` to an agent already placed).
 #[must_use]
 pub fn initial_poses(scenario: &Scenario, seed: u64) -> Vec<Pose> {
     let i = &scenario.initial;
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut placed: Vec<(f64, f64)> = Vec::with_capacity(scenario.agents as usize);
     (0..scenario.agents)
         .map(|agent| {
             let (x, y, theta) = match i.kind {
                 InitialKind::Square => {
                     let h = 0.5 * i.side;
-                    let x = i.center_x + rng.random_range(-h..h);
-                    let y = i.center_y + rng.random_range(-h..h);
+                    let mut draw = || (i.center_x + rng.random_range(-h..h), i.center_y + rng.random_range(-h..h));
+                    let (x, y) = if i.min_separation > 0.0 { apart(&placed, i.min_separation, draw) } else { draw() };
+                    placed.push((x, y));
                     let theta = match i.headings {
                         Headings::Uniform => wrap_angle(rng.random_range(-PI..PI)),
                         Headings::Aligned => wrap_angle(i.theta),
@@ -88,5 +113,42 @@ mod tests {
         }
         let zero = scenario("[initial]\nheadings = \"spread\"\ntheta = 1.0\nspread = 0.0\n");
         assert!(initial_poses(&zero, 1).iter().all(|p| p.theta == 1.0));
+    }
+
+    #[test]
+    fn a_minimum_separation_is_kept_and_changes_nothing_when_zero() {
+        // 400 agents need ≥ 0.1 m apart in a 3 m square: 35 % covered, placed at random.
+        let s = scenario("[initial]\nside = 3.0\nmin_separation = 0.1\n");
+        let a = initial_poses(&s, 7);
+        assert_eq!(a, initial_poses(&s, 7));
+        for (i, p) in a.iter().enumerate() {
+            for q in &a[..i] {
+                assert!((p.x - q.x).hypot(p.y - q.y) >= 0.1, "{p:?} {q:?}");
+            }
+            assert!(p.x.abs() <= 1.5 && p.y.abs() <= 1.5);
+        }
+        // Without it, the same draws as a scenario that never heard of it.
+        let zero = scenario("[initial]\nside = 3.0\nmin_separation = 0.0\n");
+        assert_eq!(initial_poses(&zero, 7), initial_poses(&scenario("[initial]\nside = 3.0\n"), 7));
+        let closest = |v: &[Pose]| {
+            let mut m = f64::INFINITY;
+            for (i, p) in v.iter().enumerate() {
+                for q in &v[..i] {
+                    m = m.min((p.x - q.x).hypot(p.y - q.y));
+                }
+            }
+            m
+        };
+        assert!(closest(&initial_poses(&zero, 7)) < 0.1, "the separation is the option's doing");
+    }
+
+    #[test]
+    fn a_separation_that_cannot_be_kept_is_refused_by_name() {
+        let text = "name = \"i\"\nagents = 400\n[initial]\nside = 3.0\nmin_separation = 0.2\n";
+        let e = Scenario::from_toml_str(text, "i.toml").unwrap_err();
+        assert_eq!(e.field.as_deref(), Some("initial.min_separation"), "{e}");
+        let poses = "name = \"i\"\nagents = 2\n[initial]\nkind = \"poses\"\nmin_separation = 0.5\nposes = [{ x = 0.0, y = 0.0, theta = 0.0 }, { x = 0.3, y = 0.0, theta = 0.0 }]\n";
+        let e = Scenario::from_toml_str(poses, "i.toml").unwrap_err();
+        assert!(e.to_string().contains("agents 0 and 1 start closer"), "{e}");
     }
 }

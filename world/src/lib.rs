@@ -1,6 +1,7 @@
 //! The world: unicycle kinematics, seeded initial conditions, and the step that applies every
 //! agent's command. No I/O; the `stmr-world` process and the in-process simulator share it.
 
+pub mod contact;
 pub mod fake_robot;
 pub mod initial;
 pub mod kinematics;
@@ -17,6 +18,7 @@ use stmr_proto::{AgentId, Pose, PoseFrame, VelocityCommand};
 pub struct World {
     dt: f64,
     limits: Limits,
+    contact: Option<contact::Contact>,
     frame: PoseFrame,
 }
 
@@ -25,7 +27,12 @@ impl World {
     #[must_use]
     pub fn new(scenario: &Scenario, seed: u64) -> Self {
         let poses = initial::initial_poses(scenario, seed);
-        Self { dt: scenario.dt, limits: scenario.limits.clone(), frame: PoseFrame { tick: 0, stamp: 0.0, poses } }
+        Self {
+            dt: scenario.dt,
+            limits: scenario.limits.clone(),
+            contact: contact::Contact::of(scenario),
+            frame: PoseFrame { tick: 0, stamp: 0.0, poses },
+        }
     }
 
     /// The current frame (tick k's raw poses).
@@ -53,6 +60,9 @@ impl World {
             };
             let (x, y, theta) = kinematics::integrate(p.x, p.y, p.theta, v, omega, self.dt);
             *p = Pose { agent: p.agent, tick, stamp, x, y, theta, v, omega };
+        }
+        if let Some(c) = &self.contact {
+            c.resolve(&mut self.frame.poses);
         }
         self.frame.tick = tick;
         self.frame.stamp = stamp;

@@ -14,8 +14,11 @@ use crate::perception::{Body, point_flow, strongest_on};
 pub struct TargetView {
     /// Body azimuth γ of the target (rad).
     pub gamma: f64,
-    /// Optic flow at the target (rad/s).
+    /// Optic flow at the target (rad/s): at its strongest pixel, or at its centre when occluded.
     pub flow: f64,
+    /// Line-of-sight flow of the target: the physical flow of its centre (rad/s), which holds no
+    /// part of its spin; plus the viewer's own turn rate, the line-of-sight rate.
+    pub los_flow: f64,
 }
 
 /// How an STMR controller turns towards the target its STMD and dwell gate track.
@@ -58,13 +61,18 @@ impl<L: TargetLaw> ControlLaw for Stmr<L> {
         let samples = tick.panorama().samples();
         let present = self.gate.tracked().is_some_and(|t| frame.get(t).is_some());
         let gate = self.gate.step(elapsed, peak.map(|s| s.neighbour), present);
-        let view = gate.target.and_then(|t| match strongest_on(samples, t) {
-            Some(s) => Some(TargetView { gamma: s.gamma, flow: s.flow }),
-            // Occluded: bearing and flow of its centre, from its pose.
-            None => frame.get(t).map(|p| {
-                let gamma = wrap_angle((p.y - me.y).atan2(p.x - me.x) - me.theta);
-                TargetView { gamma, flow: point_flow(self.form, &body, &Body::from(p), p.x, p.y) }
-            }),
+        let view = gate.target.and_then(|t| {
+            let pose = frame.get(t);
+            let los = pose.map(|p| point_flow(FlowForm::Physical, &body, &Body::from(p), p.x, p.y));
+            match strongest_on(samples, t) {
+                Some(s) => Some(TargetView { gamma: s.gamma, flow: s.flow, los_flow: los.unwrap_or(s.flow) }),
+                // Occluded: bearing and flow of its centre, from its pose.
+                None => pose.map(|p| {
+                    let gamma = wrap_angle((p.y - me.y).atan2(p.x - me.x) - me.theta);
+                    let flow = point_flow(self.form, &body, &Body::from(p), p.x, p.y);
+                    TargetView { gamma, flow, los_flow: los.unwrap_or(flow) }
+                }),
+            }
         });
         let omega = view.map_or(0.0, |t| self.law.turn_rate(self.gain, t, me.omega));
         // The tracked target's term is the whole law: feedback |ω|.

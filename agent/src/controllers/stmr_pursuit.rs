@@ -17,7 +17,7 @@ mod tests {
 
     #[test]
     fn pursuit_turns_towards_the_target() {
-        let left = TargetView { gamma: 0.5, flow: 0.0 };
+        let left = TargetView { gamma: 0.5, flow: 0.0, los_flow: 0.0 };
         assert_eq!(Pursuit.turn_rate(0.1, left, 0.0), 0.05);
         assert_eq!(Pursuit.turn_rate(0.1, left, 0.3), 0.05);
     }

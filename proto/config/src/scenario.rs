@@ -58,6 +58,31 @@ pub struct Scenario {
     /// What the monitor's graphs are built from.
     #[serde(default)]
     pub monitor: Monitor,
+    /// Bodies that cannot overlap, and the arena's walls; off by default.
+    #[serde(default)]
+    pub contact: Contact,
+}
+
+/// Contact between bodies: discs of `radius` that cannot interpenetrate. After each step every
+/// overlapping pair is moved apart along the line of their centres, each by half the overlap,
+/// headings and commands unchanged: robots that drive into each other slide along each other
+/// (the component of their motion into the other is lost). With an arena, a disc that would
+/// cross a wall is held against it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Contact {
+    pub enabled: bool,
+    /// Disc radius (m); `None` means `render.radius` (the body the others see).
+    pub radius: Option<f64>,
+    /// The arena's width and height (m), centred on the initial square's centre; 0 for no walls.
+    pub arena_width: f64,
+    pub arena_height: f64,
+}
+
+impl Default for Contact {
+    fn default() -> Self {
+        Self { enabled: false, radius: None, arena_width: 0.0, arena_height: 0.0 }
+    }
 }
 
 /// What the monitor (and every report of the run) computes its graphs from.
@@ -115,6 +140,9 @@ pub struct Initial {
     /// Half-width s (rad, 0…π) of the headings when `headings = "spread"`: uniform in
     /// [θ − s, θ + s]. 0 is aligned; π is uniform around the circle.
     pub spread: f64,
+    /// Least distance (m) between two agents' centres at tick 0; 0 for none. Positions are drawn
+    /// again until they keep it (kind = "square"), or must keep it (kind = "poses").
+    pub min_separation: f64,
 }
 
 impl Default for Initial {
@@ -128,6 +156,7 @@ impl Default for Initial {
             theta: 0.0,
             poses: Vec::new(),
             spread: PI,
+            min_separation: 0.0,
         }
     }
 }
@@ -702,8 +731,27 @@ impl Scenario {
         if i.spread != PI && i.headings != Headings::Spread {
             return Err(Invalid::new("initial.spread", "is only used with initial.headings = \"spread\""));
         }
+        let d = i.min_separation;
+        if !(d.is_finite() && d >= 0.0) {
+            return Err(Invalid::new("initial.min_separation", format!("must be finite and ≥ 0, got {d}")));
+        }
         match i.kind {
-            InitialKind::Square => positive("initial.side", i.side)?,
+            InitialKind::Square => {
+                positive("initial.side", i.side)?;
+                // Random placement jams well before dense packing: at most 40 % of the square.
+                let covered = f64::from(self.agents) * PI * d * d / 4.0;
+                if covered > 0.4 * i.side * i.side {
+                    return Err(Invalid::new(
+                        "initial.min_separation",
+                        format!(
+                            "{d} m is too large for {} agents in a square of side {} m (discs of that diameter would cover {:.0} % of it; at most 40 % can be placed at random)",
+                            self.agents,
+                            i.side,
+                            100.0 * covered / (i.side * i.side)
+                        ),
+                    ));
+                }
+            }
             InitialKind::Poses => {
                 if i.poses.len() != self.agents as usize {
                     return Err(Invalid::new(
@@ -713,6 +761,14 @@ impl Scenario {
                 }
                 if i.poses.iter().any(|p| !(p.x.is_finite() && p.y.is_finite() && p.theta.is_finite())) {
                     return Err(Invalid::new("initial.poses", "every x, y, theta must be finite"));
+                }
+                for (a, p) in i.poses.iter().enumerate() {
+                    if let Some(b) = i.poses[..a].iter().position(|q| (p.x - q.x).hypot(p.y - q.y) < d) {
+                        return Err(Invalid::new(
+                            "initial.poses",
+                            format!("agents {b} and {a} start closer than initial.min_separation = {d} m"),
+                        ));
+                    }
                 }
             }
         }
@@ -780,7 +836,48 @@ impl Scenario {
         if r.flow == FlowForm::Image && r.model != RenderModel::Disc {
             return Err(Invalid::new("render.flow", "\"image\" needs render.model = \"disc\": a camera sees bodies"));
         }
+        self.check_contact()?;
         self.check_camera()
+    }
+
+    fn check_contact(&self) -> Result<(), Invalid> {
+        let c = &self.contact;
+        if let Some(r) = c.radius {
+            positive("contact.radius", r)?;
+        }
+        for (field, x) in [("contact.arena_width", c.arena_width), ("contact.arena_height", c.arena_height)] {
+            if !(x.is_finite() && x >= 0.0) {
+                return Err(Invalid::new(field, format!("must be finite and ≥ 0 (0: no walls), got {x}")));
+            }
+        }
+        if (c.arena_width > 0.0) != (c.arena_height > 0.0) {
+            return Err(Invalid::new("contact.arena_width", "give both the arena's width and height, or neither"));
+        }
+        let radius = c.radius.unwrap_or(self.render.radius);
+        if c.enabled && (radius.is_nan() || radius <= 0.0) {
+            return Err(Invalid::new(
+                "contact.radius",
+                "contact needs a body: give contact.radius or render.radius > 0",
+            ));
+        }
+        let i = &self.initial;
+        let inside = c.arena_width - 2.0 * radius >= i.side && c.arena_height - 2.0 * radius >= i.side;
+        if c.enabled && c.arena_width > 0.0 && i.kind == InitialKind::Square && !inside {
+            return Err(Invalid::new(
+                "contact.arena_width",
+                format!(
+                    "the initial square (side {} m) with the bodies (radius {radius} m) must fit inside the {} × {} m arena",
+                    i.side, c.arena_width, c.arena_height
+                ),
+            ));
+        }
+        Ok(())
+    }
+
+    /// The contact model's disc radius (m): `contact.radius`, else `render.radius`.
+    #[must_use]
+    pub fn contact_radius(&self) -> f64 {
+        self.contact.radius.unwrap_or(self.render.radius)
     }
 
     fn check_camera(&self) -> Result<(), Invalid> {

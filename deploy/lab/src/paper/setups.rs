@@ -105,11 +105,11 @@ impl Suite {
 
     /// The Turtlebot experiment simulated with camera perception, as on the robots: each agent
     /// measures flow on its rendered 640-pixel line at 20 fps with Farnebäck (`[camera]`'s
-    /// defaults), trial `trial` with its own camera noise stream (seed r + 1) and no other
-    /// perception error; the same initial conditions in every trial.
+    /// defaults), trial `trial` with its own camera noise stream (seed r + 1) and the same
+    /// sensing noise and latency as the analytic trial r, so the two are comparable; the same
+    /// initial conditions in every trial.
     pub fn turtlebot_camera(self, kind: ControllerKind, trial: u64) -> Result<Scenario, LoadError> {
-        let mut s = scenarios::load(Some("turtlebot-5"), &[], None)?;
-        s.controller = Controller { kind, ..Controller::default() };
+        let mut s = self.turtlebot(kind, trial)?;
         s.render.flow = FlowForm::Image;
         s.camera.seed = Some(trial + 1);
         s.name = format!("turtlebot-5-camera-{}-trial{}", kind.name(), trial + 1);
@@ -158,6 +158,13 @@ mod tests {
         assert_eq!((t.agents, t.speed, t.duration, t.seed), (5, 0.11, 15.0, 1));
         assert_eq!(t.controller.gain(), ControllerKind::StmrCamouflage.default_gain());
         assert_eq!((t.sensing.latency, t.sensing.seed), (0.1, Some(5)));
+        // Robots that start apart and cannot overlap, in the paper's arena.
+        assert!(t.contact.enabled && t.initial.min_separation >= 0.5 && t.contact.arena_width > 2.4);
+        let camera = full.turtlebot_camera(ControllerKind::StmrCamouflage, 4).unwrap();
+        assert_eq!(
+            (camera.sensing.clone(), camera.initial.clone(), camera.contact.clone()),
+            (t.sensing, t.initial, t.contact)
+        );
         let quick = Suite { quick: true };
         assert_eq!(quick.sim1(1, true).unwrap().duration, 20.0);
         assert_eq!(quick.turtlebot(ControllerKind::StmrPursuit, 0).unwrap().duration, 15.0);

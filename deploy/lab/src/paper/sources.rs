@@ -137,6 +137,11 @@ pub const SOURCES: &[(&str, &str, &str)] = &[
         "The agents converge towards each other for pure pursuit STMR feedback in Fig. STMD_exp (top).",
     ),
     (
+        "turtlebot.pursuit-minority-collide",
+        "Results — Experimental results",
+        "Collision occurs for a minority of agents since no collision avoidance algorithm is being implemented.",
+    ),
+    (
         "turtlebot.camouflage-no-collision",
         "Results — Experimental results",
         "For the case of using motion camouflage STMR feedback, results shown in Fig. STMD_exp (bottom), the agents do not converge on the same point or collide, and consistently demonstrate low variance in their trajectories across the 15 trials.",
@@ -179,7 +184,7 @@ mod tests {
             assert_eq!(source(&format!("{id}.feedback.as-written")), Some((*section, *quote)));
             assert_eq!(source(&format!("{id}.camera.as-written")), Some((*section, *quote)));
         }
-        assert_eq!(SOURCES.len(), 29);
+        assert_eq!(SOURCES.len(), 30);
         assert_eq!(source("no.such-claim"), None);
     }
 }

@@ -650,7 +650,7 @@ fn turtlebot(runs: &Runs) -> Vec<Claim> {
         &runs.camouflage_camera,
         ".camera",
         "Fig. STMD_exp (Turtlebots, simulated, camera)",
-        "flow measured on 640-pixel lines at 20 fps by Farnebäck; camera noise σ 0.01",
+        "flow measured on 640-pixel lines at 20 fps by Farnebäck; camera noise σ 0.01, sensing noise 2 cm / 0.03 rad, latency 50–150 ms",
     );
     groups(analytic).into_iter().zip(groups(camera)).flat_map(|(a, c)| a.into_iter().chain(c)).collect()
 }
@@ -684,6 +684,26 @@ fn turtlebot_with(pursuit: &[RunData], camouflage: &[RunData], suffix: &str, fig
             .fold(f64::INFINITY, f64::min)
     };
     let (close_m, close_p) = (closest(camouflage), closest(pursuit));
+    // In contact the model holds two robots exactly 2ρ apart: touching is within a micrometre.
+    let touching = footprint + 1e-6;
+    // Per trial, the fraction of robots that touched another at some tick.
+    let collided = |r: &RunData| {
+        let n = r.scenario.agents as usize;
+        let mut hit = vec![false; n];
+        for k in 0..r.poses.len() {
+            let p = r.positions(k);
+            for i in 0..p.len() {
+                for j in i + 1..p.len() {
+                    if (p[i].0 - p[j].0).hypot(p[i].1 - p[j].1) <= touching {
+                        hit[i] = true;
+                        hit[j] = true;
+                    }
+                }
+            }
+        }
+        hit.iter().filter(|h| **h).count() as f64 / n.max(1) as f64
+    };
+    let collided_p: Vec<f64> = pursuit.iter().map(collided).collect();
     let pol = |rs: &[RunData]| mean(&rs.iter().map(final_polarisation).collect::<Vec<_>>());
     let (pol_p, pol_m) = (pol(pursuit), pol(camouflage));
     let n = pursuit.len();
@@ -702,10 +722,19 @@ fn turtlebot_with(pursuit: &[RunData], camouflage: &[RunData], suffix: &str, fig
             &id("turtlebot.camouflage-no-collision"),
             fig,
             "With motion-camouflage STMR the agents do not converge on one point or collide.",
-            "closest approach of any two robots in any camouflage trial ≥ the 2ρ = 0.2 m footprint",
+            "no two robots touch in any camouflage trial: closest approach > the 2ρ = 0.2 m footprint (robots start ≥ 0.5 m apart and cannot overlap; touching is 2ρ)",
             format!("closest approach: camouflage {close_m:.3} m, pursuit {close_p:.3} m"),
             &[("closest_camouflage", close_m), ("closest_pursuit", close_p)],
-            close_m >= footprint,
+            close_m > touching,
+        ),
+        Claim::new(
+            &id("turtlebot.pursuit-minority-collide"),
+            fig,
+            "Under pure pursuit, collision occurs for a minority of agents.",
+            "fraction of robots that touch another at some tick: > 0 and < ½, on average over the pursuit trials",
+            format!("{:.0} % of the robots touched another, mean over {n} trials", 100.0 * mean(&collided_p)),
+            &[("collided_fraction", mean(&collided_p))],
+            mean(&collided_p) > 0.0 && mean(&collided_p) < 0.5,
         ),
     ];
     let worst_robot = robot_spread_m.iter().copied().fold(0.0, f64::max);
