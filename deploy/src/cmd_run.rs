@@ -194,8 +194,16 @@ fn write_report(dir: &Path, json: bool) {
     }
 }
 
+/// Say what the scenario does that the paper's guarantees do not cover (it runs anyway).
+fn caution(scenario: &stmr_config::Scenario) {
+    for c in scenario.cautions() {
+        eprintln!("note: {c}");
+    }
+}
+
 pub fn sim(args: &SimArgs) -> anyhow::Result<()> {
     let scenario = args.scenario.load(&args.size.overrides())?;
+    caution(&scenario);
     let claimed = claim_run_dir(args.out.as_deref(), &scenario, args.force).map_err(out_error)?;
     let dir = claimed.dir.clone();
     let bar = progress_bar(scenario.ticks() + 1, format!("{} seed {}", scenario.name, scenario.seed));
@@ -225,6 +233,7 @@ pub fn sim(args: &SimArgs) -> anyhow::Result<()> {
 
 pub async fn up_cmd(args: UpArgs) -> anyhow::Result<()> {
     let scenario = args.scenario.load(&args.size.overrides())?;
+    caution(&scenario);
     let claimed = claim_run_dir(args.out.as_deref(), &scenario, args.force).map_err(out_error)?;
     let out = claimed.dir.clone();
     let exe = std::env::current_exe().context("locating the stmr binary")?;

@@ -10,6 +10,7 @@ use std::time::{Duration, Instant};
 
 use stmr_net::{Mode, ZenohArgs};
 use stmr_tests::free_port;
+use zenoh::qos::CongestionControl;
 
 const SENT: u64 = 2_000;
 
@@ -36,7 +37,9 @@ async fn through(router: ZenohArgs, keys: &[&str]) -> (Vec<u64>, Duration) {
     let started = Instant::now();
     for _ in 0..SENT {
         for key in keys {
-            writer.put(*key, vec![1u8; 16]).await.unwrap();
+            // Blocking, not Zenoh's default of dropping when the queue is full: only the router
+            // drops here.
+            writer.put(*key, vec![1u8; 16]).congestion_control(CongestionControl::Block).await.unwrap();
         }
     }
     let took = started.elapsed();
@@ -46,7 +49,7 @@ async fn through(router: ZenohArgs, keys: &[&str]) -> (Vec<u64>, Duration) {
     let _end =
         reader.declare_subscriber("stmr/end").callback(move |_| _ = d.fetch_add(1, Ordering::Relaxed)).await.unwrap();
     tokio::time::sleep(Duration::from_millis(300)).await;
-    writer.put("stmr/end", vec![0u8]).await.unwrap();
+    writer.put("stmr/end", vec![0u8]).congestion_control(CongestionControl::Block).await.unwrap();
     let until = Instant::now() + Duration::from_secs(20);
     while done.load(Ordering::Relaxed) == 0 && Instant::now() < until {
         tokio::time::sleep(Duration::from_millis(20)).await;

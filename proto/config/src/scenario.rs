@@ -874,6 +874,25 @@ impl Scenario {
         Ok(())
     }
 
+    /// What a valid scenario does that the paper's guarantees do not cover, one sentence each:
+    /// an explicit `dwell.na` below Eq. 16's N̄ₐ = ln μ / (λ − ε).
+    #[must_use]
+    pub fn cautions(&self) -> Vec<String> {
+        let d = &self.dwell;
+        let bound_defined = d.mu > 1.0 && d.lambda > d.epsilon && d.epsilon > 0.0;
+        match d.na {
+            Some(na) if d.enabled && bound_defined && na < d.bound() => vec![format!(
+                "dwell.na = {na} s is below Eq. 16's bound N̄ₐ = ln μ / (λ − ε) = {:.3} s (μ = {}, λ = {}, ε = {}): \
+                 the paper's stability guarantee does not cover this run",
+                d.bound(),
+                d.mu,
+                d.lambda,
+                d.epsilon
+            )],
+            _ => Vec::new(),
+        }
+    }
+
     /// The contact model's disc radius (m): `contact.radius`, else `render.radius`.
     #[must_use]
     pub fn contact_radius(&self) -> f64 {
@@ -1004,6 +1023,21 @@ pub(crate) mod tests {
     use super::*;
 
     pub(crate) const MINIMAL: &str = "name = \"minimal\"\nagents = 3\ndt = 0.05\nduration = 1.0\nspeed = 0.1\n";
+
+    #[test]
+    fn an_explicit_dwell_time_below_eq_16s_bound_is_cautioned_not_refused() {
+        let with = |dwell: &str| Scenario::from_toml_str(&format!("{MINIMAL}[dwell]\n{dwell}"), "c.toml").unwrap();
+        // ln 10 / 0.7 = 3.29 s: 1.5 s is below it, 4 s is not.
+        let below = with("na = 1.5").cautions();
+        assert_eq!(below.len(), 1);
+        assert!(below[0].contains("3.289") && below[0].contains("Eq. 16"), "{below:?}");
+        assert!(with("na = 4.0").cautions().is_empty());
+        assert!(with("").cautions().is_empty(), "the bound itself");
+        assert!(with("na = 1.5\nenabled = false").cautions().is_empty(), "no gate, no guarantee to lose");
+        // μ that puts the bound just under 1.5 s: ln 2.85 / 0.7 = 1.496 s.
+        assert!(with("na = 1.5\nmu = 2.85").cautions().is_empty());
+        assert_eq!(with("na = 1.5\nmu = 2.86").cautions().len(), 1, "ln 2.86 / 0.7 = 1.501 s");
+    }
 
     #[test]
     fn within_accepts_every_saturated_command_and_nothing_beyond_the_limits() {
