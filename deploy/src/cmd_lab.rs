@@ -224,21 +224,28 @@ pub fn paper_cmd(args: &PaperArgs) -> anyhow::Result<()> {
         out!("{}", serde_json::to_string_pretty(&out.table)?);
         return Ok(());
     }
-    out!("{:<6} {:<40} measured  ((r): a revised criterion, its verdict kept but not counted)", "", "claim");
+    out!(
+        "{:<6} {:<40} measured  ((r): a revised criterion, its verdict kept but not counted; ≈: not distinguishable at 5 %)",
+        "",
+        "claim"
+    );
     for c in &out.table.claims {
-        let verdict = match (c.reproduced, c.revised.is_some()) {
-            (true, true) => "ok (r)",
-            (false, true) => "NO (r)",
-            (true, false) => "ok",
-            (false, false) => "NO",
+        let verdict = match (c.reproduced, c.not_distinguishable, c.revised.is_some()) {
+            (true, _, true) => "ok (r)",
+            (false, true, true) => "≈ (r)",
+            (false, false, true) => "NO (r)",
+            (true, _, false) => "ok",
+            (false, true, false) => "≈",
+            (false, false, false) => "NO",
         };
         out!("{verdict:<6} {:<40} {}", c.id, c.measured);
     }
     out!();
     out!(
-        "{} of {} claims reproduced ({} criteria revised to test the paper's sentence as written; under the first criteria: {} of {}); {} runs and {} figures in {:.1} s",
+        "{} of {} claims reproduced, {} not distinguishable ({} criteria revised to test the paper's sentence as written; under the first criteria: {} of {}); {} runs and {} figures in {:.1} s",
         out.table.reproduced,
         out.table.total,
+        out.table.not_distinguishable,
         out.table.claims.iter().filter(|c| c.revised.is_some()).count(),
         out.table.reproduced_first_criteria,
         out.table.total,

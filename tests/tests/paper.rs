@@ -104,8 +104,14 @@ fn the_quick_paper_suite_writes_every_figure_and_a_claims_table_that_agrees_with
     assert_eq!(table["reproduced_first_criteria"].as_u64().unwrap() as usize, first);
     let md = std::fs::read_to_string(out.join("claims.md")).unwrap();
     assert!(md.contains(&format!("{reproduced} of {} claims reproduced", current.len())));
-    let rows = md.lines().filter(|l| l.starts_with("| ✅") || l.starts_with("| ❌")).count();
+    let rows = md.lines().filter(|l| ["| ✅", "| ❌", "| ≈"].iter().any(|m| l.starts_with(m))).count();
     assert_eq!(rows, claims.len(), "one row per criterion");
+    // A comparison that is not significant is neither reproduced nor refuted, and says so.
+    let undecided = current.iter().filter(|c| c["not_distinguishable"] == true).count();
+    assert_eq!(table["not_distinguishable"].as_u64().unwrap() as usize, undecided);
+    assert!(claims.iter().all(|c| !(c["reproduced"] == true && c["not_distinguishable"] == true)));
+    let marked = md.lines().filter(|l| l.starts_with("| ≈ not distinguishable")).count();
+    assert_eq!(marked, claims.iter().filter(|c| c["not_distinguishable"] == true).count());
     for (k, c) in claims.iter().enumerate() {
         for field in ["figure", "claim", "section", "quote", "criterion", "measured"] {
             assert!(!c[field].as_str().unwrap().is_empty(), "{} has no {field}", c["id"]);

@@ -34,6 +34,9 @@ pub struct Claim {
     /// The numbers behind `measured`, by name (for scripts; NaN is written as null).
     pub values: BTreeMap<String, f64>,
     pub reproduced: bool,
+    /// A comparison over trials or seeds whose difference is not significant (Welch's test or
+    /// the 95 % interval, at 5 %): neither reproduced nor refuted.
+    pub not_distinguishable: bool,
 }
 
 impl Claim {
@@ -61,7 +64,17 @@ impl Claim {
             measured,
             values: values.iter().map(|(k, v)| ((*k).to_owned(), *v)).collect(),
             reproduced,
+            not_distinguishable: false,
         }
+    }
+
+    /// A claim whose verdict is a statistical test's `outcome`.
+    #[must_use]
+    pub fn tested(mut self, outcome: super::stats::Outcome) -> Self {
+        use super::stats::Outcome;
+        self.reproduced = outcome == Outcome::Holds;
+        self.not_distinguishable = outcome == Outcome::NotDistinguishable;
+        self
     }
 
     /// This claim's criterion read more into its sentence than it says (`because`); `next` is
@@ -92,6 +105,8 @@ pub struct ClaimsTable {
     pub total: usize,
     /// The same under the first criteria (the revised ones instead of their as-written ones).
     pub reproduced_first_criteria: usize,
+    /// Claims (current criteria) whose comparison over trials is not significant.
+    pub not_distinguishable: usize,
     pub claims: Vec<Claim>,
 }
 
@@ -103,7 +118,8 @@ impl ClaimsTable {
         Self {
             quick,
             reproduced: current.clone().filter(|c| c.reproduced).count(),
-            total: current.count(),
+            total: current.clone().count(),
+            not_distinguishable: current.filter(|c| c.not_distinguishable).count(),
             reproduced_first_criteria: first.filter(|c| c.reproduced).count(),
             claims,
         }
@@ -116,9 +132,14 @@ impl ClaimsTable {
         let revised = self.claims.iter().filter(|c| c.revised.is_some()).count();
         let _ = writeln!(
             md,
-            "{} of {} claims reproduced{}. Each criterion was fixed before the runs; see the README's \"Reproducing the paper\" for the set-ups.\n",
+            "{} of {} claims reproduced{}{}. Each criterion was fixed before the runs; see the README's \"Reproducing the paper\" for the set-ups. Comparisons over trials or seeds are Welch's one-sided t test (or the 95 % interval of a mean), at 5 %.\n",
             self.reproduced,
             self.total,
+            if self.not_distinguishable > 0 {
+                format!(", {} not distinguishable", self.not_distinguishable)
+            } else {
+                String::new()
+            },
             if self.quick { " (quick suite: fewer seeds and trials, shorter runs)" } else { "" }
         );
         if revised > 0 {
@@ -130,7 +151,14 @@ impl ClaimsTable {
         }
         md.push_str("| | figure | claim | the paper says | criterion | measured |\n|---|---|---|---|---|---|\n");
         for c in &self.claims {
-            let mut verdict = (if c.reproduced { "✅ reproduced" } else { "❌ not reproduced" }).to_owned();
+            let mut verdict = (if c.reproduced {
+                "✅ reproduced"
+            } else if c.not_distinguishable {
+                "≈ not distinguishable"
+            } else {
+                "❌ not reproduced"
+            })
+            .to_owned();
             if let Some(why) = &c.revised {
                 verdict = format!("{verdict} ({why})");
             }
@@ -172,6 +200,22 @@ mod tests {
         assert!(md.contains("| ❌ not reproduced | Fig. 2 | z |  | c d | m |"));
         let json = serde_json::to_value(&t).unwrap();
         assert_eq!(json["claims"][0]["values"], serde_json::json!({"v": 1.0}));
+    }
+
+    #[test]
+    fn a_comparison_that_is_not_significant_is_neither_reproduced_nor_refuted() {
+        use super::super::stats::Outcome;
+        let claims = vec![
+            Claim::new("a", "F", "x", "c", "m".into(), &[], true).tested(Outcome::NotDistinguishable),
+            Claim::new("b", "F", "y", "c", "m".into(), &[], false).tested(Outcome::Holds),
+            Claim::new("c", "F", "z", "c", "m".into(), &[], true).tested(Outcome::Fails),
+        ];
+        let t = ClaimsTable::new(false, claims);
+        assert_eq!((t.reproduced, t.not_distinguishable, t.total), (1, 1, 3));
+        let md = t.markdown();
+        assert!(md.contains("1 of 3 claims reproduced, 1 not distinguishable."), "{md}");
+        assert!(md.contains("| ≈ not distinguishable | F | x |"));
+        assert!(md.contains("| ✅ reproduced | F | y |") && md.contains("| ❌ not reproduced | F | z |"));
     }
 
     #[test]

@@ -17,6 +17,7 @@ pub mod measure;
 mod regions;
 pub mod setups;
 mod sources;
+pub mod stats;
 mod verdicts;
 
 use std::path::{Path, PathBuf};

@@ -9,6 +9,7 @@ use super::measure::{
     unwrap,
 };
 use super::setups::{COMPARED, label};
+use super::stats;
 use super::{RunData, Runs};
 use stmr_agent::dwell::{DWELL_CHECK_TOLERANCE, worst_dwell_excess};
 use stmr_metrics::graph::Graph;
@@ -197,21 +198,26 @@ fn sim1(runs: &Runs) -> Vec<Claim> {
         rs.iter().map(|r| Graph::proximity(&r.final_positions(), GROUP_LINK).components() as f64).collect()
     };
     let (gd, gn) = (groups(&runs.dwell), groups(&runs.nodwell));
+    let fragments = stats::greater(&gn, &gd);
     out.push(Claim::new(
         "sim1c.fragmentation",
         "Fig. sim1c",
         "Without dwell time the swarm fragments into smaller groups (more than with it).",
-        "fragmentation = connected components of the final proximity graph (link ≤ 1 m); mean without dwell > mean with dwell",
+        "fragmentation = connected components of the final proximity graph (link ≤ 1 m); mean without dwell > mean with dwell (Welch, one-sided, 5 %)",
         format!(
-            "groups per seed without dwell: {} (mean {:.2}); with dwell: {} (mean {:.2})",
+            "groups per seed without dwell: {} (mean {:.2}); with dwell: {} (mean {:.2}); t = {:.2}, df = {:.1}, p = {:.3}",
             fmt_list(&gn, 0),
             mean(&gn),
             fmt_list(&gd, 0),
-            mean(&gd)
+            mean(&gd),
+            fragments.1.t,
+            fragments.1.df,
+            fragments.1.p_greater
         ),
-        &[("groups_nodwell", mean(&gn)), ("groups_dwell", mean(&gd))],
-        mean(&gn) > mean(&gd),
-    ));
+        &[("groups_nodwell", mean(&gn)), ("groups_dwell", mean(&gd)), ("p", fragments.1.p_greater)],
+        false,
+    )
+    .tested(fragments.0));
     out
 }
 
@@ -704,20 +710,24 @@ fn turtlebot_with(pursuit: &[RunData], camouflage: &[RunData], suffix: &str, fig
         hit.iter().filter(|h| **h).count() as f64 / n.max(1) as f64
     };
     let collided_p: Vec<f64> = pursuit.iter().map(collided).collect();
-    let pol = |rs: &[RunData]| mean(&rs.iter().map(final_polarisation).collect::<Vec<_>>());
-    let (pol_p, pol_m) = (pol(pursuit), pol(camouflage));
+    let pol = |rs: &[RunData]| rs.iter().map(final_polarisation).collect::<Vec<_>>();
+    let (pols_p, pols_m) = (pol(pursuit), pol(camouflage));
+    let (pol_p, pol_m) = (stats::interval(&pols_p), stats::interval(&pols_m));
+    let (higher, welch) = stats::greater(&pols_m, &pols_p);
     let n = pursuit.len();
     let robot_spread_m: Vec<f64> = camouflage_spread.rms.iter().map(|r| mean(r)).collect();
+    let converges = stats::below(&shrink_p, 1.0);
     let mut out = vec![
         Claim::new(
             &id("turtlebot.pursuit-converges"),
             fig,
             "With pure-pursuit STMR the agents converge towards each other.",
-            "mean pairwise distance at the end < at the start, on average over the trials",
-            format!("final / initial mean pairwise distance over {n} trials: mean {:.2}", mean(&shrink_p)),
-            &[("distance_ratio", mean(&shrink_p))],
-            mean(&shrink_p) < 1.0,
-        ),
+            "mean pairwise distance at the end < at the start: the 95 % interval of the trials' mean final / initial ratio below 1",
+            format!("final / initial mean pairwise distance over {n} trials: mean {:.2}", converges.1),
+            &[("distance_ratio", converges.1.mean), ("distance_ratio_lo", converges.1.lo), ("distance_ratio_hi", converges.1.hi)],
+            false,
+        )
+        .tested(converges.0),
         Claim::new(
             &id("turtlebot.camouflage-no-collision"),
             fig,
@@ -763,14 +773,20 @@ fn turtlebot_with(pursuit: &[RunData], camouflage: &[RunData], suffix: &str, fig
             ),
         ),
     );
-    out.push(Claim::new(
-        &id("turtlebot.camouflage-polarisation"),
-        fig,
-        "The camouflage group motion shows higher polarisation than pursuit.",
-        "mean final polarisation over the trials: camouflage > pursuit",
-        format!("camouflage {pol_m:.3} vs pursuit {pol_p:.3}"),
-        &[("polarisation_camouflage", pol_m), ("polarisation_pursuit", pol_p)],
-        pol_m > pol_p,
-    ));
+    out.push(
+        Claim::new(
+            &id("turtlebot.camouflage-polarisation"),
+            fig,
+            "The camouflage group motion shows higher polarisation than pursuit.",
+            "mean final polarisation over the trials: camouflage > pursuit (Welch, one-sided, 5 %)",
+            format!(
+                "camouflage {pol_m:.3} vs pursuit {pol_p:.3} (means, 95 % intervals); t = {:.2}, df = {:.1}, p = {:.3}",
+                welch.t, welch.df, welch.p_greater
+            ),
+            &[("polarisation_camouflage", pol_m.mean), ("polarisation_pursuit", pol_p.mean), ("p", welch.p_greater)],
+            false,
+        )
+        .tested(higher),
+    );
     out
 }
