@@ -472,10 +472,10 @@ fn draw_figure<DB: DrawingBackend>(
         if integer_y {
             if (v - v.round()).abs() < 1e-9 { format!("{}", v.round() as i64) } else { String::new() }
         } else {
-            tick_label(*v)
+            tick_label(on_axis(*v, yr))
         }
     };
-    let x_fmt = |v: &f64| tick_label(*v);
+    let x_fmt = |v: &f64| tick_label(on_axis(*v, xr));
     let mut mesh = chart.configure_mesh();
     mesh.x_desc(fig.x_label)
         .y_desc(fig.y_label)
@@ -541,6 +541,12 @@ fn draw_figure<DB: DrawingBackend>(
             .map_err(e)?;
     }
     Ok(())
+}
+
+/// A tick at `v` on an axis spanning `range`: zero when it is zero but for the rounding of the
+/// tick grid (a tick at −2.2e−16 on a 0…1 axis).
+fn on_axis(v: f64, range: (f64, f64)) -> f64 {
+    if v.abs() <= 1e-9 * (range.1 - range.0).abs() { 0.0 } else { v }
 }
 
 /// Compact tick label: up to 4 significant decimals, no trailing zeros, no "-0".
@@ -701,6 +707,9 @@ mod tests {
         let (x, y) = equal_aspect((0.0, 1.0), (0.0, 4.0), 200, 100);
         assert!(((x.1 - x.0) / 200.0 - (y.1 - y.0) / 100.0).abs() < 1e-12);
         assert_eq!(tick_label(-0.0), "0");
+        // The tick grid's rounding of zero is zero; a small value on a small axis is not.
+        assert_eq!(tick_label(on_axis(-2.220_446e-16, (-1.2, 1.2))), "0");
+        assert_eq!(tick_label(on_axis(1e-5, (0.0, 4e-5))), "1.00e-5");
         assert_eq!(tick_label(0.25), "0.25");
         assert_eq!(tick_label(3.0), "3");
         assert_eq!(series_color(13, 3), PALETTE[1]);

@@ -12,6 +12,10 @@ use std::time::Duration;
 
 use stmr_tests::{Reaped, bin, free_port, wait_until};
 
+/// Longer than the site router's per-link interval on `cmd/*` (1 ms, `SITE_LINK_LIMIT_HZ`), so
+/// that two puts of one test session both pass it.
+const LINK_GAP: Duration = Duration::from_millis(20);
+
 const SWARM: &str = "tlstest";
 
 fn fleet_text(port: u16) -> String {
@@ -153,6 +157,8 @@ async fn only_agent_k_may_publish_cmd_k_and_strangers_cannot_connect() {
             robot0.put(&cmd0, "robot 0 on cmd/0").await.unwrap();
             robot1.put(&cmd0, "robot 1 on cmd/0").await.unwrap();
             robot1.put("tb0/cmd_vel", "robot 1 on tb0/cmd_vel").await.unwrap();
+            // The site router lets one put per millisecond and link through on cmd/*.
+            tokio::time::sleep(LINK_GAP).await;
             robot1.put(&cmd1, "robot 1 on cmd/1").await.unwrap();
             relay.put("tb0/cmd_vel", "relay on tb0/cmd_vel").await.unwrap();
             if has(&got, &cmd0, "robot 0 on cmd/0")
@@ -170,6 +176,7 @@ async fn only_agent_k_may_publish_cmd_k_and_strangers_cannot_connect() {
     // Once more, the forged one followed by an allowed marker on the same session: a forgery the
     // router let through would have arrived before it. Sent once: a secured link loses nothing.
     robot1.put(&cmd0, "robot 1 on cmd/0").await.unwrap();
+    tokio::time::sleep(LINK_GAP).await;
     robot1.put(&cmd1, "marker").await.unwrap();
     assert!(
         wait_until(Duration::from_secs(30), || has(&got, &cmd1, "marker")),
