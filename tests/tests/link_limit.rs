@@ -117,10 +117,10 @@ fn a_rate_that_is_not_a_number_is_refused() {
     assert!(err.to_string().contains("--link-limit"), "{err}");
 }
 
-/// A client floods a running `stmr up` (the world hosts the router, default limit) with garbage on
-/// `cmd/0` and on `frame` as fast as its link takes it: the lockstep run stays byte-identical to
-/// `stmr sim`, no agent is disturbed, and the world and each agent count at most the limit's worth
-/// of what got through.
+/// A client floods a running `stmr up` (the world hosts the router, default limits) with garbage
+/// on `cmd/0` and on `frame` as fast as its link takes it: the lockstep run stays byte-identical to
+/// `stmr sim`, no agent is disturbed, and the world and each agent count at most the limits' worth
+/// of what got through (20,000 commands a second, 100 frames: the world's own cross no link).
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_flood_of_frames_and_commands_gets_no_more_than_the_limit_through_and_changes_nothing() {
     use stmr_proto::keys::{Key, Swarm};
@@ -180,7 +180,9 @@ async fn a_flood_of_frames_and_commands_gets_no_more_than_the_limit_through_and_
         .filter(|(k, _)| k.starts_with("frame/"))
         .map(|(_, n)| n.as_u64().unwrap())
         .sum();
-    assert!(agent0 > 0 && agent0 <= most, "agent 0 counted {agent0} bad frames of {} sent: {drops}", sent / 2);
+    // The world hosts the router: a frame from any link is a stranger's, let through at 100 a second.
+    let most_frames = (wall * stmr_net::WORLD_ROUTER_FRAME_HZ) as u64;
+    assert!(agent0 > 0 && agent0 <= most_frames, "agent 0 counted {agent0} bad frames of {} sent: {drops}", sent / 2);
     assert!(sent / 2 > 4 * most.min(world.max(agent0)), "the flood was too slow to test a limit: {sent} sent, {drops}");
 }
 

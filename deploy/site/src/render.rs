@@ -155,7 +155,7 @@ fn client_config(fleet: &Fleet, tls: Option<&Tls>, cn: &str) -> String {
 pub const SITE_LINK_LIMIT_HZ: f64 = 1_000.0;
 
 fn site_link_limits() -> Value {
-    stmr_net::link_limits(SITE_LINK_LIMIT_HZ)
+    stmr_net::link_limits(SITE_LINK_LIMIT_HZ, SITE_LINK_LIMIT_HZ)
 }
 
 fn router_config(router: &RouterEndpoint, tls: Option<&Tls>) -> String {

@@ -62,7 +62,16 @@ pub struct ZenohArgs {
     /// `downsampling` wins.
     #[arg(long, value_name = "HZ", default_value_t = LINK_LIMIT_HZ)]
     pub link_limit: f64,
+    /// The per-link limit on `frame` alone, when it differs from `link_limit` (a router the
+    /// world hosts: its own frames cross no link, so any other is a stranger's).
+    #[arg(skip)]
+    pub frame_limit: Option<f64>,
 }
+
+/// A router the world hosts: the most frames a second any link may put. The world's own frames
+/// cross no link, so whatever comes in on one is a stranger's (a flood of them fans out to every
+/// agent and the monitor).
+pub const WORLD_ROUTER_FRAME_HZ: f64 = 100.0;
 
 /// A router's default per-link limit on `frame` and `cmd/*` (messages a second). One link
 /// carries one agent's commands, or the world's frames: one a tick, and a lockstep tick is a
@@ -71,16 +80,16 @@ pub struct ZenohArgs {
 pub const LINK_LIMIT_HZ: f64 = 20_000.0;
 
 /// The `downsampling` section of a router's configuration: on every link, at most `hz` puts a
-/// second on each of `stmr/*/frame` and `stmr/*/cmd/*` (Zenoh keeps the time of the last message
-/// let through per link and rule: a minimum interval, not a bucket).
+/// second on `stmr/*/cmd/*` and `frame_hz` on `stmr/*/frame` (Zenoh keeps the time of the last
+/// message let through per link and rule: a minimum interval, not a bucket).
 #[must_use]
-pub fn link_limits(hz: f64) -> serde_json::Value {
-    let rule = |key: Key| serde_json::json!({ "key_expr": Swarm::any_swarm(key), "freq": hz });
+pub fn link_limits(hz: f64, frame_hz: f64) -> serde_json::Value {
+    let rule = |key: Key, hz: f64| serde_json::json!({ "key_expr": Swarm::any_swarm(key), "freq": hz });
     serde_json::json!([{
         "id": "stmr-link-limit",
         "flows": ["ingress"],
         "messages": ["put"],
-        "rules": [rule(Key::Frame), rule(Key::Cmd(0))],
+        "rules": [rule(Key::Frame, frame_hz), rule(Key::Cmd(0), hz)],
     }])
 }
 
@@ -185,6 +194,7 @@ impl ZenohArgs {
             config: None,
             connect_timeout: DEFAULT_CONNECT_TIMEOUT,
             link_limit: LINK_LIMIT_HZ,
+            frame_limit: None,
         }
     }
 
@@ -254,14 +264,17 @@ impl ZenohArgs {
             set(&mut config, "listen/endpoints", &endpoints(&self.listen))?;
         }
         let file_limits = config.get_json("downsampling").is_ok_and(|j| !matches!(j.trim(), "" | "[]" | "null"));
-        if !(self.link_limit.is_finite() && self.link_limit >= 0.0) {
-            return Err(NetError::ConfigKey {
-                key: "--link-limit".to_owned(),
-                reason: format!("{} is not a rate (messages a second, 0 for none)", self.link_limit),
-            });
+        let frame_limit = self.frame_limit.unwrap_or(self.link_limit);
+        for hz in [self.link_limit, frame_limit] {
+            if !(hz.is_finite() && hz >= 0.0) {
+                return Err(NetError::ConfigKey {
+                    key: "--link-limit".to_owned(),
+                    reason: format!("{hz} is not a rate (messages a second, 0 for none)"),
+                });
+            }
         }
         if mode == Mode::Router && !file_limits && self.link_limit > 0.0 {
-            set(&mut config, "downsampling", &link_limits(self.link_limit).to_string())?;
+            set(&mut config, "downsampling", &link_limits(self.link_limit, frame_limit).to_string())?;
         }
         if mode == Mode::Client {
             // Wait for the router up to --connect-timeout at start; retry quickly after a router
@@ -320,6 +333,7 @@ pub fn router_config_file(
         config: file.map(std::path::Path::to_path_buf),
         connect_timeout: DEFAULT_CONNECT_TIMEOUT,
         link_limit,
+        frame_limit: None,
     };
     args.config(Mode::Router)
 }

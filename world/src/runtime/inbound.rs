@@ -273,5 +273,6 @@ pub fn fleet_client(fleet: &Fleet, connect: Option<&str>, config: Option<&std::p
         config: config.map(std::path::Path::to_path_buf),
         connect_timeout: stmr_net::DEFAULT_CONNECT_TIMEOUT,
         link_limit: stmr_net::LINK_LIMIT_HZ,
+        frame_limit: None,
     }
 }

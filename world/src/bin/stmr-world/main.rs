@@ -131,7 +131,11 @@ async fn start(args: Args) -> anyhow::Result<()> {
     }
     let scenario = args.scenario.load(&[])?;
     let swarm = args.zenoh.swarm()?;
-    let session = args.zenoh.open(Mode::Client).await?;
+    let mut zenoh = args.zenoh.clone();
+    if zenoh.mode == Some(Mode::Router) {
+        zenoh.frame_limit.get_or_insert(stmr_net::WORLD_ROUTER_FRAME_HZ.min(zenoh.link_limit));
+    }
+    let session = zenoh.open(Mode::Client).await?;
     let base = PathBuf::from("runs").join(format!("{}-{}", scenario.name, scenario.seed));
     let out =
         stmr_rundir::output::recording_dir(args.out.as_deref(), &base, args.force).map_err(|e| anyhow!("--out {e}"))?;
