@@ -15,7 +15,8 @@ use crate::msg::{AttentionReport, ClockTick, CmdMsg, DropCounts, FrameMsg, Pose,
 /// 5: attention edges carry `feedback` (the magnitude of the term taken from the neighbour);
 /// scenarios carry `[monitor]` (which edge weight the graphs use).
 /// 6: scenarios carry `[camera]` and `render.flow` may be `image` (flow measured on images).
-/// 7: scenarios carry `initial.min_separation` and `[contact]` (bodies that cannot overlap).
+/// 7: scenarios carry `initial.min_separation`, `[contact]` (bodies that cannot overlap) and an
+/// initial speed per explicit pose.
 pub const PROTOCOL_VERSION: u8 = 7;
 
 /// Largest payload accepted, version byte included (1 MiB: a pose frame of ~16 000 agents).

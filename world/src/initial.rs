@@ -41,7 +41,7 @@ pub fn initial_poses(scenario: &Scenario, seed: u64) -> Vec<Pose> {
     let mut placed: Vec<(f64, f64)> = Vec::with_capacity(scenario.agents as usize);
     (0..scenario.agents)
         .map(|agent| {
-            let (x, y, theta) = match i.kind {
+            let (x, y, theta, v) = match i.kind {
                 InitialKind::Square => {
                     let h = 0.5 * i.side;
                     let mut draw = || (i.center_x + rng.random_range(-h..h), i.center_y + rng.random_range(-h..h));
@@ -52,14 +52,14 @@ pub fn initial_poses(scenario: &Scenario, seed: u64) -> Vec<Pose> {
                         Headings::Aligned => wrap_angle(i.theta),
                         Headings::Spread => wrap_angle(i.theta + rng.random_range(-i.spread..=i.spread)),
                     };
-                    (x, y, theta)
+                    (x, y, theta, scenario.speed)
                 }
                 InitialKind::Poses => {
                     let p = i.poses[agent as usize];
-                    (p.x, p.y, wrap_angle(p.theta))
+                    (p.x, p.y, wrap_angle(p.theta), p.v.unwrap_or(scenario.speed))
                 }
             };
-            Pose { agent, tick: 0, stamp: 0.0, x, y, theta, v: scenario.speed, omega: 0.0 }
+            Pose { agent, tick: 0, stamp: 0.0, x, y, theta, v, omega: 0.0 }
         })
         .collect()
 }
@@ -150,5 +150,16 @@ mod tests {
         let poses = "name = \"i\"\nagents = 2\n[initial]\nkind = \"poses\"\nmin_separation = 0.5\nposes = [{ x = 0.0, y = 0.0, theta = 0.0 }, { x = 0.3, y = 0.0, theta = 0.0 }]\n";
         let e = Scenario::from_toml_str(poses, "i.toml").unwrap_err();
         assert!(e.to_string().contains("agents 0 and 1 start closer"), "{e}");
+    }
+
+    #[test]
+    fn an_explicit_pose_may_carry_its_own_initial_speed() {
+        let text = "name = \"i\"\nagents = 2\nspeed = 0.1\n[initial]\nkind = \"poses\"\nposes = [{ x = 0.0, y = 0.0, theta = 0.0, v = 0.05 }, { x = 1.0, y = 0.0, theta = 0.0 }]\n";
+        let s = Scenario::from_toml_str(text, "i.toml").unwrap();
+        let p = initial_poses(&s, 1);
+        assert_eq!((p[0].v, p[1].v), (0.05, 0.1));
+        let fast = text.replace("v = 0.05", "v = 0.5");
+        let e = Scenario::from_toml_str(&fast, "i.toml").unwrap_err();
+        assert!(e.to_string().contains("outside [0, limits.v_max"), "{e}");
     }
 }

@@ -188,6 +188,9 @@ pub struct InitialPose {
     pub x: f64,
     pub y: f64,
     pub theta: f64,
+    /// Initial forward speed (m/s); `None`: the scenario's `speed`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub v: Option<f64>,
 }
 
 /// Which controller, and its parameters. Each field is used by the kinds named in its doc.
@@ -761,6 +764,12 @@ impl Scenario {
                 }
                 if i.poses.iter().any(|p| !(p.x.is_finite() && p.y.is_finite() && p.theta.is_finite())) {
                     return Err(Invalid::new("initial.poses", "every x, y, theta must be finite"));
+                }
+                if let Some(v) = i.poses.iter().filter_map(|p| p.v).find(|v| !(0.0..=self.limits.v_max).contains(v)) {
+                    return Err(Invalid::new(
+                        "initial.poses",
+                        format!("a pose's v = {v} m/s is outside [0, limits.v_max = {}]", self.limits.v_max),
+                    ));
                 }
                 for (a, p) in i.poses.iter().enumerate() {
                     if let Some(b) = i.poses[..a].iter().position(|q| (p.x - q.x).hypot(p.y - q.y) < d) {

@@ -78,6 +78,14 @@ impl Suite {
         let mut s = scenarios::load(Some("paper-comp-a"), &self.shorten(), None)?;
         s.overrides.clear();
         s.controller = Controller { kind, ..Controller::default() };
+        // "The C-S agents have varying initial velocity": speeds from ½ to 3⁄2 of the others',
+        // in id order (the other laws drive at constant speed).
+        if kind == ControllerKind::CuckerSmale {
+            let last = s.initial.poses.len().saturating_sub(1).max(1) as f64;
+            for (k, p) in s.initial.poses.iter_mut().enumerate() {
+                p.v = Some(s.speed * (0.5 + k as f64 / last));
+            }
+        }
         s.name = format!("paper-compare-{}", kind.name());
         finish(s, "paper-comp-a")
     }
@@ -152,6 +160,11 @@ mod tests {
         let c = full.compare(ControllerKind::MaWfi).unwrap();
         assert!((0..17).all(|i| c.controller_of(i).kind == ControllerKind::MaWfi));
         assert_eq!(c.initial, a.initial);
+        // Cucker–Smale's agents start at varying speeds, ½ to 3⁄2 of the scenario's.
+        let cs = full.compare(ControllerKind::CuckerSmale).unwrap();
+        let speeds: Vec<f64> = cs.initial.poses.iter().map(|p| p.v.unwrap()).collect();
+        assert_eq!((speeds[0], speeds[16]), (0.5 * cs.speed, 1.5 * cs.speed));
+        assert!(speeds.windows(2).all(|w| w[1] > w[0]));
         let k = full.connectivity(ControllerKind::CuckerSmale).unwrap();
         assert_eq!((k.agents, k.controller.gain()), (50, ControllerKind::CuckerSmale.default_gain()));
         let t = full.turtlebot(ControllerKind::StmrCamouflage, 4).unwrap();

@@ -353,13 +353,13 @@ fn compare(runs: &Runs) -> Vec<Claim> {
     let growth = swarm_radius(&stmr.final_positions()) / swarm_radius(&stmr.positions(0)).max(1e-9);
     let (v0, v1) = vic.first_last();
     let drift = wrap_angle(v1.mean_heading - v0.mean_heading);
-    let velocity_spread = |r: &RunData| {
-        let last = r.poses.last().cloned().unwrap_or_default();
-        let vel: Vec<(f64, f64)> = last.iter().map(|p| (p.v * p.theta.cos(), p.v * p.theta.sin())).collect();
+    let velocity_spread = |poses: Option<&Vec<stmr_proto::Pose>>| {
+        let vel: Vec<(f64, f64)> =
+            poses.into_iter().flatten().map(|p| (p.v * p.theta.cos(), p.v * p.theta.sin())).collect();
         let m = centroid(&vel);
         vel.iter().map(|v| (v.0 - m.0).hypot(v.1 - m.1)).fold(0.0, f64::max)
     };
-    let cs_spread = velocity_spread(cs);
+    let (cs_start, cs_spread) = (velocity_spread(cs.poses.first()), velocity_spread(cs.poses.last()));
     let p_wfi = final_polarisation(wfi);
     let mut out = vec![
         Claim::new(
@@ -409,8 +409,8 @@ fn compare(runs: &Runs) -> Vec<Claim> {
         fig,
         "Cucker–Smale agents converge to an equilibrium velocity.",
         "largest deviation of an agent's velocity from the mean velocity at the end ≤ 0.01 m/s",
-        format!("largest velocity deviation {cs_spread:.4} m/s"),
-        &[("velocity_spread", cs_spread)],
+        format!("largest velocity deviation {cs_spread:.4} m/s (at the start, with speeds ½ to 3⁄2 of the others': {cs_start:.4} m/s)"),
+        &[("velocity_spread", cs_spread), ("velocity_spread_start", cs_start)],
         cs_spread <= 0.01,
     ));
     out
