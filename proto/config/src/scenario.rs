@@ -68,7 +68,7 @@ pub struct Scenario {
 /// headings and commands unchanged: robots that drive into each other slide along each other
 /// (the component of their motion into the other is lost). With an arena, a disc that would
 /// cross a wall is held against it.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Contact {
     pub enabled: bool,
@@ -77,12 +77,6 @@ pub struct Contact {
     /// The arena's width and height (m), centred on the initial square's centre; 0 for no walls.
     pub arena_width: f64,
     pub arena_height: f64,
-}
-
-impl Default for Contact {
-    fn default() -> Self {
-        Self { enabled: false, radius: None, arena_width: 0.0, arena_height: 0.0 }
-    }
 }
 
 /// What the monitor (and every report of the run) computes its graphs from.
