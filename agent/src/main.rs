@@ -11,7 +11,7 @@ use stmr_config::cli::ScenarioArgs;
 use stmr_net::{Mode, ZenohArgs, init_logging, seconds, shutdown_signal};
 
 #[derive(Debug, Parser)]
-#[command(name = "stmr-agent", version, about = "One STMR agent process")]
+#[command(name = "stmr-agent", version, about = "One STMR agent process", after_help = stmr_net::docs::AFTER_HELP)]
 struct Args {
     /// This agent's id (0..N−1).
     #[arg(long)]

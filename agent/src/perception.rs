@@ -84,9 +84,13 @@ fn flow_with(form: FlowForm, viewer: &Body, va: (f64, f64), target: &Body, vb: (
             -viewer.omega + (ex * (vqx - vax) + ey * (vqy - vay)) / range
         }
         FlowForm::Printed => {
-            // Eq. 2 as printed, with the world bearing β: −θ̇_a − μθ̇_b + μ{Δẋ sin β − Δẏ cos β}.
+            // Eq. 2 as printed: −θ̇_a − μθ̇_b + μ{Δẋ sin γ − Δẏ cos γ}, γ the body azimuth
+            // β − θ_a beside world-frame velocities (the frames mixed as in the paper).
             let mu = 1.0 / range;
-            -viewer.omega - mu * target.omega - mu * (ex * (vbx - vax) + ey * (vby - vay))
+            let (sa, ca) = viewer.theta.sin_cos();
+            let (sb, cb) = (-ex, ey); // sin β, cos β
+            let (sg, cg) = (sb * ca - cb * sa, cb * ca + sb * sa);
+            -viewer.omega - mu * target.omega + mu * ((vbx - vax) * sg - (vby - vay) * cg)
         }
     }
 }

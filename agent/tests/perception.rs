@@ -130,6 +130,29 @@ fn neighbour_on_the_left_of_a_translating_viewer_moves_backwards_ccw() {
 }
 
 #[test]
+fn printed_form_is_eq_2_literally_body_azimuth_and_target_spin() {
+    // Viewer heading +y at 0.1 m/s; a static neighbour 1 m to its left, at body γ = +π/2 and
+    // world bearing β = π. Eq. 2 as printed: μ{Δẋ sin γ − Δẏ cos γ} = (0·1 − (−0.1)·0) = 0
+    // (with β in place of γ it would be −0.1). The physical flow is +v/r as for any heading.
+    let viewer = pose(0, 0.0, 0.0, FRAC_PI_2, 0.1, 0.0);
+    let left = pose(1, -1.0, 0.0, 0.0, 0.0, 0.0);
+    let flow = |form, target: Pose| {
+        let mut point = Panorama::new(&render(RenderModel::Point, 360, 0.0, form));
+        point.render(&viewer, &[viewer, target]);
+        point.samples()[0]
+    };
+    let printed = flow(FlowForm::Printed, left);
+    assert!((printed.gamma - FRAC_PI_2).abs() < 1e-15);
+    assert!(printed.flow.abs() < 1e-15, "{printed:?}");
+    assert!((flow(FlowForm::Physical, left).flow - 0.1).abs() < 1e-15);
+    // −μθ̇_b: a target 2 m away turning at 0.5 rad/s adds −0.25 to the printed flow; the
+    // physical flow of its centre does not see the spin.
+    let spinning = pose(1, -2.0, 0.0, 0.0, 0.0, 0.5);
+    assert!((flow(FlowForm::Printed, spinning).flow + 0.25).abs() < 1e-15);
+    assert!((flow(FlowForm::Physical, spinning).flow - 0.05).abs() < 1e-15);
+}
+
+#[test]
 fn disc_model_tends_to_the_point_model_as_the_radius_vanishes() {
     let mut rng = ChaCha8Rng::seed_from_u64(8);
     let half_pixel = PI / 360.0;

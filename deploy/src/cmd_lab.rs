@@ -48,6 +48,10 @@ pub struct BenchArgs {
     /// Run every case secured, as `stmr up --secure` (to measure what TLS and access control cost).
     #[arg(long)]
     secure: bool,
+    /// TCP port on 127.0.0.1 of the routers of the floor and of every run (one after another)
+    /// [default: a free one each time].
+    #[arg(long)]
+    port: Option<u16>,
     /// Directory of the runs and the report [default: runs/bench/, or the first free
     /// runs/bench-run<k>/]. An earlier bench there is not replaced without --force.
     #[arg(long)]
@@ -269,6 +273,7 @@ async fn bench_cmd(args: BenchArgs, out: PathBuf) -> anyhow::Result<()> {
         seconds: args.seconds.unwrap_or(20.0),
         topology: args.router,
         secure: args.secure,
+        port: args.port,
     };
     let json = args.json;
     if let Some(minutes) = args.soak {

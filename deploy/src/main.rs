@@ -25,7 +25,12 @@ macro_rules! out {
 }
 
 #[derive(Debug, Parser)]
-#[command(name = "stmr", version, about = "Small-target motion reactive (STMR) robot swarm")]
+#[command(
+    name = "stmr",
+    version,
+    about = "Small-target motion reactive (STMR) robot swarm",
+    after_help = stmr_net::docs::AFTER_HELP
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -63,8 +68,12 @@ fn main() -> std::process::ExitCode {
     if let Some(code) = stmr_net::docs::generate::<Cli>() {
         return code;
     }
-    stmr_net::init_logging();
     let cli = Cli::parse();
+    if matches!(cli.command, Command::Bench(_)) {
+        stmr_net::init_quiet_logging();
+    } else {
+        stmr_net::init_logging();
+    }
     let result = match cli.command {
         Command::Sim(args) => cmd_run::sim(&args),
         Command::Sweep(args) => cmd_run::sweep_cmd(&args),

@@ -88,6 +88,63 @@ pub struct LinePlot {
     pub series: Vec<Series>,
 }
 
+/// A measure over one swept parameter: its mean at each grid value, points marked, with its
+/// interval shaded grey and clipped to the values the measure can take; x on a log scale for a
+/// log-spaced grid.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct IntervalPlot {
+    pub title: String,
+    pub x_label: String,
+    pub y_label: String,
+    /// (x, mean, low, high) at each grid value.
+    pub points: Vec<(f64, f64, f64, f64)>,
+    /// The values the measure can take (e.g. (0, 1) for polarisation, (1, ∞) for groups).
+    pub range: (f64, f64),
+    pub log_x: bool,
+}
+
+/// Whether the positive grid `xs` is closer to log spacing (1, 3, 10, 30) than to linear.
+#[must_use]
+pub fn log_spaced(xs: &[f64]) -> bool {
+    if xs.len() < 3 || xs.iter().any(|x| !(x.is_finite() && *x > 0.0)) {
+        return false;
+    }
+    let spread = |v: Vec<f64>| {
+        let d: Vec<f64> = v.windows(2).map(|w| w[1] - w[0]).collect();
+        let m = d.iter().sum::<f64>() / d.len() as f64;
+        let var = d.iter().map(|x| (x - m).powi(2)).sum::<f64>() / d.len() as f64;
+        if m.abs() > 0.0 { var.sqrt() / m.abs() } else { f64::INFINITY }
+    };
+    let (lo, hi) = xs.iter().fold((f64::INFINITY, 0.0f64), |(a, b), &x| (a.min(x), b.max(x)));
+    hi / lo >= 10.0 && spread(xs.iter().map(|x| x.log10()).collect()) < spread(xs.to_vec())
+}
+
+/// An [`IntervalPlot`] as PNG and SVG.
+pub fn interval_plot(plot: &IntervalPlot, png: &Path, svg: &Path) -> Result<(), PlotError> {
+    let x = |v: f64| if plot.log_x { v.log10() } else { v };
+    let (lo, hi) = plot.range;
+    let clip = |v: f64| v.clamp(lo, hi);
+    let mean: Vec<(f64, f64)> = plot.points.iter().map(|p| (x(p.0), p.1)).collect();
+    let mut series = PreparedSeries::new("mean", &mean, Kind::Line);
+    for w in plot.points.windows(2) {
+        let (a, b) = (w[0], w[1]);
+        if [a.2, a.3, b.2, b.3].iter().all(|v| v.is_finite()) {
+            series.band.push([(x(a.0), clip(a.2)), (x(b.0), clip(b.2)), (x(b.0), clip(b.3)), (x(a.0), clip(a.3))]);
+        }
+    }
+    let fig = Figure {
+        title: &plot.title,
+        x_label: &plot.x_label,
+        y_label: &plot.y_label,
+        series: vec![series],
+        kind: Kind::Line,
+        walls: None,
+        markers: true,
+        log_x: plot.log_x,
+    };
+    render_one(&fig, png, svg)
+}
+
 /// One agent's x–y path in metres.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct Trajectory {
@@ -107,8 +164,9 @@ pub enum Panel {
     Line(LinePlot),
     /// A piecewise-constant signal (see [`step_plot`]).
     Step(LinePlot),
-    /// x–y trajectories in metres with equal aspect (see [`trajectory_plot`]).
-    Trajectories { title: String, paths: Vec<Trajectory> },
+    /// x–y trajectories in metres with equal aspect (see [`trajectory_plot`]); `walls`, the
+    /// lower-left and upper-right corners of an arena drawn as a black outline.
+    Trajectories { title: String, paths: Vec<Trajectory>, walls: Option<[(f64, f64); 2]> },
 }
 
 /// Time series (λ₂(G), λ₂(G∪), work, polarisation, headings, …) as lines.
@@ -125,7 +183,7 @@ pub fn step_plot(plot: &LinePlot, png: &Path, svg: &Path) -> Result<(), PlotErro
 /// x–y trajectories in metres with equal aspect; start marked with a hollow circle, final
 /// position with a filled one.
 pub fn trajectory_plot(title: &str, paths: &[Trajectory], png: &Path, svg: &Path) -> Result<(), PlotError> {
-    render_one(&Figure::trajectories(title, paths), png, svg)
+    render_one(&Figure::trajectories(title, paths, None), png, svg)
 }
 
 /// Several panels in one figure, `columns` per row, under a common `title`; each panel is
@@ -138,7 +196,7 @@ pub fn grid_plot(title: &str, panels: &[Panel], columns: usize, png: &Path, svg:
         .map(|p| match p {
             Panel::Line(plot) => Figure::from_line_plot(plot, Kind::Line),
             Panel::Step(plot) => Figure::from_line_plot(plot, Kind::Step),
-            Panel::Trajectories { title, paths } => Figure::trajectories(title, paths),
+            Panel::Trajectories { title, paths, walls } => Figure::trajectories(title, paths, *walls),
         })
         .collect();
     let (cols, rows_u32) = (u32::try_from(columns).unwrap_or(1), u32::try_from(rows).unwrap_or(1));
@@ -283,10 +341,16 @@ struct Figure<'a> {
     y_label: &'a str,
     series: Vec<PreparedSeries<'a>>,
     kind: Kind,
+    /// An arena's corners (trajectories).
+    walls: Option<[(f64, f64); 2]>,
+    /// Mark every point with a dot.
+    markers: bool,
+    /// x holds log₁₀ of the values: label the ticks with the values.
+    log_x: bool,
 }
 
 impl<'a> Figure<'a> {
-    fn trajectories(title: &'a str, paths: &'a [Trajectory]) -> Self {
+    fn trajectories(title: &'a str, paths: &'a [Trajectory], walls: Option<[(f64, f64); 2]>) -> Self {
         Figure {
             title,
             x_label: "x (m)",
@@ -296,6 +360,9 @@ impl<'a> Figure<'a> {
                 .map(|t| PreparedSeries::new(&t.label, &t.points, Kind::Trajectory).with_band(&t.points, &t.band))
                 .collect(),
             kind: Kind::Trajectory,
+            walls,
+            markers: false,
+            log_x: false,
         }
     }
 
@@ -306,6 +373,9 @@ impl<'a> Figure<'a> {
             y_label: &plot.y_label,
             series: plot.series.iter().map(|s| PreparedSeries::new(&s.label, &s.points, kind)).collect(),
             kind,
+            walls: None,
+            markers: false,
+            log_x: false,
         }
     }
 
@@ -313,7 +383,8 @@ impl<'a> Figure<'a> {
         let mut x = (f64::INFINITY, f64::NEG_INFINITY);
         let mut y = (f64::INFINITY, f64::NEG_INFINITY);
         let band = self.series.iter().flat_map(|s| s.band.iter().flatten().copied());
-        for (px, py) in self.series.iter().flat_map(|s| s.points()).chain(band) {
+        let walls = self.walls.into_iter().flatten();
+        for (px, py) in self.series.iter().flat_map(|s| s.points()).chain(band).chain(walls) {
             x = (x.0.min(px), x.1.max(px));
             y = (y.0.min(py), y.1.max(py));
         }
@@ -475,7 +546,18 @@ fn draw_figure<DB: DrawingBackend>(
             tick_label(on_axis(*v, yr))
         }
     };
-    let x_fmt = |v: &f64| tick_label(on_axis(*v, xr));
+    let x_fmt = |v: &f64| {
+        if fig.log_x {
+            // Only ticks at round values (1, 2, 3 or 5 times a power of ten) get a label.
+            let value = 10f64.powf(*v);
+            let round = significant(value, 1);
+            let mantissa = round / 10f64.powf(round.abs().log10().floor());
+            let nice = [1.0, 2.0, 3.0, 5.0].iter().any(|m| (mantissa - m).abs() < 1e-9);
+            if nice && (value - round).abs() <= 0.01 * round.abs() { tick_label(round) } else { String::new() }
+        } else {
+            tick_label(on_axis(*v, xr))
+        }
+    };
     let mut mesh = chart.configure_mesh();
     mesh.x_desc(fig.x_label)
         .y_desc(fig.y_label)
@@ -491,6 +573,10 @@ fn draw_figure<DB: DrawingBackend>(
     }
     mesh.draw().map_err(e)?;
 
+    if let Some([(x0, y0), (x1, y1)]) = fig.walls {
+        let outline = vec![(x0, y0), (x1, y0), (x1, y1), (x0, y1), (x0, y0)];
+        chart.draw_series(std::iter::once(PathElement::new(outline, BLACK.stroke_width(2)))).map_err(e)?;
+    }
     let band_color = RGBColor(212, 212, 212);
     for s in &fig.series {
         chart.draw_series(s.band.iter().map(|q| Polygon::new(q.to_vec(), band_color.filled()))).map_err(e)?;
@@ -525,7 +611,7 @@ fn draw_figure<DB: DrawingBackend>(
             }
         }
         // A single finite point has no line: mark it so it is visible.
-        if fig.kind != Kind::Trajectory && s.segments.iter().all(|seg| seg.len() == 1) {
+        if fig.markers || (fig.kind != Kind::Trajectory && s.segments.iter().all(|seg| seg.len() == 1)) {
             chart.draw_series(s.points().map(|p| Circle::new(p, 3, color.filled()))).map_err(e)?;
         }
     }
@@ -547,6 +633,18 @@ fn draw_figure<DB: DrawingBackend>(
 /// tick grid (a tick at −2.2e−16 on a 0…1 axis).
 fn on_axis(v: f64, range: (f64, f64)) -> f64 {
     if v.abs() <= 1e-9 * (range.1 - range.0).abs() { 0.0 } else { v }
+}
+
+/// `v` rounded to `digits` significant digits.
+fn significant(v: f64, digits: i32) -> f64 {
+    if v == 0.0 || !v.is_finite() {
+        return v;
+    }
+    // A decimal exponent of a finite f64 is within ±400.
+    #[allow(clippy::cast_possible_truncation)]
+    let magnitude = v.abs().log10().floor() as i32;
+    let scale = 10f64.powi(digits - 1 - magnitude);
+    (v * scale).round() / scale
 }
 
 /// Compact tick label: up to 4 significant decimals, no trailing zeros, no "-0".
@@ -599,6 +697,71 @@ mod tests {
                 },
             ],
         }
+    }
+
+    /// The text elements of an SVG (tick labels, titles).
+    fn svg_texts(svg: &Path) -> Vec<String> {
+        let s = std::fs::read_to_string(svg).unwrap();
+        s.split("<text")
+            .skip(1)
+            .filter_map(|t| Some(t.split_once('>')?.1.split_once("</text>")?.0.trim().to_owned()))
+            .collect()
+    }
+
+    #[test]
+    fn log_spacing_is_told_from_linear() {
+        assert!(log_spaced(&[0.01, 0.03, 0.1, 0.3, 1.0]));
+        assert!(log_spaced(&[20.0, 100.0, 1000.0]));
+        assert!(!log_spaced(&[0.5, 1.0, 1.5, 2.0]));
+        assert!(!log_spaced(&[1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0, 10.0, 11.0]));
+        assert!(!log_spaced(&[0.0, 1.0, 10.0]));
+        assert!(!log_spaced(&[1.0, 10.0]));
+    }
+
+    #[test]
+    fn an_interval_is_a_band_clipped_to_the_measures_range_on_a_log_axis() {
+        let dir = tempfile::tempdir().unwrap();
+        let (png, svg) = (dir.path().join("i.png"), dir.path().join("i.svg"));
+        // Polarisation over a log grid of gains, intervals reaching below 0 and above 1.
+        let plot = IntervalPlot {
+            title: "polarisation over K".into(),
+            x_label: "K (log scale)".into(),
+            y_label: "polarisation".into(),
+            points: vec![(0.01, 0.2, -0.3, 0.7), (0.1, 0.5, 0.1, 0.9), (1.0, 0.9, 0.6, 1.4)],
+            range: (0.0, 1.0),
+            log_x: true,
+        };
+        interval_plot(&plot, &png, &svg).unwrap();
+        check(&png, &svg, &["polarisation over K", "K (log scale)"]);
+        let texts = svg_texts(&svg);
+        // No tick below 0 or above about 1 (the padding), and the x ticks read as values.
+        let numbers: Vec<f64> = texts.iter().filter_map(|t| t.trim().parse::<f64>().ok()).collect();
+        assert!(numbers.iter().all(|v| *v >= 0.0), "{texts:?}");
+        assert!(texts.iter().any(|t| t == "0.1") && texts.iter().any(|t| t == "0.01"), "{texts:?}");
+        assert!(!texts.iter().any(|t| t == "0.0158"), "log ticks at round values only: {texts:?}");
+        // The mean's points are marked: one circle per point.
+        let svg_text = std::fs::read_to_string(&svg).unwrap();
+        assert!(svg_text.matches("<circle").count() >= 3, "{svg_text}");
+    }
+
+    #[test]
+    fn a_heat_map_has_a_colour_bar_with_its_ends() {
+        let dir = tempfile::tempdir().unwrap();
+        let (png, svg) = (dir.path().join("h.png"), dir.path().join("h.svg"));
+        let map = HeatMap {
+            title: "groups".into(),
+            x_label: "K".into(),
+            y_label: "N".into(),
+            xs: vec!["0.1".into(), "1".into()],
+            ys: vec!["20".into()],
+            values: vec![vec![2.0, 7.0]],
+            range: Some((0.0, 10.0)),
+        };
+        heat_map(&map, &png, &svg).unwrap();
+        let texts = svg_texts(&svg);
+        // Cells with three decimals; the bar's ticks span the range.
+        assert!(texts.iter().any(|t| t == "2.000") && texts.iter().any(|t| t == "7.000"), "{texts:?}");
+        assert!(texts.iter().any(|t| t == "0") && texts.iter().any(|t| t == "10"), "{texts:?}");
     }
 
     #[test]
@@ -679,8 +842,12 @@ mod tests {
         let panels = vec![
             Panel::Line(sample_plot()),
             Panel::Step(sample_plot()),
-            Panel::Trajectories { title: "with band".into(), paths: vec![banded.clone()] },
-            Panel::Trajectories { title: "two".into(), paths: vec![banded, Trajectory::default()] },
+            Panel::Trajectories { title: "with band".into(), paths: vec![banded.clone()], walls: None },
+            Panel::Trajectories {
+                title: "two".into(),
+                paths: vec![banded, Trajectory::default()],
+                walls: Some([(-2.0, -2.0), (2.0, 2.0)]),
+            },
             Panel::Line(LinePlot { title: "fifth".into(), ..LinePlot::default() }),
         ];
         grid_plot("Grid title", &panels, 3, &png, &svg).unwrap();
@@ -774,6 +941,9 @@ fn paint_heat_map<DB: DrawingBackend>(map: &HeatMap, root: DrawingArea<DB, Shift
     let text = FIGURE_TEXT;
     let area = root.margin(10, 0, 0, 0).titled(&map.title, (FONT_FAMILY, text.title).into_font()).map_err(e)?;
     let area = area.margin(6, 10, 10, 30);
+    // The cells on the left, the colour bar on the right.
+    let (w, _) = area.dim_in_pixel();
+    let (area, bar) = area.split_horizontally(w.saturating_sub(COLOUR_BAR_PX));
     let (nx, ny) = (map.xs.len().max(1), map.ys.len().max(1));
     let finite: Vec<f64> = map.values.iter().flatten().copied().filter(|v| v.is_finite()).collect();
     let (lo, hi) = map.range.unwrap_or_else(|| {
@@ -814,7 +984,7 @@ fn paint_heat_map<DB: DrawingBackend>(map: &HeatMap, root: DrawingArea<DB, Shift
             chart
                 .draw_series(std::iter::once(Rectangle::new([(x, y), (x + 1.0, y + 1.0)], fill.filled())))
                 .map_err(e)?;
-            let shown = if v.is_finite() { tick_label(*v) } else { "–".to_owned() };
+            let shown = if v.is_finite() { cell_label(*v) } else { "–".to_owned() };
             let light = v.is_finite() && (v - lo) / (hi - lo) < 0.6;
             let colour = if light { WHITE } else { BLACK };
             let style =
@@ -825,5 +995,44 @@ fn paint_heat_map<DB: DrawingBackend>(map: &HeatMap, root: DrawingArea<DB, Shift
             chart.draw_series(std::iter::once(Text::new(shown, (x + 0.5, y + 0.5), style))).map_err(e)?;
         }
     }
+    // The colour bar: the scale from lo (bottom) to hi (top) beside the cells, with value ticks;
+    // drawn in pixels, its height that of the cells (the chart's bottom 50 px hold the x labels).
+    let (_, h) = bar.dim_in_pixel();
+    let (top, bottom) = (0i32, i32::try_from(h).unwrap_or(i32::MAX).saturating_sub(50));
+    let (left, right) = (16i32, 40i32);
+    let steps = 64;
+    for k in 0..steps {
+        let y = |f: i32| bottom - (bottom - top) * f / steps;
+        let colour = scale_colour((f64::from(k) + 0.5) / f64::from(steps));
+        bar.draw(&Rectangle::new([(left, y(k + 1)), (right, y(k))], colour.filled())).map_err(e)?;
+    }
+    bar.draw(&Rectangle::new([(left, top), (right, bottom)], BLACK.mix(0.5).stroke_width(1))).map_err(e)?;
+    let ticks = 5;
+    for k in 0..=ticks {
+        let f = f64::from(k) / f64::from(ticks);
+        let y = bottom - ((f64::from(bottom - top)) * f).round() as i32;
+        bar.draw(&PathElement::new(vec![(right, y), (right + 5, y)], BLACK.stroke_width(1))).map_err(e)?;
+        let label = tick_label(on_axis(significant(lo + f * (hi - lo), 3), (lo, hi)));
+        let style = (FONT_FAMILY, text.label).into_font().color(&BLACK).pos(plotters::style::text_anchor::Pos::new(
+            plotters::style::text_anchor::HPos::Left,
+            plotters::style::text_anchor::VPos::Center,
+        ));
+        bar.draw(&Text::new(label, (right + 9, y), style)).map_err(e)?;
+    }
     Ok(())
+}
+
+/// Width of a heat map's colour bar with its labels (px).
+const COLOUR_BAR_PX: u32 = 130;
+
+/// A heat map cell's value: three decimals below 10, fewer above.
+fn cell_label(v: f64) -> String {
+    let a = v.abs();
+    if a < 10.0 {
+        format!("{v:.3}")
+    } else if a < 1000.0 {
+        format!("{v:.1}")
+    } else {
+        format!("{v:.0}")
+    }
 }

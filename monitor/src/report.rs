@@ -201,14 +201,24 @@ fn plots(r: &Recomputed, agent: AgentId, dir: &Path) -> Result<Vec<(String, Stri
             band: Vec::new(),
         })
         .collect();
-    save("trajectories", &format!("Trajectories — {name}"), Kind::Paths, None, Some(&trajectories))?;
+    save("trajectories", &format!("Trajectories (○ start, ● end) — {name}"), Kind::Paths, None, Some(&trajectories))?;
     let headings: Vec<Series> = r
         .paths
         .iter()
         .enumerate()
-        .map(|(i, p)| Series { label: format!("agent {i}"), points: p.iter().map(|&(t, _, _, th)| (t, th)).collect() })
+        .map(|(i, p)| {
+            // Unwrapped, as the paper's Fig. sim1b: a wrapped heading would jump across the plot at ±π.
+            let theta = stmr_proto::unwrap_angles(&p.iter().map(|&(_, _, _, th)| th).collect::<Vec<_>>());
+            Series { label: format!("agent {i}"), points: p.iter().map(|&(t, ..)| t).zip(theta).collect() }
+        })
         .collect();
-    save("headings", "Headings", Kind::Line, Some(&line("Heading of every agent", "heading θ (rad)", headings)), None)?;
+    save(
+        "headings",
+        "Headings",
+        Kind::Line,
+        Some(&line("Heading of every agent (unwrapped)", "heading θ, unwrapped (rad)", headings)),
+        None,
+    )?;
     let mut points: Vec<(f64, f64)> = r.signal.iter().filter_map(|&(t, tg)| tg.map(|x| (t, f64::from(x)))).collect();
     // Hold the last target until the end of the run.
     if let (Some(&(_, y)), Some(end)) = (points.last(), r.rows.last()) {

@@ -38,6 +38,23 @@ pub fn wrap_angle(a: f64) -> f64 {
     if r <= -PI { r + TAU } else { r }
 }
 
+/// A sequence of wrapped angles unwrapped: each step taken as the difference in (−π, π], so a
+/// heading that turns on keeps growing instead of jumping at ±π.
+#[must_use]
+pub fn unwrap_angles(angles: &[f64]) -> Vec<f64> {
+    let mut out = Vec::with_capacity(angles.len());
+    let Some(&first) = angles.first() else {
+        return out;
+    };
+    let mut acc = first;
+    out.push(acc);
+    for w in angles.windows(2) {
+        acc += wrap_angle(w[1] - w[0]);
+        out.push(acc);
+    }
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::wrap_angle;

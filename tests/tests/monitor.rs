@@ -20,6 +20,9 @@ fn once(endpoint: &str) -> serde_json::Value {
 #[test]
 fn the_monitor_answers_python_and_survives_being_killed_and_restarted() {
     let _serial = serial();
+    // Before the run starts: on a fresh machine this installs the Python environment, which can
+    // take longer than the run lasts.
+    let interpreter = python();
     let tmp = tempfile::tempdir().unwrap();
     let port = free_port();
     let endpoint = format!("tcp/127.0.0.1:{port}");
@@ -51,7 +54,6 @@ fn the_monitor_answers_python_and_survives_being_killed_and_restarted() {
     assert_eq!(snap["since_tick"].as_u64(), Some(0), "{snap}");
 
     // The queryable, from Python.
-    let interpreter = python();
     let python = || {
         let script = concat!(env!("CARGO_MANIFEST_DIR"), "/python/query_report.py");
         let o = Command::new(&interpreter).arg(script).arg(&endpoint).output().unwrap();

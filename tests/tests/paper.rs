@@ -95,9 +95,10 @@ fn the_quick_paper_suite_writes_every_figure_and_a_claims_table_that_agrees_with
     // verdict) but counted by the as-written criterion that replaces it, right below it.
     let current: Vec<&Value> = claims.iter().filter(|c| c["revised"].is_null()).collect();
     assert_eq!(table["total"].as_u64().unwrap() as usize, current.len());
-    // 30 claims, the 6 about the interaction graphs once more under the feedback weighting, and
-    // the 5 about the Turtlebots once more on the trials with camera perception.
-    assert_eq!(current.len(), 30 + 6 + 5, "the paper's claims");
+    // 36 claims, the 7 about the interaction graphs once more under the feedback weighting, the
+    // 5 about the Turtlebots once more on the trials with camera perception, and the 8 of the
+    // sim1 runs once more with the flow of Eq. 2 as printed.
+    assert_eq!(current.len(), 36 + 7 + 5 + 8, "the paper's claims");
     let reproduced = current.iter().filter(|c| c["reproduced"] == true).count();
     assert_eq!(table["reproduced"].as_u64().unwrap() as usize, reproduced);
     let first = claims.iter().filter(|c| c["replaces"].is_null()).filter(|c| c["reproduced"] == true).count();
@@ -137,6 +138,9 @@ fn the_quick_paper_suite_writes_every_figure_and_a_claims_table_that_agrees_with
         ("where-consensus", "| pursuit gain K \\ initial heading spread s (rad) |"),
         ("where-consensus-dwell", "| dwell bound N̄ₐ (s) \\ speed v (m/s) |"),
         ("where-bounded", "| pursuit gain K \\ agents N |"),
+        ("where-vicsek", "| gain K_v (1/s) \\ radius R (m) |"),
+        ("where-turtlebot-pursuit", "| pursuit gain K \\ sensing latency (s) |"),
+        ("where-turtlebot-camouflage", "| camouflage gain K_mc \\ sensing latency (s) |"),
     ] {
         assert!(section.contains(corner), "{stem}: {section}");
         assert!(section.contains(&format!("(figures/{stem}.png)")), "{stem}: {section}");
@@ -149,7 +153,7 @@ fn the_quick_paper_suite_writes_every_figure_and_a_claims_table_that_agrees_with
             .iter()
             .map(|v| section.matches(v).count())
             .sum::<usize>();
-    assert_eq!(verdicts, 3, "{section}");
+    assert_eq!(verdicts, 6, "{section}");
     for id in [
         "connectivity.stmr-lambda2-zero",
         "connectivity.others-connected",
@@ -178,9 +182,40 @@ fn the_quick_paper_suite_writes_every_figure_and_a_claims_table_that_agrees_with
         "turtlebot.camouflage-less-variance.camera",
         "turtlebot.camouflage-less-variance.camera.as-written",
         "turtlebot.camouflage-polarisation.camera",
+        "stability.bi-agent",
+        "sim1.factions-rejoin",
+        "sim1.dwell-trade-off",
+        "discussion.scalable",
+        "connectivity.attentional-work-equality",
+        "connectivity.attentional-work-equality.feedback",
+        "connectivity2.stmr-lower-polarisation",
+        "sim1.bounded-states.as-written",
+        "sim1.bounded-states.printed",
+        "sim1.directional-consensus.printed.as-written",
+        "comp_a.stmr-rejoins.as-written",
+        "compare.stmr-cohesion.as-written",
+        "connectivity2.stmr-milling.as-written",
+        "connectivity.attentional-work.feedback.as-written",
     ] {
         claim(&table, id);
     }
+    // Each printed-flow twin right after its physical one, quoting the same sentence.
+    for (k, c) in claims.iter().enumerate() {
+        if let Some(base) = c["id"].as_str().unwrap().strip_suffix(".printed") {
+            let before = &claims[k - 1];
+            assert!(
+                before["id"] == base || before["id"] == format!("{base}.as-written"),
+                "{} after {}",
+                c["id"],
+                before["id"]
+            );
+            assert_eq!(c["quote"], before["quote"]);
+        }
+    }
+    // The stability row is decided on both sides of K_a = 0.
+    let stability = claim(&table, "stability.bi-agent");
+    assert!(stability["measured"].as_str().unwrap().contains("K = -0.1"), "{stability}");
+    assert!(stability["measured"].as_str().unwrap().contains("K = 0.1:"), "{stability}");
     // Each camera twin right after its analytic claim, quoting the same sentence.
     for (k, c) in claims.iter().enumerate() {
         if let Some(base) = c["id"].as_str().unwrap().strip_suffix(".camera") {

@@ -42,6 +42,8 @@ pub struct BenchOptions {
     pub seconds: f64,
     /// Where the runs' router lives.
     pub topology: Topology,
+    /// TCP port of every run's router (runs are one after another); `None`: a free one each.
+    pub port: Option<u16>,
     /// Run secured (`stmr up --secure`): TLS and access control on loopback.
     pub secure: bool,
 }
@@ -62,6 +64,8 @@ pub struct LockstepRow {
     /// The floor's round trip (of the run's topology) over the tick's wall time: 1 would be a
     /// tick costing one round trip.
     pub of_floor: f64,
+    /// Wall time of a tick in round trips of the floor (1 / `of_floor`).
+    pub round_trips_per_tick: f64,
     pub steady: Option<Steady>,
 }
 
@@ -72,6 +76,10 @@ pub struct Steady {
     pub from_tick: u64,
     pub to_tick: u64,
     pub agent_ticks: u64,
+    /// Wall time between the two ticks (s) and the simulated time per wall second over it: the
+    /// speed without start-up and shut-down.
+    pub wall_s: f64,
+    pub speedup: f64,
     /// CPU time of every process of the run (agents, world, monitor, launcher with its router)
     /// per agent-tick (µs).
     pub cpu_per_agent_tick_us: f64,
@@ -99,8 +107,9 @@ pub struct UsageRow {
     pub involuntary_switches: u64,
 }
 
-fn steady(agents: u32, a: &(u64, Snapshot), b: &(u64, Snapshot)) -> Option<Steady> {
+fn steady(agents: u32, dt: f64, a: &Mark, b: &Mark) -> Option<Steady> {
     let ticks = b.0.checked_sub(a.0).filter(|&t| t > 0)?;
+    let wall_s = b.2.duration_since(a.2).as_secs_f64();
     let used = procstat::between(&a.1, &b.1);
     let get = |k: &str| used.get(k).copied().unwrap_or_default();
     let (agent, world, launcher, monitor) =
@@ -115,6 +124,8 @@ fn steady(agents: u32, a: &(u64, Snapshot), b: &(u64, Snapshot)) -> Option<Stead
         from_tick: a.0,
         to_tick: b.0,
         agent_ticks,
+        wall_s,
+        speedup: if wall_s > 0.0 { ticks as f64 * dt / wall_s } else { f64::NAN },
         cpu_per_agent_tick_us: all.cpu_s * 1e6 / agent_ticks as f64,
         agent_cpu_per_agent_tick_us: agent.cpu_s * 1e6 / agent_ticks as f64,
         fixed_cpu_per_tick_ms: per_tick(world) + per_tick(launcher),
@@ -143,7 +154,10 @@ fn steady(agents: u32, a: &(u64, Snapshot), b: &(u64, Snapshot)) -> Option<Stead
 fn steady_line(s: Option<&Steady>) -> String {
     s.map_or_else(String::new, |s| {
         format!(
-            "\n                  steady state: {:.0} µs CPU per agent-tick ({:.0} in agents), world+router {:.2} ms/tick, monitor {:.2} ms/tick; {:.1} switches per agent-tick, {:.1} per tick fixed",
+            "\n                  steady state (ticks {}–{}): {:.1}x real time; {:.0} µs CPU per agent-tick ({:.0} in agents), world+router {:.2} ms/tick, monitor {:.2} ms/tick; {:.1} switches per agent-tick, {:.1} per tick fixed",
+            s.from_tick,
+            s.to_tick,
+            s.speedup,
             s.cpu_per_agent_tick_us,
             s.agent_cpu_per_agent_tick_us,
             s.fixed_cpu_per_tick_ms,
@@ -237,7 +251,7 @@ fn run_options(opts: &BenchOptions, agents: u32, seconds: f64, realtime: bool, d
         out: dir.to_owned(),
         realtime,
         swarm: swarm.to_owned(),
-        port: None,
+        port: opts.port,
         connect: None,
         connect_timeout: stmr_net::DEFAULT_CONNECT_TIMEOUT,
         topology: opts.topology,
@@ -250,6 +264,9 @@ fn run_options(opts: &BenchOptions, agents: u32, seconds: f64, realtime: bool, d
     }
 }
 
+/// A tick of a run, every process's usage then, and when.
+type Mark = (u64, Snapshot, Instant);
+
 async fn one_run(
     opts: &BenchOptions,
     agents: u32,
@@ -260,7 +277,7 @@ async fn one_run(
     let start = Instant::now();
     // Snapshots of every process's usage at 20 % and 90 % of the ticks, and the agents' resident
     // memory at both (sampled there only, so that measuring costs nothing in between).
-    let mut marks: Vec<(u64, Snapshot)> = Vec::new();
+    let mut marks: Vec<Mark> = Vec::new();
     let mut mem = Vec::new();
     let outcome = up(&up_opts, std::future::pending(), |tick, ticks| {
         let due = match marks.len() {
@@ -272,21 +289,21 @@ async fn one_run(
             // Outside the window: before its start, after its end.
             let first = marks.is_empty();
             if !first {
-                marks.push((tick, procstat::snapshot()));
+                marks.push((tick, procstat::snapshot(), Instant::now()));
             }
             let now = children_memory("stmr-agent");
             if now.len() == agents as usize {
                 mem.extend(now);
             }
             if first {
-                marks.push((tick, procstat::snapshot()));
+                marks.push((tick, procstat::snapshot(), Instant::now()));
             }
         }
     })
     .await;
     let total = start.elapsed().as_secs_f64();
     let steady = match marks.as_slice() {
-        [a, b] => steady(agents, a, b),
+        [a, b] => steady(agents, opts.scenario.dt, a, b),
         _ => None,
     };
     let outcome = outcome.map_err(|source| BenchError::Up { agents, source })?;
@@ -303,7 +320,11 @@ async fn one_run(
 
 /// Run every configured measurement.
 pub async fn bench(opts: &BenchOptions, mut report_row: impl FnMut(&str)) -> Result<BenchReport, BenchError> {
-    let floors = measure_floors(&opts.bin_dir, 2000).await?;
+    let floors = measure_floors(&opts.bin_dir, 2000, opts.port).await?;
+    report_row(&format!(
+        "the floor is Zenoh's own cost: one round trip of a {}-byte put (a 20-agent frame's size) between two processes, with nothing else running; a lockstep tick costs at least one (the world's frame out, the agents' commands back)",
+        crate::floor::PAYLOAD
+    ));
     for (what, f) in [
         ("a client and the router's process          ", floors.to_router),
         ("the same, one round trip every 50 ms       ", floors.to_router_paced),
@@ -336,13 +357,14 @@ pub async fn bench(opts: &BenchOptions, mut report_row: impl FnMut(&str)) -> Res
             total_wall_s: total,
             tick_ms: run * 1e3 / ticks.max(1) as f64,
             of_floor: floor.p50_ms / (run * 1e3 / ticks.max(1) as f64),
+            round_trips_per_tick: (run * 1e3 / ticks.max(1) as f64) / floor.p50_ms,
             steady,
         };
         report_row(&format!(
-            "lockstep  N = {n:>4}: {:>7.1}x real time ({simulated} s in {run:.2} s; {total:.2} s with start-up); {:.2} ms per tick, {:.0} % of the floor's speed{}",
+            "lockstep  N = {n:>4}: {:>7.1}x real time over the run loop ({simulated} s in {run:.2} s; {total:.2} s with start-up and shut-down); {:.2} ms per tick = {:.1} round trips of the floor{}",
             row.speedup,
             row.tick_ms,
-            row.of_floor * 100.0,
+            row.round_trips_per_tick,
             steady_line(row.steady.as_ref()),
         ));
         lockstep.push(row);
@@ -426,9 +448,9 @@ impl Floors {
 /// The floors: an embedded router like `stmr up`'s, `stmr floor --role echo` client processes
 /// (with an agent's Zenoh runtimes), and a pinger in the router's own session or in a second
 /// client process.
-pub async fn measure_floors(bin_dir: &Path, count: u64) -> Result<Floors, BenchError> {
+pub async fn measure_floors(bin_dir: &Path, count: u64, port: Option<u16>) -> Result<Floors, BenchError> {
     let err = |e: &dyn std::fmt::Display| BenchError::Floor(e.to_string());
-    let (router, port) = open_router(None).await.map_err(|e| err(&e))?;
+    let (router, port) = open_router(port).await.map_err(|e| err(&e))?;
     let exe = bin_dir.join(format!("stmr{}", std::env::consts::EXE_SUFFIX));
     let client = |role: &str, swarm: &str, count: u64| {
         let mut c = tokio::process::Command::new(&exe);

@@ -47,7 +47,7 @@ fn keys(series: &str) -> (String, String) {
 }
 
 /// A frame-sized payload (a 20-agent pose frame is about 500 bytes).
-const PAYLOAD: usize = 512;
+pub const PAYLOAD: usize = 512;
 
 /// Answer every ping with a pong of the same payload, in Zenoh's callback, until `shutdown`.
 pub async fn echo(

@@ -149,6 +149,28 @@ pub fn points(axes: &[Axis]) -> Vec<Vec<(String, String)>> {
     out
 }
 
+/// A measure's name in words (for titles).
+fn measure_name(name: &str) -> String {
+    name.replace('_', " ")
+}
+
+/// A measure's axis label, with its unit, and the values it can take (its interval is drawn
+/// within them).
+fn measure_axis(name: &str) -> (&'static str, (f64, f64)) {
+    match name {
+        "final_polarisation" => ("final polarisation", (0.0, 1.0)),
+        "late_polarisation" => ("polarisation, mean over the second half", (0.0, 1.0)),
+        "final_heading_variance" => ("final heading variance (rad²)", (0.0, f64::INFINITY)),
+        "cohesion" => ("final / initial RMS radius", (0.0, f64::INFINITY)),
+        "fragments" => ("groups at the end", (1.0, f64::INFINITY)),
+        "switches_per_agent_second" => ("switches per agent per second (1/s)", (0.0, f64::INFINITY)),
+        "final_lambda2_union" => ("final λ₂(G∪)", (0.0, f64::INFINITY)),
+        "attentional_work" => ("attentional work (s)", (0.0, f64::INFINITY)),
+        "wall_seconds" => ("wall time (s)", (0.0, f64::INFINITY)),
+        _ => ("", (f64::NEG_INFINITY, f64::INFINITY)),
+    }
+}
+
 /// The measures of one run.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Measures {
@@ -421,26 +443,32 @@ pub fn write_outputs(out: &Path, spec: &SweepSpec, rows: &[RunRow]) -> Result<()
             let axis = &spec.grid[0];
             let xs: Vec<Option<f64>> = axis.values.iter().map(|v| v.parse::<f64>().ok()).collect();
             if xs.iter().all(Option::is_some) {
+                let grid: Vec<f64> = xs.iter().map(|x| x.unwrap_or(f64::NAN)).collect();
+                let log_x = stmr_monitor::plot::log_spaced(&grid);
                 for name in shown {
                     let i = Measures::NAMES.iter().position(|n| *n == name).unwrap_or(0);
-                    let line = |f: &dyn Fn(usize) -> f64, label: &str| stmr_monitor::plot::Series {
-                        label: label.to_owned(),
-                        points: (0..axis.values.len()).map(|p| (xs[p].unwrap_or(f64::NAN), f(p))).collect(),
+                    let (label, range) = measure_axis(name);
+                    let points = (0..axis.values.len())
+                        .map(|p| {
+                            let mean = means.get(&p).map_or(f64::NAN, |m| m[i]);
+                            let (lo, hi) = intervals.get(&p).map_or((f64::NAN, f64::NAN), |c| c[i]);
+                            (grid[p], mean, lo, hi)
+                        })
+                        .collect();
+                    let plot = stmr_monitor::plot::IntervalPlot {
+                        title: format!(
+                            "{} over {}: mean of {} seeds, grey: 95 % interval",
+                            measure_name(name),
+                            axis.key,
+                            spec.seeds.len()
+                        ),
+                        x_label: if log_x { format!("{} (log scale)", axis.key) } else { axis.key.clone() },
+                        y_label: label.to_owned(),
+                        points,
+                        range,
+                        log_x,
                     };
-                    let get = |p: usize| means.get(&p).map_or(f64::NAN, |m| m[i]);
-                    let lo = |p: usize| intervals.get(&p).map_or(f64::NAN, |c| c[i].0);
-                    let hi = |p: usize| intervals.get(&p).map_or(f64::NAN, |c| c[i].1);
-                    let plot = stmr_monitor::plot::LinePlot {
-                        title: format!("{name} over {} ({} seeds)", axis.key, spec.seeds.len()),
-                        x_label: axis.key.clone(),
-                        y_label: name.to_owned(),
-                        series: vec![
-                            line(&get, "mean"),
-                            line(&lo, "95 % interval, low"),
-                            line(&hi, "95 % interval, high"),
-                        ],
-                    };
-                    stmr_monitor::plot::line_plot(
+                    stmr_monitor::plot::interval_plot(
                         &plot,
                         &plots.join(format!("{name}.png")),
                         &plots.join(format!("{name}.svg")),
@@ -466,7 +494,7 @@ pub fn write_outputs(out: &Path, spec: &SweepSpec, rows: &[RunRow]) -> Result<()
                     _ => None,
                 };
                 let map = stmr_monitor::plot::HeatMap {
-                    title: format!("{name}: mean of {} seeds", spec.seeds.len()),
+                    title: format!("{}: mean of {} seeds", measure_axis(name).0, spec.seeds.len()),
                     x_label: ax.key.clone(),
                     y_label: ay.key.clone(),
                     xs: ax.values.clone(),

@@ -295,15 +295,6 @@ fn bridge_config(fleet: &Fleet, r: &Robot, tls: Option<&Tls>) -> String {
     )
 }
 
-/// The ROS 2 distribution a robot runs, as the fleet says it: its `cmd_vel` type (a Humble
-/// Turtlebot3 takes `Twist`, a Jazzy one `TwistStamped`).
-fn ros_distro(r: &Robot) -> &'static str {
-    match r.cmd_vel {
-        CmdVelType::Twist => "humble",
-        CmdVelType::TwistStamped => "jazzy",
-    }
-}
-
 fn bridge_unit(r: &Robot) -> String {
     // zenoh-bridge-ros2dds routes only the topics of nodes announced on `ros_discovery_info`,
     // whose GIDs are 24 bytes before Iron and 16 since. Without ROS_DISTRO (a systemd unit has
@@ -312,8 +303,8 @@ fn bridge_unit(r: &Robot) -> String {
     format!(
         "[Unit]\nDescription=zenoh-bridge-ros2dds for robot {id} ({ns})\nAfter=network-online.target\n\
          Wants=network-online.target\n\n[Service]\nEnvironment=ROS_DOMAIN_ID={domain}\n\
-         # The robot's ROS 2 distribution, from the fleet's cmd_vel ({cmd}): the bridge reads the robot's\n\
-         # ros_discovery_info by it (before Iron its GIDs are 24 bytes), and routes nothing if it is wrong.\n\
+         # The robot's ROS 2 distribution (the fleet's ros_distro; unset, from its cmd_vel, {cmd}): the bridge\n\
+         # reads the robot's ros_discovery_info by it (before Iron its GIDs are 24 bytes), and routes nothing if it is wrong.\n\
          Environment=ROS_DISTRO={distro}\n\
          ExecStart=/usr/bin/zenoh-bridge-ros2dds -c {ETC}/zenoh-bridge-ros2dds.json5\nRestart=always\nRestartSec=1\n\n\
          [Install]\nWantedBy=multi-user.target\n",
@@ -324,7 +315,7 @@ fn bridge_unit(r: &Robot) -> String {
             CmdVelType::Twist => "twist",
             CmdVelType::TwistStamped => "twist-stamped",
         },
-        distro = ros_distro(r)
+        distro = r.ros_distro
     )
 }
 
@@ -387,8 +378,10 @@ fn install(fleet: &Fleet, tls: Option<&Tls>) -> String {
         };
         let _ = writeln!(
             s,
-            "- robot {id} on `{host}`, namespace `{ns}`, via {how}: copy `robot-{id}/*` to `{ETC}/`, install \
-             `stmr-agent` in `{BIN}`, `systemctl enable --now stmr-agent`. Odometry on `{odom}`, commands on `{cmd}`.",
+            "- robot {id} on `{host}`, namespace `{ns}`, via {how}: copy `robot-{id}/*` to `{ETC}/` and its \
+             `*.service` units to `/etc/systemd/system/`, install `stmr-agent` in `{BIN}`, then \
+             `systemctl daemon-reload` and `systemctl enable --now stmr-agent` (or unpack `stmr deploy bundle`'s \
+             `robot-{id}.tar.gz` and run its `install.sh`, which does all of it). Odometry on `{odom}`, commands on `{cmd}`.",
             id = r.id,
             ns = r.ros_namespace(),
             odom = r.odom_key(),

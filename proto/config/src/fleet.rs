@@ -9,6 +9,7 @@
 //! watchdog_ms = 500                  # an agent silent this long gets its robot stopped
 //! mapping = "ros2dds"                # default for every robot: "ros2dds" or "rmw-zenoh"
 //! cmd_vel = "twist"                  # default: "twist" (Humble) or "twist-stamped" (Jazzy)
+//! ros_distro = "humble"              # default: from cmd_vel (twist: humble, twist-stamped: jazzy)
 //!
 //! [[robots]]
 //! id = 0
@@ -85,6 +86,8 @@ struct RobotFile {
     #[serde(default)]
     cmd_vel: Option<CmdVelType>,
     #[serde(default)]
+    ros_distro: Option<String>,
+    #[serde(default)]
     offset: Offset,
     #[serde(default)]
     limits: Option<Limits>,
@@ -120,6 +123,8 @@ struct FleetFile {
     #[serde(default = "default_cmd_vel")]
     cmd_vel: CmdVelType,
     #[serde(default)]
+    ros_distro: Option<String>,
+    #[serde(default)]
     limits: Limits,
     #[serde(default)]
     robots: Vec<RobotFile>,
@@ -149,6 +154,9 @@ pub struct Robot {
     pub host: Option<String>,
     pub mapping: KeyMapping,
     pub cmd_vel: CmdVelType,
+    /// The robot's ROS 2 distribution (`humble`, `iron`, `jazzy`, …): the bridge reads the
+    /// robot's discovery data by it.
+    pub ros_distro: String,
     pub offset: Offset,
     pub limits: Limits,
     pub domain_id: u32,
@@ -235,6 +243,17 @@ fn ros_name_ok(s: &str, allow_empty: bool) -> bool {
         && s.split('/').all(|seg| !seg.is_empty() && seg.bytes().all(|b| b.is_ascii_alphanumeric() || b == b'_'))
 }
 
+/// The ROS 2 distributions the bridge knows (`zenoh-bridge-ros2dds` reads `ROS_DISTRO`).
+pub const ROS_DISTROS: [&str; 5] = ["humble", "iron", "jazzy", "kilted", "rolling"];
+
+fn distro_ok(d: &str) -> Result<(), String> {
+    if ROS_DISTROS.contains(&d) {
+        Ok(())
+    } else {
+        Err(format!("{d:?} is not a ROS 2 distribution this bridge knows: one of {}", ROS_DISTROS.join(", ")))
+    }
+}
+
 fn hash_ok(s: &str) -> bool {
     !s.is_empty() && s.len() <= 100 && s.bytes().all(|b| b.is_ascii_alphanumeric() || b == b'_')
 }
@@ -273,6 +292,9 @@ impl Fleet {
             }
         }
         check_limits(&raw.limits).map_err(|e| top(e.field, e.reason))?;
+        if let Some(d) = &raw.ros_distro {
+            distro_ok(d).map_err(|m| top("ros_distro", m))?;
+        }
         if raw.robots.is_empty() {
             return Err(top("robots", "the fleet has no [[robots]]".into()));
         }
@@ -313,6 +335,15 @@ impl Fleet {
             let limits = r.limits.clone().unwrap_or_else(|| raw.limits.clone());
             check_limits(&limits).map_err(|e| at(i, e.field, e.reason))?;
             let cmd_vel = r.cmd_vel.unwrap_or(raw.cmd_vel);
+            // Unset: the distribution whose Turtlebot3 takes that cmd_vel type.
+            let ros_distro = r.ros_distro.clone().or_else(|| raw.ros_distro.clone()).unwrap_or_else(|| {
+                match cmd_vel {
+                    CmdVelType::Twist => "humble",
+                    CmdVelType::TwistStamped => "jazzy",
+                }
+                .to_owned()
+            });
+            distro_ok(&ros_distro).map_err(|m| at(i, "ros_distro", m))?;
             let odom_hash = r.odom_hash.clone().unwrap_or_else(|| ODOMETRY_HASH.into());
             let cmd_vel_hash = r.cmd_vel_hash.clone().unwrap_or_else(|| match cmd_vel {
                 CmdVelType::Twist => TWIST_HASH.into(),
@@ -334,6 +365,7 @@ impl Fleet {
                 host: r.host.clone(),
                 mapping: r.mapping.unwrap_or(raw.mapping),
                 cmd_vel,
+                ros_distro,
                 offset: o,
                 limits,
                 domain_id: r.domain_id.unwrap_or(raw.domain_id),
@@ -422,6 +454,21 @@ limits = { v_max = 0.1, omega_max = 1.0 }
         assert_eq!(r0.cmd_vel_key(), format!("0/tb0/cmd_vel/geometry_msgs::msg::dds_::Twist_/{TWIST_HASH}"));
         assert_eq!(r0.limits.v_max, 0.1);
         assert_eq!(r1.limits, Limits::default());
+        // ROS 2 distribution: from cmd_vel unless given, per robot or for the fleet.
+        assert_eq!((r0.ros_distro.as_str(), r1.ros_distro.as_str()), ("humble", "jazzy"));
+        let iron = FLEET.replace("cmd_vel = \"twist\"\n", "cmd_vel = \"twist\"\nros_distro = \"iron\"\n");
+        let f = Fleet::from_toml_str(&iron, "f.toml").unwrap();
+        assert_eq!(
+            (f.robot(0).unwrap().ros_distro.as_str(), f.robot(1).unwrap().ros_distro.as_str()),
+            ("iron", "jazzy")
+        );
+        let fleetwide =
+            FLEET.replace("cmd_vel = \"twist-stamped\"\n", "cmd_vel = \"twist-stamped\"\nros_distro = \"rolling\"\n");
+        let f = Fleet::from_toml_str(&fleetwide, "f.toml").unwrap();
+        assert!(f.robots.iter().all(|r| r.ros_distro == "rolling"));
+        let e = Fleet::from_toml_str(&iron.replace("\"iron\"", "\"foxy\""), "f.toml").unwrap_err();
+        assert_eq!((e.field.as_deref(), e.line), (Some("robots[1].ros_distro"), Some(16)), "{e}");
+        assert!(e.to_string().contains("humble, iron, jazzy"), "{e}");
     }
 
     #[test]

@@ -393,7 +393,8 @@ pub enum RenderModel {
 pub enum FlowForm {
     /// Angular velocity of the imaged point relative to the body (SPEC §5; default).
     Physical,
-    /// The paper's Eq. 2 as printed (world bearing, −θ̇_a − μθ̇_b − λ̇), for comparison.
+    /// The paper's Eq. 2 as printed, for comparison: −θ̇_a − μθ̇_b + μ{Δẋ sin γ − Δẏ cos γ}
+    /// with the body azimuth γ beside world-frame velocities, and the target's whole turn rate θ̇_b.
     Printed,
     /// Measured, as on the robots: a grayscale line image rendered per agent at the camera's
     /// rate (`[camera]`) and flow computed from consecutive images by an image method. Where a
@@ -613,8 +614,8 @@ impl Scenario {
                     overridden.iter().find(|k| **k == f || k.ends_with(&format!(".{f}"))).cloned().unwrap_or(f)
                 });
                 let message = match &field {
-                    Some(f) => format!("{} (in --set {f}=…)", e.message().trim_end()),
-                    None => e.message().to_owned(),
+                    Some(f) => format!("{} (in --set {f}=…)", plain(e.message())),
+                    None => plain(e.message()),
                 };
                 ScenarioError { file: "--set".into(), line: None, field, message }
             })?;
@@ -972,12 +973,32 @@ pub(crate) fn toml_error(text: &str, source: &str, e: &toml::de::Error) -> Scena
             (None, None) => (!table.is_empty()).then_some(table),
         };
     }
-    let message = e.message().trim().to_owned();
+    let message = plain(e.message());
     ScenarioError { file: source.into(), line, field, message }
 }
 
 fn join(table: &str, key: &str) -> String {
     if table.is_empty() || key.starts_with(&format!("{table}.")) { key.to_owned() } else { format!("{table}.{key}") }
+}
+
+/// A serde message in a user's words: Rust's type names become what a file should hold.
+fn plain(msg: &str) -> String {
+    const WORDS: [(&str, &str); 9] = [
+        ("expected u32", "expected a whole number ≥ 0"),
+        ("expected u64", "expected a whole number ≥ 0"),
+        ("expected usize", "expected a whole number ≥ 0"),
+        ("expected u8", "expected a whole number from 0 to 255"),
+        ("expected i64", "expected a whole number"),
+        ("expected f64", "expected a number"),
+        ("expected f32", "expected a number"),
+        ("expected a boolean", "expected true or false"),
+        ("expected a sequence", "expected a list [ … ]"),
+    ];
+    let mut out = msg.trim().to_owned();
+    for (rust, words) in WORDS {
+        out = out.replace(rust, words);
+    }
+    out
 }
 
 /// The `x` of a serde message such as "unknown field `x`, expected …".
@@ -1152,6 +1173,12 @@ pub(crate) mod tests {
             .unwrap_err();
         assert_eq!((e.file.as_str(), e.field.as_deref()), ("--set", Some("agents")), "{e}");
         assert!(e.to_string().contains("agents"), "{e}");
+        // In a user's words, not Rust's type names; the same in a file.
+        assert!(e.to_string().contains("expected a whole number ≥ 0") && !e.to_string().contains("u32"), "{e}");
+        let e = Scenario::from_toml_with_overrides(MINIMAL, "m.toml", &["dt=abc".to_owned()]).unwrap_err();
+        assert!(e.to_string().contains("expected a number") && !e.to_string().contains("f64"), "{e}");
+        let e = Scenario::from_toml_str(&MINIMAL.replace("agents = 3", "agents = 2.5"), "m.toml").unwrap_err();
+        assert!(e.to_string().contains("expected a whole number ≥ 0"), "{e}");
     }
 
     #[test]

@@ -15,6 +15,10 @@ use std::process::ExitCode;
 
 use clap::CommandFactory;
 
+/// The end of every binary's `--help`: the two documentation arguments, which clap does not
+/// list (they are answered before it parses).
+pub const AFTER_HELP: &str = "Documentation: `--man-page [DIR]` writes this command's man page (to standard output, or one page per subcommand into DIR); `--completions SHELL` prints its completion script for bash, zsh, fish, elvish or powershell. The scenario file format: docs/running.md, \"Scenario files\".";
+
 /// When the first argument asks for completions or a man page, write them for `C` and return
 /// the exit status; otherwise `None` (parse the arguments as usual). Call first in `main`.
 #[must_use]

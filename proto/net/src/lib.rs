@@ -399,12 +399,12 @@ pub fn payload(sample: &zenoh::sample::Sample) -> std::borrow::Cow<'_, [u8]> {
     sample.payload().to_bytes()
 }
 
-fn log_filter() -> tracing_subscriber::EnvFilter {
-    tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| {
-        tracing_subscriber::EnvFilter::new(
-            "warn,stmr=info,stmr_agent=info,stmr_world=info,stmr_monitor=info,stmr_deploy=info,stmr_run=info,stmr_lab=info,stmr_site=info,stmr_net=info",
-        )
-    })
+/// The default filter: `info` for STMR, `warn` for everything else.
+const DEFAULT_FILTER: &str = "warn,stmr=info,stmr_agent=info,stmr_world=info,stmr_monitor=info,stmr_deploy=info,stmr_run=info,stmr_lab=info,stmr_site=info,stmr_net=info";
+
+fn log_filter(default: &str) -> tracing_subscriber::EnvFilter {
+    tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(default))
 }
 
 /// Zenoh's warnings that only repeat an error which the caller returns, and says better, itself:
@@ -443,7 +443,7 @@ impl<W: std::io::Write> std::io::Write for Stripped<W> {
     }
 }
 
-fn init<W>(writer: W, ansi: bool)
+fn init<W>(writer: W, ansi: bool, default: &str)
 where
     W: for<'a> tracing_subscriber::fmt::MakeWriter<'a> + Send + Sync + 'static,
 {
@@ -455,16 +455,26 @@ where
         .with_ansi(ansi)
         .with_target(false)
         .with_filter(tracing_subscriber::filter::filter_fn(|meta| !repeats_our_error(meta)));
-    let _ = tracing_subscriber::registry().with(log_filter()).with(fmt).try_init();
+    let _ = tracing_subscriber::registry().with(log_filter(default)).with(fmt).try_init();
 }
 
 /// Log to stderr, filtered by `RUST_LOG` (default: `info` for STMR, `warn` for everything else),
 /// without Zenoh's source locations and without its warnings that repeat an error we report.
 pub fn init_logging() {
+    init_stderr(DEFAULT_FILTER);
+}
+
+/// [`init_logging`] for a command whose output is a table (`stmr bench`): only warnings and
+/// errors unless `RUST_LOG` says otherwise, so that no progress line lands among the rows.
+pub fn init_quiet_logging() {
+    init_stderr("warn");
+}
+
+fn init_stderr(default: &str) {
     use std::io::IsTerminal;
     // Colour only on a terminal, and never with NO_COLOR set (https://no-color.org).
     let ansi = std::io::stderr().is_terminal() && std::env::var_os("NO_COLOR").is_none_or(|v| v.is_empty());
-    init(std::io::stderr, ansi);
+    init(std::io::stderr, ansi, default);
 }
 
 /// Log without colour codes to `writer` (anything `tracing_subscriber` writes to, e.g. a closure
@@ -473,7 +483,7 @@ pub fn init_logging_to<W>(writer: W)
 where
     W: for<'a> tracing_subscriber::fmt::MakeWriter<'a> + Send + Sync + 'static,
 {
-    init(writer, false);
+    init(writer, false, DEFAULT_FILTER);
 }
 
 /// Count an inbound sample that could not be used, by key and reason, and log it at most once

@@ -25,7 +25,11 @@ fn paths(r: &RunData) -> Vec<Trajectory> {
 /// One trajectory panel per initial condition.
 fn trajectory_panels(runs: &[RunData]) -> Vec<Panel> {
     runs.iter()
-        .map(|r| Panel::Trajectories { title: format!("initial condition {}", r.scenario.seed), paths: paths(r) })
+        .map(|r| Panel::Trajectories {
+            title: format!("initial condition {}", r.scenario.seed),
+            paths: paths(r),
+            walls: None,
+        })
         .collect()
 }
 
@@ -143,7 +147,7 @@ pub fn draw_all(runs: &Runs, dir: &Path) -> Result<Vec<PathBuf>, PlotError> {
     let panels: Vec<Panel> = COMPARED
         .iter()
         .zip(&runs.compare)
-        .map(|(k, r)| Panel::Trajectories { title: label(*k).to_owned(), paths: paths(r) })
+        .map(|(k, r)| Panel::Trajectories { title: label(*k).to_owned(), paths: paths(r), walls: None })
         .collect();
     save(
         "compare-all-controlled",
@@ -209,19 +213,24 @@ pub fn draw_all(runs: &Runs, dir: &Path) -> Result<Vec<PathBuf>, PlotError> {
             .enumerate()
             .map(|(i, (points, band))| Trajectory { label: format!("agent {i}"), points, band })
             .collect();
-        Panel::Trajectories { title: format!("{title} ({} trials)", rs.len()), paths }
+        // The arena's walls, centred on the origin as the contact model holds them.
+        let walls = rs.first().map(|r| &r.scenario.contact).filter(|c| c.enabled && c.arena_width > 0.0).map(|c| {
+            let (w, h) = (c.arena_width / 2.0, c.arena_height / 2.0);
+            [(-w, -h), (w, h)]
+        });
+        Panel::Trajectories { title: format!("{title} ({} trials)", rs.len()), paths, walls }
     };
     let panels = [banded(&runs.pursuit, "Pure pursuit"), banded(&runs.camouflage, "Motion camouflage")];
     save(
         "turtlebot-trials",
-        "Turtlebot experiment, simulated — mean trajectories, grey: RMS spread over the trials",
+        "Turtlebot experiment, simulated — mean paths; grey: spread over the trials; black: arena",
         &panels,
         2,
     )?;
     let panels = [banded(&runs.pursuit_camera, "Pure pursuit"), banded(&runs.camouflage_camera, "Motion camouflage")];
     save(
         "turtlebot-camera-trials",
-        "Turtlebot experiment with camera perception, simulated — mean trajectories, grey: RMS spread",
+        "Turtlebots with camera perception, simulated — mean paths; grey: spread; black: arena",
         &panels,
         2,
     )?;

@@ -34,6 +34,7 @@ use setups::{COMPARED, Suite};
 use stmr_config::cli::LoadError;
 use stmr_run::sim::Simulation;
 use stmr_run::simulate::{Recorder, RunDirError, RunError};
+use stmr_run::sweep::{Measures, run_one};
 
 /// Why the suite failed.
 #[derive(Debug, thiserror::Error)]
@@ -205,6 +206,15 @@ pub struct Runs {
     pub dwell: Vec<RunData>,
     /// Fig. sim1c: per seed, no dwell.
     pub nodwell: Vec<RunData>,
+    /// The same two with the flow of Eq. 2 as printed.
+    pub dwell_printed: Vec<RunData>,
+    pub nodwell_printed: Vec<RunData>,
+    /// The bi-agent stability runs: (K, run), per [`setups::BI_AGENT_GAINS`].
+    pub bi_agent: Vec<(f64, RunData)>,
+    /// The ε / μ(k) trade-off: (N̄ₐ, measures per seed), per [`setups::TRADE_OFF`].
+    pub trade_off: Vec<(f64, Vec<Measures>)>,
+    /// Scalability: (N, measures per seed), per [`Suite::sizes`].
+    pub scale: Vec<(u32, Vec<Measures>)>,
     /// Fig. comp_a, per controller of [`COMPARED`].
     pub comp_a: Vec<RunData>,
     /// Fig. compare, per controller of [`COMPARED`].
@@ -224,6 +234,8 @@ impl Runs {
         [
             &self.dwell,
             &self.nodwell,
+            &self.dwell_printed,
+            &self.nodwell_printed,
             &self.comp_a,
             &self.compare,
             &self.connectivity,
@@ -234,7 +246,10 @@ impl Runs {
         ]
         .iter()
         .map(|v| v.len())
-        .sum()
+        .sum::<usize>()
+            + self.bi_agent.len()
+            + self.trade_off.iter().map(|(_, m)| m.len()).sum::<usize>()
+            + self.scale.iter().map(|(_, m)| m.len()).sum::<usize>()
     }
 }
 
@@ -247,9 +262,16 @@ pub fn run_all(suite: Suite, out: &Path, mut progress: impl FnMut(&str)) -> Resu
     };
     let mut dwell = Vec::new();
     let mut nodwell = Vec::new();
+    let (mut dwell_printed, mut nodwell_printed) = (Vec::new(), Vec::new());
     for seed in suite.seeds() {
         dwell.push(go("sim1", suite.sim1(seed, true)?)?);
         nodwell.push(go("sim1", suite.sim1(seed, false)?)?);
+        dwell_printed.push(go("sim1-printed", suite.sim1_printed(seed, true)?)?);
+        nodwell_printed.push(go("sim1-printed", suite.sim1_printed(seed, false)?)?);
+    }
+    let mut bi_agent = Vec::new();
+    for k in setups::BI_AGENT_GAINS {
+        bi_agent.push((k, go("bi-agent", suite.bi_agent(k)?)?));
     }
     let mut comp_a = Vec::new();
     let mut compare = Vec::new();
@@ -267,10 +289,30 @@ pub fn run_all(suite: Suite, out: &Path, mut progress: impl FnMut(&str)) -> Resu
         pursuit_camera.push(go("turtlebot-camera", suite.turtlebot_camera(ControllerKind::StmrPursuit, trial)?)?);
         camouflage_camera.push(go("turtlebot-camera", suite.turtlebot_camera(ControllerKind::StmrCamouflage, trial)?)?);
     }
+    let mut measure = |group: &str, s: Scenario| -> Result<Measures, PaperError> {
+        progress(&format!("{group}: {} (seed {})", s.name, s.seed));
+        Ok(run_one(&s, None, verdicts::GROUP_LINK)?)
+    };
+    let mut trade_off = Vec::new();
+    for (mu, epsilon) in setups::TRADE_OFF {
+        let runs = suite.seeds().into_iter().map(|seed| measure("trade-off", suite.trade_off(seed, mu, epsilon)?));
+        let runs = runs.collect::<Result<Vec<_>, _>>()?;
+        trade_off.push((mu.ln() / (1.0 - epsilon), runs));
+    }
+    let mut scale = Vec::new();
+    for n in suite.sizes() {
+        let runs = suite.sweep_seeds().into_iter().map(|seed| measure("scale", suite.scaled(seed, n)?));
+        scale.push((n, runs.collect::<Result<Vec<_>, _>>()?));
+    }
     Ok(Runs {
         suite,
         dwell,
         nodwell,
+        dwell_printed,
+        nodwell_printed,
+        bi_agent,
+        trade_off,
+        scale,
         comp_a,
         compare,
         connectivity,

@@ -4,7 +4,11 @@
 //!   polarisation ≥ 0.8) over the pursuit gain K × the spread of the initial headings around one
 //!   heading, and over the dwell bound N̄ₐ × the speed;
 //! - bounded states (`sim1.bounded-states`, `compare.stmr-cohesion`: the swarm ends within twice
-//!   its initial radius) over K × N at constant density.
+//!   its initial radius) over K × N at constant density;
+//! - Vicsek's convergence (`connectivity2.vicsek-cs-converge`) over its radius R and gain, whose
+//!   values the paper does not give;
+//! - the Turtlebot claims over the gains the paper calls arbitrary: pursuit convergence over K,
+//!   camouflage without contact over K_mc, each × the trials' sensing latency.
 //!
 //! The README's sweeps (`stmr sweep`) go further: sensing noise and N up to 1,000.
 
@@ -17,10 +21,17 @@ use stmr_monitor::plot::{HeatMap, heat_map};
 use super::PaperError;
 use super::verdicts::GROUP_LINK;
 use stmr_config::cli as scenarios;
+use stmr_proto::Pose;
+use stmr_run::sim::Simulation;
 use stmr_run::sweep::{Measures, run_one, stats};
+
+use super::measure::{mean_pairwise_distance, min_pairwise_distance};
+use super::setups::{TRIAL_HEADING_NOISE, TRIAL_POSITION_NOISE};
 
 /// Polarisation at or above this is directional consensus (the first criterion).
 pub const CONSENSUS: f64 = 0.8;
+/// Two simulated Turtlebots this close touch (2ρ = 0.2 m, within a micrometre).
+const TOUCHING: f64 = 0.2 + 1e-6;
 /// Final over initial RMS radius at or below this is a bounded swarm.
 pub const BOUNDED: f64 = 2.0;
 
@@ -29,6 +40,8 @@ pub const BOUNDED: f64 = 2.0;
 pub enum Holds {
     AtLeast(f64),
     AtMost(f64),
+    /// Strictly below.
+    Below(f64),
 }
 
 impl Holds {
@@ -36,6 +49,7 @@ impl Holds {
         match self {
             Self::AtLeast(l) => x >= l,
             Self::AtMost(l) => x <= l,
+            Self::Below(l) => x < l,
         }
     }
 
@@ -43,6 +57,7 @@ impl Holds {
         match self {
             Self::AtLeast(l) => format!("≥ {l}"),
             Self::AtMost(l) => format!("≤ {l}"),
+            Self::Below(l) => format!("< {l}"),
         }
     }
 }
@@ -57,13 +72,15 @@ pub struct Axis {
     pub decimals: usize,
 }
 
-/// One sweep of `paper-sim-20` and its outcome.
+/// One sweep of a scenario and its outcome.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Region {
     /// File stem of the figure (`where-consensus`, …).
     pub stem: &'static str,
     /// The claims it is about.
     pub claims: &'static str,
+    /// The scenario swept.
+    pub scenario: &'static str,
     /// The sentence that introduces it.
     pub intro: String,
     /// The measure in each cell, in words.
@@ -81,16 +98,35 @@ pub struct Region {
     pub paper_column: Option<(usize, &'static str)>,
 }
 
+/// What a cell measures: a measure of `stmr sweep`'s, or one of the poses of every tick.
+#[derive(Clone, Copy)]
+enum Of {
+    Sweep(fn(&Measures) -> f64),
+    Poses(fn(&[Vec<Pose>]) -> f64),
+}
+
+/// Where a cell's seed goes: the scenario's seed (initial conditions), or the sensing noise's
+/// (the Turtlebot trials keep one set of initial conditions).
+#[derive(Clone, Copy, PartialEq)]
+enum Seed {
+    Scenario,
+    Sensing,
+}
+
 /// How one sweep is set up: its axes, and the overrides of a cell.
 struct Plan {
     stem: &'static str,
     claims: &'static str,
+    scenario: &'static str,
+    /// The regions' run length replaces the scenario's (`false`: the scenario's own).
+    shorten: bool,
+    seed: Seed,
     intro: &'static str,
     measure: &'static str,
     holds: Holds,
     x: Axis,
     y: Axis,
-    of: fn(&Measures) -> f64,
+    of: Of,
     overrides: fn(f64, f64) -> Vec<String>,
     paper_column: Option<(usize, &'static str)>,
 }
@@ -106,13 +142,16 @@ fn plans(quick: bool) -> Vec<Plan> {
     vec![
         Plan {
             stem: "where-consensus",
+            scenario: "paper-sim-20",
+            shorten: true,
+            seed: Seed::Scenario,
             claims: "`sim1.directional-consensus` (first criterion)",
             intro: "Directional consensus (late polarisation ≥ 0.8) over the pursuit gain K and the initial headings' spread: uniform within ±s of one heading (s = π: uniform, as in the paper).",
             measure: "late polarisation",
             holds: Holds::AtLeast(CONSENSUS),
             x: axis("initial heading spread s (rad)", spreads, 2),
             y: axis("pursuit gain K", pick(vec![0.01, 0.1, 1.0], vec![0.01, 0.03, 0.1, 0.3, 1.0]), 2),
-            of: |m| m.late_polarisation,
+            of: Of::Sweep(|m| m.late_polarisation),
             overrides: |s, k| {
                 vec![
                     format!("controller.gain={k}"),
@@ -124,25 +163,31 @@ fn plans(quick: bool) -> Vec<Plan> {
         },
         Plan {
             stem: "where-consensus-dwell",
+            scenario: "paper-sim-20",
+            shorten: true,
+            seed: Seed::Scenario,
             claims: "`sim1.directional-consensus` (first criterion)",
             intro: "Directional consensus (late polarisation ≥ 0.8) over the dwell bound N̄ₐ (the average dwell time the gate enforces; the paper's is 3.29 s) and the forward speed.",
             measure: "late polarisation",
             holds: Holds::AtLeast(CONSENSUS),
             x: axis("speed v (m/s)", pick(vec![0.1], vec![0.05, 0.1, 0.2]), 2),
             y: axis("dwell bound N̄ₐ (s)", pick(vec![0.5, 3.0], vec![0.5, 1.5, 3.0, 6.0]), 1),
-            of: |m| m.late_polarisation,
+            of: Of::Sweep(|m| m.late_polarisation),
             overrides: |v, na| vec![format!("speed={v}"), format!("dwell.na={na}")],
             paper_column: None,
         },
         Plan {
             stem: "where-bounded",
+            scenario: "paper-sim-20",
+            shorten: true,
+            seed: Seed::Scenario,
             claims: "`sim1.bounded-states`, `compare.stmr-cohesion`",
             intro: "Bounded states (the swarm ends within twice its initial radius: final over initial RMS distance from the centroid ≤ 2) over the pursuit gain K and the swarm size N, at the density of 20 agents in the paper's 3 m square (side 3·√(N/20) m).",
             measure: "final / initial RMS radius",
             holds: Holds::AtMost(BOUNDED),
             x: axis("agents N", pick(vec![20.0, 50.0], vec![20.0, 50.0, 100.0]), 0),
             y: axis("pursuit gain K", pick(vec![0.1, 1.0], vec![0.03, 0.1, 0.3, 1.0]), 2),
-            of: |m| m.cohesion,
+            of: Of::Sweep(|m| m.cohesion),
             overrides: |n, k| {
                 vec![
                     format!("agents={n}"),
@@ -152,7 +197,92 @@ fn plans(quick: bool) -> Vec<Plan> {
             },
             paper_column: Some((0, "the paper's N = 20")),
         },
+        Plan {
+            stem: "where-vicsek",
+            claims: "`connectivity2.vicsek-cs-converge` (Vicsek)",
+            scenario: "connectivity-50",
+            shorten: false,
+            seed: Seed::Scenario,
+            intro: "Vicsek's convergence (final polarisation ≥ 0.95) over its interaction radius R and gain K_v, which the paper does not give (ours: R = 1 m, K_v = 1 /s), on the connectivity set-up (N = 50 in a 3 m square).",
+            measure: "final polarisation",
+            holds: Holds::AtLeast(0.95),
+            x: axis("radius R (m)", pick(vec![1.0, 4.0], vec![0.5, 1.0, 2.0, 4.0]), 1),
+            y: axis("gain K_v (1/s)", pick(vec![1.0], vec![0.3, 1.0, 3.0]), 1),
+            of: Of::Sweep(|m| m.final_polarisation),
+            overrides: |r, k| {
+                vec![
+                    "controller.kind=\"vicsek\"".to_owned(),
+                    format!("controller.radius={r}"),
+                    format!("controller.gain={k}"),
+                ]
+            },
+            paper_column: None,
+        },
+        Plan {
+            stem: "where-turtlebot-pursuit",
+            claims: "`turtlebot.pursuit-converges`",
+            scenario: "turtlebot-5",
+            shorten: false,
+            seed: Seed::Sensing,
+            intro: "Pure-pursuit convergence of the simulated Turtlebots (final / initial mean pairwise distance < 1) over the gain K, which the paper calls arbitrary (ours: 0.1, the simulations'), and the sensing latency of the trials (noise 2 cm / 0.03 rad), from the trials' one set of initial conditions.",
+            measure: "final / initial mean pairwise distance",
+            holds: Holds::Below(1.0),
+            x: axis("sensing latency (s)", pick(vec![0.05, 0.15], vec![0.05, 0.1, 0.15]), 2),
+            y: axis("pursuit gain K", pick(vec![0.1, 1.0], vec![0.1, 0.3, 1.0, 3.0]), 1),
+            of: Of::Poses(|poses| {
+                let at = |k: usize| {
+                    poses.get(k).map(|ps| ps.iter().map(|p| (p.x, p.y)).collect::<Vec<_>>()).unwrap_or_default()
+                };
+                mean_pairwise_distance(&at(poses.len().saturating_sub(1))) / mean_pairwise_distance(&at(0)).max(1e-9)
+            }),
+            overrides: |latency, k| trial("stmr-pursuit", k, latency),
+            paper_column: None,
+        },
+        Plan {
+            stem: "where-turtlebot-camouflage",
+            claims: "`turtlebot.camouflage-no-collision`",
+            scenario: "turtlebot-5",
+            shorten: false,
+            seed: Seed::Sensing,
+            intro: "Motion camouflage without contact (no two simulated Turtlebots closer than the 0.2 m footprint at any tick) over the gain K_mc, which the paper calls arbitrary (ours: 10), and the sensing latency of the trials.",
+            measure: "fraction of trials with contact",
+            holds: Holds::AtMost(0.0),
+            x: axis("sensing latency (s)", pick(vec![0.05, 0.15], vec![0.05, 0.1, 0.15]), 2),
+            y: axis("camouflage gain K_mc", pick(vec![3.0, 10.0], vec![1.0, 3.0, 10.0, 30.0]), 0),
+            of: Of::Poses(|poses| {
+                let closest = poses
+                    .iter()
+                    .map(|ps| min_pairwise_distance(&ps.iter().map(|p| (p.x, p.y)).collect::<Vec<_>>()))
+                    .fold(f64::INFINITY, f64::min);
+                // In contact the model holds two robots exactly 2ρ apart.
+                f64::from(u8::from(closest <= TOUCHING))
+            }),
+            overrides: |latency, k| trial("stmr-camouflage", k, latency),
+            paper_column: None,
+        },
     ]
+}
+
+/// A Turtlebot trial's overrides: controller `kind` with gain `k`, the trials' sensing noise,
+/// `latency` late.
+fn trial(kind: &str, k: f64, latency: f64) -> Vec<String> {
+    vec![
+        format!("controller.kind=\"{kind}\""),
+        format!("controller.gain={k}"),
+        format!("sensing.position_noise={TRIAL_POSITION_NOISE}"),
+        format!("sensing.heading_noise={TRIAL_HEADING_NOISE}"),
+        format!("sensing.latency={latency}"),
+    ]
+}
+
+/// Every tick's poses of an in-process run of `scenario`.
+fn run_poses(scenario: &stmr_config::Scenario) -> Result<Vec<Vec<Pose>>, stmr_run::simulate::RunError> {
+    let mut poses = Vec::new();
+    Simulation::new(scenario).run(|view| -> Result<(), stmr_run::simulate::RunError> {
+        poses.push(view.frame.poses.clone());
+        Ok(())
+    })?;
+    Ok(poses)
 }
 
 /// Run every sweep (the quick suite: coarser grids, one seed, 20 s runs).
@@ -164,16 +294,30 @@ pub fn regions(quick: bool, mut progress: impl FnMut(&str)) -> Result<Vec<Region
     let mut out = Vec::new();
     for plan in plans(quick) {
         let mut cells = Vec::new();
+        let mut ran = seconds;
         for &y in &plan.y.values {
             let mut row = Vec::new();
             for &x in &plan.x.values {
                 progress(&format!("where the claims hold: {} = {y}, {} = {x}", plan.y.label, plan.x.label));
                 let mut overrides = (plan.overrides)(x, y);
-                overrides.push(format!("duration={seconds}"));
+                if plan.shorten {
+                    overrides.push(format!("duration={seconds}"));
+                }
                 let mut values = Vec::new();
                 for &seed in &seeds {
-                    let scenario = scenarios::load(Some("paper-sim-20"), &overrides, Some(seed))?;
-                    values.push((plan.of)(&run_one(&scenario, None, GROUP_LINK)?));
+                    let scenario = match plan.seed {
+                        Seed::Scenario => scenarios::load(Some(plan.scenario), &overrides, Some(seed))?,
+                        Seed::Sensing => {
+                            let mut o = overrides.clone();
+                            o.push(format!("sensing.seed={seed}"));
+                            scenarios::load(Some(plan.scenario), &o, None)?
+                        }
+                    };
+                    ran = scenario.duration;
+                    values.push(match plan.of {
+                        Of::Sweep(of) => of(&run_one(&scenario, None, GROUP_LINK)?),
+                        Of::Poses(of) => of(&run_poses(&scenario)?),
+                    });
                 }
                 row.push(stats(&values).0);
             }
@@ -182,6 +326,7 @@ pub fn regions(quick: bool, mut progress: impl FnMut(&str)) -> Result<Vec<Region
         out.push(Region {
             stem: plan.stem,
             claims: plan.claims,
+            scenario: plan.scenario,
             intro: plan.intro.to_owned(),
             measure: plan.measure,
             holds: plan.holds,
@@ -189,7 +334,7 @@ pub fn regions(quick: bool, mut progress: impl FnMut(&str)) -> Result<Vec<Region
             y: plan.y,
             cells,
             seeds: seeds.clone(),
-            seconds,
+            seconds: ran,
             paper_column: plan.paper_column,
         });
     }
@@ -201,7 +346,7 @@ pub fn regions(quick: bool, mut progress: impl FnMut(&str)) -> Result<Vec<Region
 #[must_use]
 pub fn markdown(regions: &[Region]) -> String {
     let mut md = String::from("\n## Where the claims hold\n\n");
-    md.push_str("The claims that fail at the paper's set-up, swept over what they plausibly depend on. `paper-sim-20` (pursuit, disc model), each cell averaged over the seeds.\n");
+    md.push_str("The claims that fail at the paper's set-up, swept over what they plausibly depend on, each cell averaged over the seeds (initial conditions; for the Turtlebots, whose trials share one set of initial conditions, the sensing noise).\n");
     for r in regions {
         md.push_str(&r.markdown(&format!("figures/{}.png", r.stem)));
     }
@@ -229,8 +374,8 @@ impl Region {
         let mut md = String::new();
         let _ = writeln!(
             md,
-            "\n### {}\n\n{} {} s runs, seeds {:?}; each cell is the {}.\n",
-            self.claims, self.intro, self.seconds, self.seeds, self.measure
+            "\n### {}\n\n{} `{}`, {} s runs, seeds {:?}; each cell is the {}.\n",
+            self.claims, self.intro, self.scenario, self.seconds, self.seeds, self.measure
         );
         let (xd, yd) = (self.x.decimals, self.y.decimals);
         let _ = write!(md, "| {} \\ {} |", self.y.label, self.x.label);
@@ -280,10 +425,8 @@ impl Region {
     pub fn figure(&self, dir: &Path) -> Result<PathBuf, PaperError> {
         let png = dir.join(format!("{}.png", self.stem));
         let (xd, yd) = (self.x.decimals, self.y.decimals);
-        let range = match self.holds {
-            Holds::AtLeast(_) => Some((0.0, 1.0)),
-            Holds::AtMost(_) => None,
-        };
+        // Polarisation and fractions live in [0, 1]; the other measures have no fixed range.
+        let range = ["polarisation", "fraction"].iter().any(|m| self.measure.contains(m)).then_some((0.0, 1.0));
         let map = HeatMap {
             title: format!("{} ({}: {})", self.measure, self.holds.words(), self.claims.replace('`', "")),
             x_label: self.x.label.clone(),
@@ -306,6 +449,7 @@ mod tests {
         Region {
             stem: "where-x",
             claims: "`c`",
+            scenario: "paper-sim-20",
             intro: "Swept.".to_owned(),
             measure: "late polarisation",
             holds,
@@ -346,7 +490,7 @@ mod tests {
                     for &y in &plan.y.values {
                         let mut o = (plan.overrides)(x, y);
                         o.push("duration=1".to_owned());
-                        let s = scenarios::load(Some("paper-sim-20"), &o, Some(1));
+                        let s = scenarios::load(Some(plan.scenario), &o, Some(1));
                         assert!(s.is_ok(), "{}: {o:?}: {:?}", plan.stem, s.err());
                     }
                 }

@@ -1,6 +1,6 @@
 //! The paper's set-ups (SPEC §7) as scenarios built from the shipped scenario files.
 
-use stmr_config::scenario::{Controller, ControllerKind, FlowForm};
+use stmr_config::scenario::{Controller, ControllerKind, FlowForm, Initial, InitialKind, InitialPose, Override};
 use stmr_config::{Scenario, ScenarioError};
 
 use stmr_config::cli::{self as scenarios, LoadError};
@@ -27,6 +27,18 @@ pub fn trial_latency(trial: u64) -> f64 {
     0.05 * (1 + trial % 3) as f64
 }
 
+/// Gains of the bi-agent runs (paper Sec. "Bi-agent stability"): the stable side K > 0 (with
+/// the simulations' K = 0.1) and the unstable side K < 0.
+pub const BI_AGENT_GAINS: [f64; 5] = [0.05, 0.1, 1.0, -0.05, -0.1];
+/// Initial errors of the bi-agent runs, γ_a = γ_b (rad): small, so the linearisation applies.
+pub const BI_AGENT_OFFSET: f64 = 0.02;
+/// Their initial range (m): α = v/r = 0.1 /s at the paper's 0.1 m/s.
+pub const BI_AGENT_RANGE: f64 = 1.0;
+
+/// The dwell bounds of the ε / μ(k) trade-off: (μ, ε) with λ = 1, N̄ₐ = ln μ / (λ − ε) from
+/// 0.99 s to 23 s (the paper's (10, 0.3) gives 3.29 s).
+pub const TRADE_OFF: [(f64, f64); 5] = [(2.0, 0.3), (10.0, 0.1), (10.0, 0.3), (10.0, 0.6), (10.0, 0.9)];
+
 /// The suite's sizes: the full one for people, `--quick` for the tests.
 #[derive(Debug, Clone, Copy)]
 pub struct Suite {
@@ -52,6 +64,66 @@ impl Suite {
         if self.quick { 4 } else { 15 }
     }
 
+    /// Swarm sizes of the scalability runs, at the density of `paper-sim-20`.
+    #[must_use]
+    pub fn sizes(self) -> Vec<u32> {
+        if self.quick { vec![20, 100] } else { vec![20, 100, 1000] }
+    }
+
+    /// Seeds of the scalability runs.
+    #[must_use]
+    pub fn sweep_seeds(self) -> Vec<u64> {
+        if self.quick { vec![1] } else { vec![1, 2] }
+    }
+
+    /// The bi-agent system of the stability analysis: agent 0 (a) pursues agent 1 (b) with gain
+    /// `k`; b drives straight (K_b = 0). They start [`BI_AGENT_RANGE`] apart with
+    /// γ_a = γ_b = [`BI_AGENT_OFFSET`], long enough for the linearised error to shrink or grow
+    /// tenfold (1.5× and 2× that time).
+    pub fn bi_agent(self, k: f64) -> Result<Scenario, LoadError> {
+        let mut s = scenarios::load(Some("paper-sim-20"), &[], Some(1))?;
+        let e = BI_AGENT_OFFSET;
+        s.agents = 2;
+        s.initial = Initial {
+            kind: InitialKind::Poses,
+            poses: vec![
+                InitialPose { x: 0.0, y: 0.0, theta: -e, v: None },
+                InitialPose { x: BI_AGENT_RANGE, y: 0.0, theta: e, v: None },
+            ],
+            ..Initial::default()
+        };
+        s.controller = Controller { kind: ControllerKind::StmrPursuit, gain: Some(k), ..Controller::default() };
+        s.overrides = vec![Override {
+            agents: vec![1],
+            controller: Controller { kind: ControllerKind::None, ..Controller::default() },
+        }];
+        let rate = super::measure::bi_agent_rate(s.speed / BI_AGENT_RANGE, k);
+        let tenfold = std::f64::consts::LN_10 / rate.abs();
+        s.duration = (if rate < 0.0 { 1.5 } else { 2.0 } * tenfold).ceil();
+        s.name = format!("bi-agent-K{k}");
+        finish(s, "paper-sim-20")
+    }
+
+    /// [`Self::sim1`] with the dwell bound of `mu` and `epsilon` (λ = 1).
+    pub fn trade_off(self, seed: u64, mu: f64, epsilon: f64) -> Result<Scenario, LoadError> {
+        let mut s = self.sim1(seed, true)?;
+        s.dwell.mu = mu;
+        s.dwell.epsilon = epsilon;
+        // Resolved from the file's μ and ε: derive it again from these.
+        s.dwell.na = None;
+        s.name = format!("paper-sim-20-mu{mu}-eps{epsilon}");
+        finish(s, "paper-sim-20")
+    }
+
+    /// [`Self::sim1`] with `n` agents at its density (side 3·√(n/20) m).
+    pub fn scaled(self, seed: u64, n: u32) -> Result<Scenario, LoadError> {
+        let mut s = self.sim1(seed, true)?;
+        s.agents = n;
+        s.initial.side = 3.0 * (f64::from(n) / 20.0).sqrt();
+        s.name = format!("paper-sim-{n}");
+        finish(s, "paper-sim-20")
+    }
+
     /// `--set` overrides that shorten the long runs in the quick suite.
     fn shorten(self) -> Vec<String> {
         if self.quick { vec!["duration=20.0".to_owned()] } else { Vec::new() }
@@ -61,6 +133,15 @@ impl Suite {
     pub fn sim1(self, seed: u64, dwell: bool) -> Result<Scenario, LoadError> {
         let name = if dwell { "paper-sim-20" } else { "paper-sim-20-nodwell" };
         scenarios::load(Some(name), &self.shorten(), Some(seed))
+    }
+
+    /// [`Self::sim1`] with the flow of Eq. 2 as printed (`render.flow = "printed"`).
+    pub fn sim1_printed(self, seed: u64, dwell: bool) -> Result<Scenario, LoadError> {
+        let mut s = self.sim1(seed, dwell)?;
+        s.render.flow = FlowForm::Printed;
+        s.name = format!("{}-printed", s.name);
+        let source = s.name.clone();
+        finish(s, &source)
     }
 
     /// Fig. comp_a: agent 0 under `kind` with its heading offset, inside the non-reactive ring.
@@ -178,6 +259,17 @@ mod tests {
             (camera.sensing.clone(), camera.initial.clone(), camera.contact.clone()),
             (t.sensing, t.initial, t.contact)
         );
+        // The trade-off's dwell bounds are N̄ₐ = ln μ / (λ − ε) of each pair.
+        for (mu, eps) in TRADE_OFF {
+            let d = full.trade_off(2, mu, eps).unwrap().dwell;
+            assert!((d.average_dwell_time() - mu.ln() / (1.0 - eps)).abs() < 1e-12, "{d:?}");
+        }
+        let big = full.scaled(1, 1000).unwrap();
+        assert_eq!(big.agents, 1000);
+        assert!((big.initial.side - 3.0 * 50f64.sqrt()).abs() < 1e-12);
+        // The bi-agent runs: a pursues b, which drives straight; γ_a = γ_b = 0.02 rad.
+        let b = full.bi_agent(-0.1).unwrap();
+        assert_eq!((b.agents, b.controller_of(0).gain(), b.controller_of(1).kind), (2, -0.1, ControllerKind::None));
         let quick = Suite { quick: true };
         assert_eq!(quick.sim1(1, true).unwrap().duration, 20.0);
         assert_eq!(quick.turtlebot(ControllerKind::StmrPursuit, 0).unwrap().duration, 15.0);

@@ -7,6 +7,11 @@
 /// (claim id, section, quote), in the order of the claims.
 pub const SOURCES: &[(&str, &str, &str)] = &[
     (
+        "stability.bi-agent",
+        "Methods and Approach — Bi-agent stability",
+        "Assume only one input to the system and let K_b = 0, making the motion of point B a straight line. Then, linearizing the above system about the origin gives [Eq. 14]. From the characteristic equation of this system, it can easily be seen that the origin is exponentially stable for K_a > 0.",
+    ),
+    (
         "sim1.directional-consensus",
         "Results — Simulation results",
         "Fig. sim1b shows all the agents' orientations θᵢ over the simulation period. The agents show general directional consensus and bounded θᵢ for each of the different initial conditions.",
@@ -40,6 +45,21 @@ pub const SOURCES: &[(&str, &str, &str)] = &[
         "sim1c.fragmentation",
         "Discussion of Assumptions and Implications",
         "Similar behavior can be seen without the constraint (Fig. sim1c) but the agents are then more prone to splitting into multiple groups.",
+    ),
+    (
+        "sim1.factions-rejoin",
+        "Discussion",
+        "Low connectivity could sometimes lead to factions splitting off, but results suggest that these factions often rejoin, given the average dwell time bounds are enforced (Fig. sim1a, bottom left, bottom right).",
+    ),
+    (
+        "sim1.dwell-trade-off",
+        "Discussion",
+        "Parameters such as ε and μ(k) can be used to tune the average dwell time bound to allow higher switching frequency at the cost of the trajectories converging to a bigger compact set of solutions.",
+    ),
+    (
+        "discussion.scalable",
+        "Discussion",
+        "Tracking only one neighboring agent allows the system to be easily scalable to large groups of agents without the need for increased sensory capabilities or communication bandwidth.",
     ),
     (
         "simexp2.switch-above-minimum",
@@ -117,6 +137,11 @@ pub const SOURCES: &[(&str, &str, &str)] = &[
         "The STMR approach achieves similar attentional work as the other approaches with very low instantaneous connectivity.",
     ),
     (
+        "connectivity.attentional-work-equality",
+        "Discussion of Assumptions and Implications",
+        "Different gains might affect the time it takes for attentional work to reach equality for STMR and the other multi-agent systems, but does not necessarily affect the existence of such a finite time.",
+    ),
+    (
         "connectivity2.vicsek-cs-converge",
         "Results — Comparison study results",
         "The Vicsek and C-S agents reach convergence to an arbitrary general swarm heading, resulting in swarm polarisation reaching 1 and orientation variance reaching close to 0.",
@@ -130,6 +155,11 @@ pub const SOURCES: &[(&str, &str, &str)] = &[
         "connectivity2.stmr-milling",
         "Results — Comparison study results",
         "The STMR agents' swarm polarisation values are continuously variable due to their ‘milling about’ motions, and have a gradually decreasing heading variance, which indicates the agents' convergence towards a time-varying average swarm heading (bulk convection) with bounded individual orientation.",
+    ),
+    (
+        "connectivity2.stmr-lower-polarisation",
+        "Discussion",
+        "However, the lower group polarisation levels observed in STMR agent trajectories relative to C-S and Vicsek simulations (Fig. connectivity_compare2, top left) are consistent with insect swarms (e.g., honeybees, dragonflies) that have less obviously structured coordination.",
     ),
     (
         "turtlebot.pursuit-converges",
@@ -166,6 +196,8 @@ pub fn source(id: &str) -> Option<(&'static str, &'static str)> {
     let base = base.strip_suffix(".feedback").unwrap_or(base);
     // A Turtlebot claim tested on the trials with camera perception.
     let base = base.strip_suffix(".camera").unwrap_or(base);
+    // A sim1 claim tested with the flow of Eq. 2 as printed.
+    let base = base.strip_suffix(".printed").unwrap_or(base);
     SOURCES.iter().find(|(i, _, _)| *i == base).map(|(_, s, q)| (*s, *q))
 }
 
@@ -183,8 +215,9 @@ mod tests {
             assert_eq!(source(&format!("{id}.as-written")), Some((*section, *quote)));
             assert_eq!(source(&format!("{id}.feedback.as-written")), Some((*section, *quote)));
             assert_eq!(source(&format!("{id}.camera.as-written")), Some((*section, *quote)));
+            assert_eq!(source(&format!("{id}.printed.as-written")), Some((*section, *quote)));
         }
-        assert_eq!(SOURCES.len(), 30);
+        assert_eq!(SOURCES.len(), 36);
         assert_eq!(source("no.such-claim"), None);
     }
 }

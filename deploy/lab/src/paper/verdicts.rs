@@ -5,8 +5,9 @@ use stmr_proto::{EdgeWeight, wrap_angle};
 
 use super::claims::Claim;
 use super::measure::{
-    centroid, mean, mean_pairwise_distance, min_pairwise_distance, std_dev, swarm_radius, switch_ticks, trial_spread,
-    unwrap,
+    bi_agent_error, bi_agent_rate, centroid, faction_events, group_labels, linearised_bi_agent, mean,
+    mean_pairwise_distance, min_pairwise_distance, rms_radius, slope, std_dev, swarm_radius, switch_ticks,
+    trial_spread, unwrap,
 };
 use super::setups::{COMPARED, label};
 use super::stats;
@@ -17,6 +18,8 @@ use stmr_metrics::graph::Graph;
 /// Two agents closer than this are in the same group (m): about 1.5× the mean spacing of 20
 /// agents in the 3 m square the runs start from (3/√20 ≈ 0.67 m).
 pub const GROUP_LINK: f64 = 1.0;
+/// Agents in the smallest faction: a pair that leaves a group.
+pub const FACTION: usize = 2;
 /// "Reaches θ* = 0": within this many radians.
 pub const HEADING_TOL: f64 = 0.05;
 /// λ₂ below this is zero (the eigen-solvers resolve 1e-12).
@@ -25,13 +28,149 @@ pub const ZERO: f64 = 1e-9;
 /// Every claim, in paper order.
 #[must_use]
 pub fn all(runs: &Runs) -> Vec<Claim> {
-    let mut out = sim1(runs);
+    let mut out = stability(runs);
+    out.extend(sim1(runs));
+    out.extend(trade_off(runs));
+    out.extend(scalability(runs));
     out.extend(simexp2(runs));
     out.extend(comp_a(runs));
     out.extend(compare(runs));
     out.extend(connectivity(runs));
     out.extend(turtlebot(runs));
     out
+}
+
+/// The bi-agent stability analysis: the simulated pursuit of a straight-driving agent against
+/// the paper's linearised error dynamics (Eq. 14) and its condition K_a > 0.
+fn stability(runs: &Runs) -> Vec<Claim> {
+    let mut rows = Vec::new();
+    let mut values: Vec<(String, f64)> = Vec::new();
+    let mut holds = !runs.bi_agent.is_empty();
+    for (k, r) in &runs.bi_agent {
+        let alpha = r.scenario.speed / super::setups::BI_AGENT_RANGE;
+        let errors: Vec<(f64, f64)> = r
+            .poses
+            .iter()
+            .map(|ps| {
+                let (a, b) = (&ps[0], &ps[1]);
+                bi_agent_error((a.x, a.y, a.theta), (b.x, b.y, b.theta))
+            })
+            .collect();
+        let norm = |e: (f64, f64)| e.0.hypot(e.1);
+        let e0 = errors.first().copied().unwrap_or_default();
+        let start = norm(e0).max(1e-12);
+        let t0 = r.t.first().copied().unwrap_or(0.0);
+        let lin: Vec<(f64, f64)> = r.t.iter().map(|t| linearised_bi_agent(alpha, *k, e0, t - t0)).collect();
+        let rate = bi_agent_rate(alpha, *k);
+        if *k > 0.0 {
+            // Stable side: the error shrinks tenfold, along the linearisation.
+            let end = norm(errors.last().copied().unwrap_or_default()) / start;
+            let off = errors.iter().zip(&lin).map(|(e, l)| norm((e.0 - l.0, e.1 - l.1))).fold(0.0, f64::max) / start;
+            let ok = end <= 0.1 && off <= 0.1;
+            holds &= ok;
+            values.push((format!("final_error_ratio_k{k}"), end));
+            values.push((format!("off_linearisation_k{k}"), off));
+            rows.push(format!(
+                "K = {k}: |e| falls to {end:.3} of its start in {:.0} s (slowest rate {rate:.3} /s), off the linearisation by ≤ {off:.3}",
+                r.scenario.duration
+            ));
+        } else {
+            // Unstable side: the error grows tenfold, at the linearisation's rate.
+            let first = |es: &[(f64, f64)], times: f64| es.iter().position(|e| norm(*e) >= times * start);
+            let grows = first(&errors, 10.0).is_some();
+            let (sim5, lin5) = (first(&errors, 5.0), first(&lin, 5.0));
+            let timing = match (sim5, lin5) {
+                (Some(a), Some(b)) => (r.t[a] - t0) / (r.t[b] - t0).max(1e-12),
+                _ => f64::NAN,
+            };
+            let ok = grows && (timing - 1.0).abs() <= 0.1;
+            holds &= ok;
+            values.push((format!("growth_time_ratio_k{k}"), timing));
+            rows.push(format!(
+                "K = {k}: |e| {} 10× its start (rate {rate:.3} /s); time to 5× / the linearisation's = {timing:.3}",
+                if grows { "grows past" } else { "does not reach" }
+            ));
+        }
+    }
+    vec![Claim::new(
+        "stability.bi-agent",
+        "Sec. Bi-agent stability",
+        "Bi-agent system (b straight, a pursuing with gain K_a): the origin of the linearised error dynamics is exponentially stable for K_a > 0.",
+        "two agents 1 m apart at 0.1 m/s (α = v/r = 0.1 /s), γ_a = γ_b = 0.02 rad at the start, b with K_b = 0; for K_a > 0 (0.05, 0.1, 1): the error |(γ_a, γ_b)| ends ≤ 1/10 of its start and stays within 1/10 of its start of the solution of Eq. 14; for K_a < 0 (−0.05, −0.1): it grows past 10× its start, reaching 5× within 10 % of the time Eq. 14 predicts",
+        rows.join("; "),
+        &values.iter().map(|(k, v)| (k.as_str(), *v)).collect::<Vec<_>>(),
+        holds,
+    )]
+}
+
+/// The ε / μ(k) trade-off of the Discussion, over the dwell bounds of [`super::setups::TRADE_OFF`].
+fn trade_off(runs: &Runs) -> Vec<Claim> {
+    let rows: Vec<(f64, f64, Vec<f64>)> = runs
+        .trade_off
+        .iter()
+        .map(|(na, ms)| {
+            let rate = mean(&ms.iter().map(|m| m.switches_per_agent_second).collect::<Vec<_>>());
+            (*na, rate, ms.iter().map(|m| m.cohesion).collect())
+        })
+        .collect();
+    let falls = rows.len() > 1 && rows.windows(2).all(|w| w[1].1 < w[0].1);
+    let empty = (f64::NAN, f64::NAN, Vec::new());
+    let (first, last) = (rows.first().unwrap_or(&empty), rows.last().unwrap_or(&empty));
+    let (bigger, test) = stats::greater(&first.2, &last.2);
+    let claim = Claim::new(
+        "sim1.dwell-trade-off",
+        "Discussion",
+        "ε and μ(k) tune the dwell bound: a shorter N̄ₐ allows more frequent switching at the cost of a bigger compact set of trajectories.",
+        "paper-sim-20 with (μ, ε) giving N̄ₐ from 0.99 to 23 s, over the seeds: mean switches per agent per second fall with every longer N̄ₐ, and the final / initial RMS radius is larger at the shortest N̄ₐ than at the longest (Welch, one-sided, 5 %)",
+        format!(
+            "{}; radius at {:.2} s > at {:.2} s: t = {:.2}, df = {:.1}, p = {:.3}",
+            rows.iter()
+                .map(|(na, rate, set)| format!(
+                    "N̄ₐ = {na:.2} s: {rate:.3} switches /s, radius ×{:.2}",
+                    stats::interval(set)
+                ))
+                .collect::<Vec<_>>()
+                .join("; "),
+            first.0,
+            last.0,
+            test.t,
+            test.df,
+            test.p_greater
+        ),
+        &[("rate_shortest", first.1), ("rate_longest", last.1), ("p", test.p_greater)],
+        false,
+    );
+    // Switching that does not fall with N̄ₐ refutes the claim whatever the radius does.
+    vec![if falls { claim.tested(bigger) } else { claim }]
+}
+
+/// "Tracking only one neighbouring agent allows the system to be easily scalable": the sim1
+/// measures at growing N, at the same density.
+fn scalability(runs: &Runs) -> Vec<Claim> {
+    let rows: Vec<(u32, f64, f64)> = runs
+        .scale
+        .iter()
+        .map(|(n, ms)| {
+            let p = mean(&ms.iter().map(|m| m.late_polarisation).collect::<Vec<_>>());
+            let c = mean(&ms.iter().map(|m| m.cohesion).collect::<Vec<_>>());
+            (*n, p, c)
+        })
+        .collect();
+    let base = rows.first().copied();
+    let keeps = base.is_some_and(|(_, p0, c0)| rows.iter().all(|(_, p, c)| *p >= p0 - 0.1 && *c <= 1.25 * c0));
+    let largest = rows.last().map_or(0, |r| r.0);
+    vec![Claim::new(
+        "discussion.scalable",
+        "Discussion",
+        "Tracking only one neighbour lets the system scale to large groups without more sensing or bandwidth.",
+        "one attention edge per agent at every N (by construction of the law: it passes by design); and paper-sim-20 at N up to the largest, same density, mean over the seeds: late polarisation ≥ N = 20's − 0.1 and final / initial RMS radius ≤ 1.25 × N = 20's (our margins)",
+        rows.iter()
+            .map(|(n, p, c)| format!("N = {n}: late polarisation {p:.3}, radius ×{c:.2}"))
+            .collect::<Vec<_>>()
+            .join("; "),
+        &[("largest_n", f64::from(largest))],
+        rows.len() > 1 && keeps,
+    )]
 }
 
 fn fmt_list(v: &[f64], digits: usize) -> String {
@@ -92,21 +231,31 @@ fn consensus_as_written(id: &str, rs: &[RunData]) -> Claim {
 /// Why the polarisation ≥ 0.8 criteria were revised.
 const CONSENSUS_REVISED: &str = "the sentence says \"general directional consensus\" and gives no level, and the paper calls STMR's polarisation \"continuously variable\"; polarisation ≥ 0.8 reads more into it";
 
+/// The sim1 claims under the physical flow, each twin under Eq. 2 as printed (`<id>.printed`)
+/// right after it (and after its as-written row).
 fn sim1(runs: &Runs) -> Vec<Claim> {
     let seeds = runs.suite.seeds();
+    let physical = sim1_with(&seeds, &runs.dwell, &runs.nodwell, "", "");
+    let printed = sim1_with(&seeds, &runs.dwell_printed, &runs.nodwell_printed, ".printed", " (Eq. 2 as printed)");
+    groups(physical).into_iter().zip(groups(printed)).flat_map(|(a, p)| a.into_iter().chain(p)).collect()
+}
+
+#[allow(clippy::too_many_lines)]
+fn sim1_with(seeds: &[u64], dwell: &[RunData], nodwell: &[RunData], suffix: &str, how: &str) -> Vec<Claim> {
+    let id = |base: &str| format!("{base}{suffix}");
     let fig = "Figs. sim1a, sim1b";
-    let p_dwell: Vec<f64> = runs.dwell.iter().map(final_polarisation).collect();
-    let p_nodwell: Vec<f64> = runs.nodwell.iter().map(final_polarisation).collect();
+    let p_dwell: Vec<f64> = dwell.iter().map(final_polarisation).collect();
+    let p_nodwell: Vec<f64> = nodwell.iter().map(final_polarisation).collect();
     let mut out = Claim::new(
-        "sim1.directional-consensus",
+        &id("sim1.directional-consensus"),
         fig,
         "N = 20 with dwell time: the agents show general directional consensus for each initial condition.",
         "mean final polarisation over the initial conditions ≥ 0.8",
-        format!("final polarisation per seed {:?}: {} (mean {:.3})", seeds, fmt_list(&p_dwell, 3), mean(&p_dwell)),
+        format!("final polarisation per seed {seeds:?}: {} (mean {:.3}){how}", fmt_list(&p_dwell, 3), mean(&p_dwell)),
         &[("mean_final_polarisation", mean(&p_dwell))],
         mean(&p_dwell) >= 0.8,
     )
-    .revised(CONSENSUS_REVISED, consensus_as_written("", &runs.dwell))
+    .revised(CONSENSUS_REVISED, consensus_as_written("", dwell))
     .to_vec();
 
     // Bounded orientations: no agent's heading runs away (a full turn or more from its start).
@@ -119,36 +268,62 @@ fn sim1(runs: &Runs) -> Vec<Claim> {
             })
             .fold(0.0, f64::max)
     };
-    let turns: Vec<f64> = runs.dwell.iter().map(turn).collect();
+    let turns: Vec<f64> = dwell.iter().map(turn).collect();
     let max_turn = turns.iter().copied().fold(0.0, f64::max);
     out.push(Claim::new(
-        "sim1.bounded-headings",
+        &id("sim1.bounded-headings"),
         fig,
         "The orientations θᵢ stay bounded.",
         "no agent's unwrapped heading moves more than 2π from its initial value, in any run",
-        format!("largest heading excursion per seed: {} rad", fmt_list(&turns, 2)),
+        format!("largest heading excursion per seed: {} rad{how}", fmt_list(&turns, 2)),
         &[("max_heading_excursion", max_turn)],
         max_turn <= std::f64::consts::TAU,
     ));
 
-    let growth = |r: &RunData| swarm_radius(&r.final_positions()) / swarm_radius(&r.positions(0)).max(1e-9);
-    let g: Vec<f64> = runs.dwell.iter().map(growth).collect();
+    // The RMS radius, as `stmr sweep`'s cohesion and "where the claims hold" measure it.
+    let radius_at = |r: &RunData, k: usize| rms_radius(&r.positions(k));
+    let growth = |r: &RunData| radius_at(r, r.poses.len().saturating_sub(1)) / radius_at(r, 0).max(1e-9);
+    let g: Vec<f64> = dwell.iter().map(growth).collect();
     let max_g = g.iter().copied().fold(0.0, f64::max);
-    out.push(Claim::new(
-        "sim1.bounded-states",
-        fig,
-        "The agents' states are bounded over time and group motion is achieved (Discussion).",
-        "final swarm radius (largest distance from the centroid) ≤ 2× the initial one, in every run",
-        format!("final / initial swarm radius per seed: {}", fmt_list(&g, 2)),
-        &[("max_radius_growth", max_g)],
-        max_g <= 2.0,
-    ));
+    // As written, "bounded over time": the radius stops growing, i.e. its largest value over the
+    // last quarter is no new maximum (no more than 5 % above the largest before).
+    let stops = |r: &RunData| {
+        let radii: Vec<f64> = (0..r.poses.len()).map(|k| radius_at(r, k)).collect();
+        let cut = radii.len() * 3 / 4;
+        let before = radii[..cut].iter().copied().fold(0.0, f64::max);
+        radii[cut..].iter().copied().fold(0.0, f64::max) / before.max(1e-9)
+    };
+    let late: Vec<f64> = dwell.iter().map(stops).collect();
+    let worst_late = late.iter().copied().fold(0.0, f64::max);
+    out.extend(
+        Claim::new(
+            &id("sim1.bounded-states"),
+            fig,
+            "The agents' states are bounded over time and group motion is achieved (Discussion).",
+            "final swarm radius (RMS distance from the centroid) ≤ 2× the initial one, in every run",
+            format!("final / initial RMS radius per seed: {}{how}", fmt_list(&g, 2)),
+            &[("max_radius_growth", max_g)],
+            max_g <= 2.0,
+        )
+        .revised(
+            "the sentence says the states are bounded over time; the factor 2 is ours, and a finite run can only show that the radius stops growing",
+            Claim::new(
+                "",
+                "",
+                "",
+                "the swarm's RMS radius stops growing: its largest value over the last quarter of the run ≤ 1.05 × its largest value before, in every run (group motion: the consensus rows)",
+                format!("largest radius over the last quarter / largest before, per seed: {}{how}", fmt_list(&late, 2)),
+                &[("max_late_growth", worst_late)],
+                !late.is_empty() && worst_late <= 1.05,
+            ),
+        ),
+    );
 
-    let d = &runs.dwell.first().map(|r| r.scenario.dwell.clone()).unwrap_or_default();
+    let d = &dwell.first().map(|r| r.scenario.dwell.clone()).unwrap_or_default();
     let na = d.average_dwell_time();
     let mut worst = f64::NEG_INFINITY;
     let mut switches = 0usize;
-    for r in &runs.dwell {
+    for r in dwell {
         for i in 0..r.agents() {
             let s: Vec<u64> = switch_ticks(&r.signal(i)).into_iter().map(|k| k as u64).collect();
             switches += s.len();
@@ -158,54 +333,54 @@ fn sim1(runs: &Runs) -> Vec<Claim> {
         }
     }
     out.push(Claim::new(
-        "sim1.dwell-bound",
+        &id("sim1.dwell-bound"),
         "Fig. simexp2",
         "Switching respects the average dwell time bound N_σ(t₀, t) ≤ N₀ + (t − t₀)/N̄ₐ.",
-        "every window of every agent's switching signal (read from the recorded targets) in every run with dwell time, excess ≤ 1e-9",
+        "every window of every agent's switching signal (read from the recorded targets) in every run with dwell time, excess ≤ 1e-9 (the gate enforces the bound by construction: this checks the runs obey it)",
         format!(
-            "{switches} switches checked over all windows; worst N_σ − (N₀ + Δt/N̄ₐ) = {worst:.3} (N₀ = {}, N̄ₐ = {na:.3} s)",
+            "{switches} switches checked over all windows; worst N_σ − (N₀ + Δt/N̄ₐ) = {worst:.3} (N₀ = {}, N̄ₐ = {na:.3} s){how}",
             d.n0
         ),
         &[("worst_excess", worst), ("switches", switches as f64)],
         worst <= DWELL_CHECK_TOLERANCE,
     ));
 
-    let rates_d: Vec<f64> = runs.dwell.iter().map(switch_rate).collect();
-    let rates_n: Vec<f64> = runs.nodwell.iter().map(switch_rate).collect();
+    let rates_d: Vec<f64> = dwell.iter().map(switch_rate).collect();
+    let rates_n: Vec<f64> = nodwell.iter().map(switch_rate).collect();
     let ratio = mean(&rates_n) / mean(&rates_d).max(1e-12);
     out.push(Claim::new(
-        "sim1c.switching-rate",
+        &id("sim1c.switching-rate"),
         "Figs. simexp2, sim1c",
         "Without the dwell time bound the agents switch at a much higher frequency.",
         "mean switches per agent per second without dwell ≥ 5× with dwell",
-        format!("{:.3} /s without vs {:.3} /s with dwell ({ratio:.1}×)", mean(&rates_n), mean(&rates_d)),
+        format!("{:.3} /s without vs {:.3} /s with dwell ({ratio:.1}×){how}", mean(&rates_n), mean(&rates_d)),
         &[("rate_nodwell", mean(&rates_n)), ("rate_dwell", mean(&rates_d)), ("ratio", ratio)],
         ratio >= 5.0,
     ));
     out.extend(
         Claim::new(
-            "sim1c.directional-consensus",
+            &id("sim1c.directional-consensus"),
             "Fig. sim1c",
             "Without dwell time the agents still show general directional consensus over time.",
             "mean final polarisation over the initial conditions ≥ 0.8",
-            format!("final polarisation per seed: {} (mean {:.3})", fmt_list(&p_nodwell, 3), mean(&p_nodwell)),
+            format!("final polarisation per seed: {} (mean {:.3}){how}", fmt_list(&p_nodwell, 3), mean(&p_nodwell)),
             &[("mean_final_polarisation", mean(&p_nodwell))],
             mean(&p_nodwell) >= 0.8,
         )
-        .revised(CONSENSUS_REVISED, consensus_as_written("", &runs.nodwell)),
+        .revised(CONSENSUS_REVISED, consensus_as_written("", nodwell)),
     );
     let groups = |rs: &[RunData]| -> Vec<f64> {
         rs.iter().map(|r| Graph::proximity(&r.final_positions(), GROUP_LINK).components() as f64).collect()
     };
-    let (gd, gn) = (groups(&runs.dwell), groups(&runs.nodwell));
+    let (gd, gn) = (groups(dwell), groups(nodwell));
     let fragments = stats::greater(&gn, &gd);
     out.push(Claim::new(
-        "sim1c.fragmentation",
+        &id("sim1c.fragmentation"),
         "Fig. sim1c",
         "Without dwell time the swarm fragments into smaller groups (more than with it).",
         "fragmentation = connected components of the final proximity graph (link ≤ 1 m); mean without dwell > mean with dwell (Welch, one-sided, 5 %)",
         format!(
-            "groups per seed without dwell: {} (mean {:.2}); with dwell: {} (mean {:.2}); t = {:.2}, df = {:.1}, p = {:.3}",
+            "groups per seed without dwell: {} (mean {:.2}); with dwell: {} (mean {:.2}); t = {:.2}, df = {:.1}, p = {:.3}{how}",
             fmt_list(&gn, 0),
             mean(&gn),
             fmt_list(&gd, 0),
@@ -218,6 +393,29 @@ fn sim1(runs: &Runs) -> Vec<Claim> {
         false,
     )
     .tested(fragments.0));
+    // Factions: groups of the proximity graph sampled once a second (faster, agents crossing the
+    // link length would read as splits).
+    let events = |rs: &[RunData]| {
+        rs.iter().fold((0, 0), |(s, m), r| {
+            let every = (1.0 / r.scenario.dt).round().max(1.0) as usize;
+            let samples: Vec<Vec<usize>> =
+                (0..r.poses.len()).step_by(every).map(|k| group_labels(&r.positions(k), GROUP_LINK)).collect();
+            let (a, b) = faction_events(&samples, FACTION);
+            (s + a, m + b)
+        })
+    };
+    let ((split, rejoin), (split_n, rejoin_n)) = (events(dwell), events(nodwell));
+    out.push(Claim::new(
+        &id("sim1.factions-rejoin"),
+        "Fig. sim1a",
+        "Factions that split off often rejoin, given the average dwell time bound is enforced.",
+        "factions = groups of ≥ 2 agents of the proximity graph (link ≤ 1 m), sampled every second; with dwell, over all runs: at least one split, and rejoins ≥ ½ of the splits",
+        format!(
+            "with dwell: {split} splits, {rejoin} rejoins; without: {split_n} splits, {rejoin_n} rejoins{how}"
+        ),
+        &[("splits", split as f64), ("rejoins", rejoin as f64), ("splits_nodwell", split_n as f64), ("rejoins_nodwell", rejoin_n as f64)],
+        split > 0 && 2 * rejoin >= split,
+    ));
     out
 }
 
@@ -240,7 +438,7 @@ fn simexp2(runs: &Runs) -> Vec<Claim> {
         "simexp2.switch-above-minimum",
         "Fig. simexp2",
         "Switching between tracked agents occurs only when the agent's average dwell time is above the minimum N̄ₐ.",
-        "at every switch after the first, of every agent in every run with dwell, (time so far)/(earlier switches) ≥ N̄ₐ",
+        "at every switch after the first, of every agent in every run with dwell, (time so far)/(earlier switches) ≥ N̄ₐ (holds by construction of the gate, N₀ = 1)",
         if count == 0 {
             "no agent switched twice".to_owned()
         } else {
@@ -299,6 +497,26 @@ fn comp_a(runs: &Runs) -> Vec<Claim> {
             &[("settle_vicsek", sv.unwrap_or(f64::NAN)), ("settle_ma_wfi", sw.unwrap_or(f64::NAN))],
             matches!((sv, sw), (Some(a), Some(b)) if a < b),
         ),
+    ];
+    // As written: "initially continues in its initial orientation" (the first 2 s within 0.1 rad
+    // of it), "before returning towards the other agents" (its distance to the formation's
+    // centroid ends below its largest), "does not reach θ* = 0" (never settles within 0.05 rad)
+    // and "participates" (never farther from the centroid than twice the ring's radius).
+    let stmr_run = by_kind(&runs.comp_a, K::StmrPursuit);
+    let distances: Vec<f64> = stmr_run.map_or_else(Vec::new, |r| {
+        (0..r.poses.len())
+            .map(|k| {
+                let p = r.positions(k);
+                let c = centroid(&p[1..]);
+                (p[0].0 - c.0).hypot(p[0].1 - c.1)
+            })
+            .collect()
+    });
+    let early = t.iter().zip(&stmr).take_while(|(tk, _)| **tk - t[0] <= 2.0).map(|(_, th)| (th - offset).abs());
+    let early_turn = early.fold(0.0, f64::max);
+    let farthest = distances.iter().copied().fold(0.0, f64::max);
+    let stmr_settles = settle(&stmr);
+    out.extend(
         Claim::new(
             "comp_a.stmr-rejoins",
             fig,
@@ -307,12 +525,30 @@ fn comp_a(runs: &Runs) -> Vec<Claim> {
             format!(
                 "final θ {:.3} rad (settled within 0.05 rad: {}); distance to the formation's centroid {stmr_d:.2} m (ring radius {ring_radius:.2} m)",
                 last(&stmr),
-                show(settle(&stmr))
+                show(stmr_settles)
             ),
             &[("final_heading", last(&stmr)), ("distance_to_formation", stmr_d)],
             last(&stmr).abs() > HEADING_TOL && stmr_d <= ring_radius,
+        )
+        .revised(
+            "the sentence is about the whole run (continues at first, returns, never reaches θ* = 0, participates), not the last tick's θ and position",
+            Claim::new(
+                "",
+                "",
+                "",
+                "over the first 2 s within 0.1 rad of its initial heading; never settles within 0.05 rad of θ* = 0; its distance to the formation's centroid ends below its largest, and never exceeds twice the ring radius",
+                format!(
+                    "largest turn over the first 2 s {early_turn:.3} rad; settled within 0.05 rad: {}; distance to the centroid: largest {farthest:.2} m, final {stmr_d:.2} m (ring radius {ring_radius:.2} m)",
+                    show(stmr_settles)
+                ),
+                &[("early_turn", early_turn), ("farthest", farthest), ("distance_to_formation", stmr_d)],
+                early_turn <= 0.1
+                    && stmr_settles.is_none()
+                    && stmr_d < farthest
+                    && farthest <= 2.0 * ring_radius,
+            ),
         ),
-    ];
+    );
     let [inert, inert_as_written] = Claim::new(
         "comp_a.cucker-smale-inert",
         fig,
@@ -360,27 +596,48 @@ fn compare(runs: &Runs) -> Vec<Claim> {
         vel.iter().map(|v| (v.0 - m.0).hypot(v.1 - m.1)).fold(0.0, f64::max)
     };
     let (cs_start, cs_spread) = (velocity_spread(cs.poses.first()), velocity_spread(cs.poses.last()));
-    let p_wfi = final_polarisation(wfi);
-    let mut out = vec![
+    let (p_wfi, p_wfi0) = (final_polarisation(wfi), wfi.first_last().0.polarisation);
+    // As written, "cohesion and group motion": one group at the end (proximity links ≤ 1 m), and
+    // the group travels: its centroid moves at least half of what one agent drives.
+    let groups_end = Graph::proximity(&stmr.final_positions(), GROUP_LINK).components();
+    let travelled = {
+        let (a, b) = (centroid(&stmr.positions(0)), centroid(&stmr.final_positions()));
+        (b.0 - a.0).hypot(b.1 - a.1)
+    };
+    let drive = stmr.scenario.speed * (stmr.t.last().copied().unwrap_or(0.0) - stmr.t.first().copied().unwrap_or(0.0));
+    let mut out = Claim::new(
+        "compare.stmr-cohesion",
+        fig,
+        "All agents controlled: STMR agents show cohesion and group motion.",
+        "final swarm radius (largest distance from the centroid) ≤ 2× the initial one",
+        format!("final / initial radius {growth:.2}; final polarisation {:.3}", final_polarisation(stmr)),
+        &[("radius_growth", growth)],
+        growth <= 2.0,
+    )
+    .revised(
+        "the sentence gives no radius; the factor 2 of a 0.6 m ring is ours",
         Claim::new(
-            "compare.stmr-cohesion",
-            fig,
-            "All agents controlled: STMR agents show cohesion and group motion.",
-            "final swarm radius ≤ 2× the initial one",
-            format!("final / initial radius {growth:.2}; final polarisation {:.3}", final_polarisation(stmr)),
-            &[("radius_growth", growth)],
-            growth <= 2.0,
+            "",
+            "",
+            "",
+            "cohesion: the final proximity graph (links ≤ 1 m) is one group; group motion: its centroid moved at least half the distance one agent drives (v·T/2)",
+            format!("{groups_end} group(s) at the end; the centroid moved {travelled:.2} m (v·T/2 = {:.2} m)", drive / 2.0),
+            &[("groups", groups_end as f64), ("centroid_travel", travelled)],
+            groups_end == 1 && travelled >= drive / 2.0,
         ),
-        Claim::new(
-            "compare.ma-wfi-no-convergence",
-            fig,
-            "MA-WFI, designed for one controlled agent, does not converge when all agents are controlled.",
-            "final polarisation < 0.9",
-            format!("final polarisation {p_wfi:.3}"),
-            &[("final_polarisation", p_wfi)],
-            p_wfi < 0.9,
+    )
+    .to_vec();
+    out.push(Claim::new(
+        "compare.ma-wfi-no-convergence",
+        fig,
+        "MA-WFI, designed for one controlled agent, does not converge when all agents are controlled.",
+        "final polarisation < 0.9",
+        format!(
+            "final polarisation {p_wfi:.3}; at the start {p_wfi0:.3}: the paper's \"same initial conditions as in the first case\" are an aligned ring, which this MA-WFI (K_w = 40, basis cos γ) keeps"
         ),
-    ];
+        &[("final_polarisation", p_wfi), ("initial_polarisation", p_wfi0)],
+        p_wfi < 0.9,
+    ));
     out.extend(
         Claim::new(
             "compare.vicsek-average-orientation",
@@ -565,14 +822,79 @@ fn connectivity_graphs(runs: &Runs, w: EdgeWeight) -> Vec<Vec<Claim>> {
         let ratio = w_stmr / w.max(1e-12);
         (0.1..=10.0).contains(&ratio)
     });
-    out.push(vec![Claim::new(
+    let within = |w: f64| (0.1..=10.0).contains(&(w_stmr / w.max(1e-12)));
+    let work = Claim::new(
         &id("connectivity.attentional-work"),
         fig_union,
         "STMR achieves attentional work similar to the other approaches with very low instantaneous connectivity.",
-        "W_STMR / W_X within [0.1, 10] for every other model X",
+        match w {
+            EdgeWeight::Coupling => {
+                "W_STMR / W_X within [0.1, 10] for every other model X (\"similar\" read as the same order of magnitude, our band; coupling weights: 1 for STMR, MA-WFI and Vicsek, ψ(r) ≤ 1 for Cucker–Smale, all without unit)"
+            }
+            EdgeWeight::Feedback => {
+                "W_STMR / W_X within [0.1, 10] for every other model X (\"similar\" read as the same order of magnitude, our band)"
+            }
+        },
         works.iter().map(|(l, w)| format!("{l} W = {w:.2} s")).collect::<Vec<_>>().join("; "),
         &works,
         same_order,
+    );
+    out.push(match w {
+        EdgeWeight::Coupling => vec![work],
+        EdgeWeight::Feedback => {
+            // Feedback terms are turn rates (rad/s) for STMR, MA-WFI and Vicsek, an acceleration
+            // (m/s²) for Cucker–Smale: only the first three share a unit.
+            let angular: Vec<(&str, f64)> =
+                works.iter().skip(1).filter(|(l, _)| *l != label(K::CuckerSmale)).copied().collect();
+            work.revised(
+                "Cucker–Smale's feedback term is an acceleration (m/s²), the others' a turn rate (rad/s): its attentional work is in another unit",
+                Claim::new(
+                    "",
+                    "",
+                    "",
+                    "W_STMR / W_X within [0.1, 10] for the models whose feedback terms are turn rates (MA-WFI, Vicsek)",
+                    angular.iter().map(|(l, x)| format!("W_STMR / W_{l} = {:.2}", w_stmr / x.max(1e-12))).collect::<Vec<_>>().join("; "),
+                    &angular,
+                    !angular.is_empty() && angular.iter().all(|(_, x)| within(*x)),
+                ),
+            )
+            .to_vec()
+        }
+    });
+    // "Different gains might affect the time it takes for attentional work to reach equality …
+    // but does not necessarily affect the existence of such a finite time": the first time
+    // W_STMR(t) ≥ W_X(t), for each other model X.
+    let stmr_work: Vec<f64> = m.iter().map(|r| r.attentional_work).collect();
+    let meets: Vec<(&str, Option<f64>)> = COMPARED
+        .iter()
+        .zip(rs)
+        .filter(|(k, _)| **k != K::StmrPursuit)
+        .map(|(k, r)| {
+            let at = stmr_work
+                .iter()
+                .zip(r.under(w))
+                .zip(&r.t)
+                .skip(1)
+                .find(|((a, b), _)| **a >= b.attentional_work)
+                .map(|(_, t)| t - r.t[0]);
+            (label(*k), at)
+        })
+        .collect();
+    out.push(vec![Claim::new(
+        &id("connectivity.attentional-work-equality"),
+        fig_union,
+        "There is a finite time at which STMR's attentional work equals each other model's.",
+        "for every other model X, some tick after the first with W_STMR(t) ≥ W_X(t)",
+        meets
+            .iter()
+            .map(|(l, t)| match t {
+                Some(t) => format!("{l}: from {t:.2} s"),
+                None => format!("{l}: never within the run"),
+            })
+            .collect::<Vec<_>>()
+            .join("; "),
+        &meets.iter().map(|(l, t)| (*l, t.unwrap_or(f64::NAN))).collect::<Vec<_>>(),
+        meets.iter().all(|(_, t)| t.is_some()),
     )]);
     out
 }
@@ -589,13 +911,14 @@ fn connectivity_headings(runs: &Runs) -> Vec<Claim> {
     let fig2 = "Fig. connectivity2";
     let finals = |k| by_kind(rs, k).map(|r| r.first_last().1);
     if let (Some(v), Some(c)) = (finals(K::Vicsek), finals(K::CuckerSmale)) {
+        let radius = by_kind(rs, K::Vicsek).map_or(f64::NAN, |r| r.scenario.controller.radius);
         out.push(Claim::new(
             "connectivity2.vicsek-cs-converge",
             fig2,
             "Vicsek and C-S agents converge to a common heading: polarisation reaches 1 and heading variance close to 0.",
             "final polarisation ≥ 0.95 and heading variance ≤ 0.05 rad², for both",
             format!(
-                "Vicsek P = {:.3}, var = {:.3}; Cucker–Smale P = {:.3}, var = {:.3}",
+                "Vicsek P = {:.3}, var = {:.3}; Cucker–Smale P = {:.3}, var = {:.3} (Vicsek's radius R = {radius} m is ours, the paper gives none: see where the claims hold)",
                 v.polarisation, v.heading_variance, c.polarisation, c.heading_variance
             ),
             &[
@@ -621,22 +944,57 @@ fn connectivity_headings(runs: &Runs) -> Vec<Claim> {
     let half = stmr.metrics.len() / 2;
     let p_late: Vec<f64> = stmr.metrics[half..].iter().map(|m| m.polarisation).collect();
     let p_std = std_dev(&p_late);
-    out.push(Claim::new(
-        "connectivity2.stmr-milling",
-        fig2,
-        "STMR polarisation is continuously variable ('milling about') while the heading variance gradually decreases.",
-        "std of polarisation over the second half ≥ 0.02, and final heading variance < initial",
-        format!(
-            "polarisation std {p_std:.3} over the second half; heading variance from {:.3} to {:.3} rad²",
-            s0.heading_variance, s1.heading_variance
+    let variance: Vec<f64> = stmr.metrics.iter().map(|m| m.heading_variance).collect();
+    let trend = slope(&stmr.t, &variance);
+    out.extend(
+        Claim::new(
+            "connectivity2.stmr-milling",
+            fig2,
+            "STMR polarisation is continuously variable ('milling about') while the heading variance gradually decreases.",
+            "std of polarisation over the second half ≥ 0.02, and final heading variance < initial",
+            format!(
+                "polarisation std {p_std:.3} over the second half; heading variance from {:.3} to {:.3} rad²",
+                s0.heading_variance, s1.heading_variance
+            ),
+            &[
+                ("polarisation_std", p_std),
+                ("variance_initial", s0.heading_variance),
+                ("variance_final", s1.heading_variance),
+            ],
+            p_std >= 0.02 && s1.heading_variance < s0.heading_variance,
+        )
+        .revised(
+            "\"gradually decreasing\" is a trend over the run, not two ticks compared",
+            Claim::new(
+                "",
+                "",
+                "",
+                "std of polarisation over the second half ≥ 0.02 (\"continuously variable\"; the level is ours), and the least-squares slope of the heading variance over the run < 0",
+                format!("polarisation std {p_std:.3}; heading variance slope {trend:.2e} rad²/s"),
+                &[("polarisation_std", p_std), ("variance_slope", trend)],
+                p_std >= 0.02 && trend < 0.0,
+            ),
         ),
-        &[
-            ("polarisation_std", p_std),
-            ("variance_initial", s0.heading_variance),
-            ("variance_final", s1.heading_variance),
-        ],
-        p_std >= 0.02 && s1.heading_variance < s0.heading_variance,
-    ));
+    );
+    // "The lower group polarisation levels observed in STMR agent trajectories relative to C-S
+    // and Vicsek simulations": polarisation averaged over the run (one run per model, as the
+    // paper's).
+    let run_mean = |r: &RunData| mean(&r.metrics.iter().map(|m| m.polarisation).collect::<Vec<_>>());
+    let lower: Vec<(&str, f64)> = [K::StmrPursuit, K::CuckerSmale, K::Vicsek]
+        .into_iter()
+        .filter_map(|k| by_kind(rs, k).map(|r| (label(k), run_mean(r))))
+        .collect();
+    if let [(_, p_stmr), others @ ..] = lower.as_slice() {
+        out.push(Claim::new(
+            "connectivity2.stmr-lower-polarisation",
+            fig2,
+            "STMR's group polarisation is lower than Cucker–Smale's and Vicsek's.",
+            "polarisation averaged over the run: STMR < Cucker–Smale and STMR < Vicsek (one run each, as in the paper)",
+            lower.iter().map(|(l, p)| format!("{l} {p:.3}")).collect::<Vec<_>>().join("; "),
+            &lower,
+            others.len() == 2 && others.iter().all(|(_, p)| p_stmr < p),
+        ));
+    }
     out
 }
 
@@ -710,6 +1068,7 @@ fn turtlebot_with(pursuit: &[RunData], camouflage: &[RunData], suffix: &str, fig
         hit.iter().filter(|h| **h).count() as f64 / n.max(1) as f64
     };
     let collided_p: Vec<f64> = pursuit.iter().map(collided).collect();
+    let (below_half, minority) = stats::below(&collided_p, 0.5);
     let pol = |rs: &[RunData]| rs.iter().map(final_polarisation).collect::<Vec<_>>();
     let (pols_p, pols_m) = (pol(pursuit), pol(camouflage));
     let (pol_p, pol_m) = (stats::interval(&pols_p), stats::interval(&pols_m));
@@ -723,7 +1082,11 @@ fn turtlebot_with(pursuit: &[RunData], camouflage: &[RunData], suffix: &str, fig
             fig,
             "With pure-pursuit STMR the agents converge towards each other.",
             "mean pairwise distance at the end < at the start: the 95 % interval of the trials' mean final / initial ratio below 1",
-            format!("final / initial mean pairwise distance over {n} trials: mean {:.2}", converges.1),
+            format!(
+                "final / initial mean pairwise distance over {n} trials: mean {:.2} (K = {}: the paper's robots' gain is \"chosen arbitrarily\"; see where the claims hold)",
+                converges.1,
+                pursuit.first().map_or(f64::NAN, |r| r.scenario.controller.gain())
+            ),
             &[("distance_ratio", converges.1.mean), ("distance_ratio_lo", converges.1.lo), ("distance_ratio_hi", converges.1.hi)],
             false,
         )
@@ -733,7 +1096,10 @@ fn turtlebot_with(pursuit: &[RunData], camouflage: &[RunData], suffix: &str, fig
             fig,
             "With motion-camouflage STMR the agents do not converge on one point or collide.",
             "no two robots touch in any camouflage trial: closest approach > the 2ρ = 0.2 m footprint (robots start ≥ 0.5 m apart and cannot overlap; touching is 2ρ)",
-            format!("closest approach: camouflage {close_m:.3} m, pursuit {close_p:.3} m"),
+            format!(
+                "closest approach: camouflage {close_m:.3} m, pursuit {close_p:.3} m (K_mc = {}, chosen arbitrarily in the paper; see where the claims hold)",
+                camouflage.first().map_or(f64::NAN, |r| r.scenario.controller.gain())
+            ),
             &[("closest_camouflage", close_m), ("closest_pursuit", close_p)],
             close_m > touching,
         ),
@@ -741,25 +1107,31 @@ fn turtlebot_with(pursuit: &[RunData], camouflage: &[RunData], suffix: &str, fig
             &id("turtlebot.pursuit-minority-collide"),
             fig,
             "Under pure pursuit, collision occurs for a minority of agents.",
-            "fraction of robots that touch another at some tick: > 0 and < ½, on average over the pursuit trials",
-            format!("{:.0} % of the robots touched another, mean over {n} trials", 100.0 * mean(&collided_p)),
-            &[("collided_fraction", mean(&collided_p))],
-            mean(&collided_p) > 0.0 && mean(&collided_p) < 0.5,
-        ),
+            "fraction of robots that touch another at some tick, over the pursuit trials: some robot touches in some trial, and the 95 % interval of the mean fraction is below ½",
+            format!("fraction of the robots that touched another: {minority:.2} (mean over {n} trials, 95 % interval)"),
+            &[("collided_fraction", minority.mean), ("collided_fraction_hi", minority.hi)],
+            false,
+        )
+        .tested(if collided_p.iter().any(|f| *f > 0.0) { below_half } else { stats::Outcome::Fails }),
     ];
     let worst_robot = robot_spread_m.iter().copied().fold(0.0, f64::max);
+    let pursuit_spread = trial_spread(&trials(pursuit));
+    let (less, spread_test) = stats::greater(&pursuit_spread.per_trial, &camouflage_spread.per_trial);
+    let (ci_m, ci_p) = (stats::interval(&camouflage_spread.per_trial), stats::interval(&pursuit_spread.per_trial));
     out.extend(
         Claim::new(
             &id("turtlebot.camouflage-less-variance"),
             fig,
             "Camouflage trials consistently show lower variance of the trajectories than pursuit trials.",
-            "mean RMS deviation of the trials from their mean trajectory: camouflage < pursuit",
+            "each trial's mean distance from its case's mean trajectory: camouflage < pursuit (Welch, one-sided, 5 %)",
             format!(
-                "camouflage {spread_m:.3} m vs pursuit {spread_p:.3} m ({n} trials each, {how})"
+                "camouflage {ci_m:.3} m vs pursuit {ci_p:.3} m (means, 95 % intervals; RMS over trials {spread_m:.3} vs {spread_p:.3} m); t = {:.2}, df = {:.1}, p = {:.3} ({n} trials each, {how})",
+                spread_test.t, spread_test.df, spread_test.p_greater
             ),
-            &[("spread_camouflage", spread_m), ("spread_pursuit", spread_p)],
-            spread_m < spread_p,
+            &[("spread_camouflage", spread_m), ("spread_pursuit", spread_p), ("p", spread_test.p_greater)],
+            false,
         )
+        .tested(less)
         .revised(
             "the sentence says the camouflage trials \"consistently demonstrate low variance\" and compares them with nothing",
             Claim::new(

@@ -24,7 +24,12 @@ fn say(line: &str) {
 }
 
 #[derive(Debug, Parser)]
-#[command(name = "stmr-monitor", version, about = "STMR swarm monitor: live, or a report from a recorded run")]
+#[command(
+    name = "stmr-monitor",
+    version,
+    about = "STMR swarm monitor: live, or a report from a recorded run",
+    after_help = stmr_net::docs::AFTER_HELP
+)]
 struct Cli {
     #[command(subcommand)]
     command: Option<Command>,

@@ -31,7 +31,8 @@ use stmr_world::runtime::{self, Clock, Options};
     version,
     about = "The STMR world process (simulated unicycles, or the relay for real robots)",
     args_conflicts_with_subcommands = true,
-    subcommand_negates_reqs = true
+    subcommand_negates_reqs = true,
+    after_help = stmr_net::docs::AFTER_HELP
 )]
 struct Cli {
     #[command(subcommand)]
