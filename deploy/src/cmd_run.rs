@@ -1,6 +1,7 @@
 //! `stmr sim`, `stmr up` and `stmr sweep`: their arguments, one library call each, and what
 //! they say.
 
+use std::io::IsTerminal as _;
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
@@ -123,6 +124,13 @@ pub struct UpArgs {
     /// Start no monitor process.
     #[arg(long)]
     no_monitor: bool,
+    /// In real time on a terminal, show a progress bar instead of the monitor's dashboard.
+    #[arg(long)]
+    no_dashboard: bool,
+    /// Serve the live view to a browser on this port (the monitor's `--web`): open
+    /// http://127.0.0.1:PORT/ while the run goes. It works offline.
+    #[arg(long, value_name = "PORT", conflicts_with = "no_monitor")]
+    web: Option<u16>,
     /// Lockstep: how long the world waits for a tick's commands before declaring an agent lost (ms).
     #[arg(long)]
     deadline_ms: Option<u64>,
@@ -206,10 +214,10 @@ pub fn sim(args: &SimArgs) -> anyhow::Result<()> {
     caution(&scenario);
     let claimed = claim_run_dir(args.out.as_deref(), &scenario, args.force).map_err(out_error)?;
     let dir = claimed.dir.clone();
-    let bar = progress_bar(scenario.ticks() + 1, format!("{} seed {}", scenario.name, scenario.seed));
+    let bar = progress_bar(scenario.ticks(), format!("{} seed {}", scenario.name, scenario.seed));
     let summary = simulate_to_dir(&scenario, &dir, args.threads, |tick| {
         if tick % 20 == 0 {
-            bar.set_position(tick + 1);
+            bar.set_position(tick);
         }
     });
     bar.finish_and_clear();
@@ -238,10 +246,22 @@ pub async fn up_cmd(args: UpArgs) -> anyhow::Result<()> {
     let out = claimed.dir.clone();
     let exe = std::env::current_exe().context("locating the stmr binary")?;
     let bin_dir = exe.parent().map(PathBuf::from).unwrap_or_default();
-    let bar = progress_bar(
-        scenario.ticks() + 1,
-        format!("{} seed {}: {} agent processes", scenario.name, scenario.seed, scenario.agents),
-    );
+    // In real time on a terminal the monitor's dashboard takes the terminal (`q` closes it; the
+    // run goes on); otherwise a progress bar.
+    let dashboard = args.realtime
+        && !args.no_monitor
+        && !args.no_dashboard
+        && !args.json
+        && std::io::stdout().is_terminal()
+        && std::io::stderr().is_terminal();
+    let bar = if dashboard {
+        indicatif::ProgressBar::hidden()
+    } else {
+        progress_bar(
+            scenario.ticks(),
+            format!("{} seed {}: {} agent processes", scenario.name, scenario.seed, scenario.agents),
+        )
+    };
     let opts = UpOptions {
         scenario,
         out: out.clone(),
@@ -253,13 +273,19 @@ pub async fn up_cmd(args: UpArgs) -> anyhow::Result<()> {
         topology: args.router,
         bin_dir,
         no_monitor: args.no_monitor,
+        dashboard,
+        web: args.web,
         deadline_ms: args.deadline_ms,
         announce: true,
         secure: args.secure,
         link_limit: args.link_limit,
     };
-    let outcome = up(&opts, stmr_net::shutdown_signal(false), |tick, _| bar.set_position(tick + 1)).await;
+    if dashboard {
+        crate::show::hold_logs();
+    }
+    let outcome = up(&opts, stmr_net::shutdown_signal(false), |tick, _| bar.set_position(tick)).await;
     bar.finish_and_clear();
+    crate::show::release_logs();
     let outcome = match outcome {
         Ok(o) => o,
         Err(e) => {
@@ -372,7 +398,10 @@ pub fn sweep_cmd(args: &SweepArgs) -> anyhow::Result<()> {
             if done > 0 {
                 eprintln!("resuming: {done} of {} runs already done", done + todo);
             }
-            let b = progress_bar(todo as u64, format!("sweep {} ({todo} runs, {jobs} at once)", req.spec.scenario));
+            let b = crate::show::runs_bar(
+                todo as u64,
+                format!("sweep {} ({todo} runs, {jobs} at once)", req.spec.scenario),
+            );
             let _ = bar.set(b);
         },
         || {

@@ -133,11 +133,43 @@ pub fn docs(args: &DocsArgs) -> anyhow::Result<()> {
     let dir = me.parent().context("the directory of this executable")?;
     output::claim(&args.out, output::Layout::docs(), args.force)?;
     let written = stmr_net::docs::collect(dir, &args.out, &["stmr", "stmr-agent", "stmr-world", "stmr-monitor"])?;
+    let page = args.out.join("man/stmr-scenario.5");
+    std::fs::write(&page, scenario_man_page()).with_context(|| format!("writing {}", page.display()))?;
     out!(
-        "wrote {written} completion scripts to {0}/completions/<shell>/ and the man pages to {0}/man/ (`man -l {0}/man/stmr.1`)",
+        "wrote {written} completion scripts to {0}/completions/<shell>/ and the man pages to {0}/man/ (`man -l {0}/man/stmr.1`; the scenario file format: `man -l {0}/man/stmr-scenario.5`)",
         args.out.display()
     );
     Ok(())
+}
+
+/// docs/running.md, whose "Scenario files" section is the format's one description.
+const RUNNING_MD: &str = include_str!("../../docs/running.md");
+
+/// The annotated scenario of docs/running.md ("Scenario files"): every key with its default.
+#[must_use]
+pub fn scenario_format() -> String {
+    let section = RUNNING_MD.split_once("## Scenario files").map_or("", |(_, rest)| rest);
+    let block = section.split_once("```toml\n").map_or("", |(_, rest)| rest);
+    block.split_once("```").map_or("", |(toml, _)| toml).to_owned()
+}
+
+/// `stmr-scenario(5)`: the scenario file format as a man page.
+fn scenario_man_page() -> String {
+    // roff: a leading dot or quote starts a request, a backslash an escape.
+    let escape = |line: &str| {
+        let line = line.replace('\\', "\\e");
+        if line.starts_with(['.', '\'']) { format!("\\&{line}") } else { line }
+    };
+    let body: Vec<String> = scenario_format().lines().map(escape).collect();
+    format!(
+        ".TH STMR-SCENARIO 5 \"\" \"stmr {}\" \"File formats\"\n.SH NAME\nstmr-scenario \\- the scenario files of stmr sim, stmr up and stmr sweep\n\
+         .SH DESCRIPTION\nA scenario is a TOML file. Unknown keys are errors, naming the file, line and field. Every section \
+         and key but \\fBagents\\fR is optional; the defaults are those shown. \\fBname\\fR defaults to the file's name. \
+         Built-in scenarios: \\fBstmr scenarios\\fR.\n.SH FORMAT\n.nf\n{}\n.fi\n.SH SEE ALSO\n\\fBstmr\\fR(1), \
+         docs/running.md and docs/perception.md in the source.\n",
+        env!("CARGO_PKG_VERSION"),
+        body.join("\n")
+    )
 }
 
 fn fleet(path: &Path, what: &str) -> anyhow::Result<(stmr_config::fleet::Fleet, String)> {

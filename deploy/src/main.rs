@@ -54,8 +54,12 @@ enum Command {
     Floor(FloorArgs),
     /// Regenerate the paper's figures and test its claims (every set-up of its experiments, in process).
     Paper(PaperArgs),
-    /// List the built-in scenarios.
-    Scenarios,
+    /// List the built-in scenarios (`--format`: every key of a scenario file, with its default).
+    Scenarios {
+        /// Print the scenario file format instead: every section and key, its default and unit.
+        #[arg(long)]
+        format: bool,
+    },
     /// Write man pages and shell completions of stmr, stmr-agent, stmr-world and stmr-monitor
     /// (each binary also answers `--man-page` and `--completions SHELL` itself).
     Docs(DocsArgs),
@@ -69,11 +73,8 @@ fn main() -> std::process::ExitCode {
         return code;
     }
     let cli = Cli::parse();
-    if matches!(cli.command, Command::Bench(_)) {
-        stmr_net::init_quiet_logging();
-    } else {
-        stmr_net::init_logging();
-    }
+    // Log lines above a progress bar, not through it (and held while a dashboard is up).
+    stmr_net::init_logging_through(|| show::LogWriter, matches!(cli.command, Command::Bench(_)));
     let result = match cli.command {
         Command::Sim(args) => cmd_run::sim(&args),
         Command::Sweep(args) => cmd_run::sweep_cmd(&args),
@@ -89,7 +90,11 @@ fn main() -> std::process::ExitCode {
         Command::Paper(args) => cmd_lab::paper_cmd(&args),
         Command::Deploy(DeployCommand::Render(args)) => cmd_site::render(&args),
         Command::Deploy(DeployCommand::Bundle(args)) => cmd_site::bundle(&args),
-        Command::Scenarios => {
+        Command::Scenarios { format: true } => {
+            out!("{}", cmd_site::scenario_format().trim_end());
+            Ok(())
+        }
+        Command::Scenarios { format: false } => {
             for (name, text) in stmr_config::builtin::BUILTIN {
                 let description =
                     stmr_config::Scenario::from_toml_str(text, name).map(|s| s.description).unwrap_or_default();

@@ -1,6 +1,7 @@
 //! What the commands print: progress bars and a run's summary table.
 
-use std::io::IsTerminal;
+use std::io::{IsTerminal, Write as _};
+use std::sync::{Mutex, PoisonError};
 
 use indicatif::{ProgressBar, ProgressStyle};
 use stmr_rundir::Summary;
@@ -26,18 +27,73 @@ fn remaining(state: &indicatif::ProgressState, w: &mut dyn std::fmt::Write) {
 }
 
 pub fn progress_bar(len: u64, message: String) -> ProgressBar {
+    bar_of(len, message, "tick {pos}/{len}", "ticks")
+}
+
+/// A progress bar over `len` runs of a sweep.
+pub fn runs_bar(len: u64, message: String) -> ProgressBar {
+    bar_of(len, message, "{pos}/{len} runs", "runs")
+}
+
+fn bar_of(len: u64, message: String, count: &str, unit: &'static str) -> ProgressBar {
     if !std::io::stderr().is_terminal() {
         return ProgressBar::hidden();
     }
     let bar = ProgressBar::new(len);
     bar.set_style(
-        ProgressStyle::with_template("{spinner} {msg} [{bar:40}] {pos}/{len} ticks ({per_sec}, {remaining})")
+        ProgressStyle::with_template(&format!("{{spinner}} {{msg}} [{{bar:40}}] {count} ({{rate}}, {{remaining}})"))
             .unwrap_or_else(|_| ProgressStyle::default_bar())
             .with_key("remaining", remaining)
+            .with_key("rate", move |state: &indicatif::ProgressState, w: &mut dyn std::fmt::Write| {
+                let rate = state.per_sec();
+                let _ = if rate >= 100.0 { write!(w, "{rate:.0} {unit}/s") } else { write!(w, "{rate:.1} {unit}/s") };
+            })
             .progress_chars("=> "),
     );
     bar.set_message(message);
+    *ACTIVE.lock().unwrap_or_else(PoisonError::into_inner) = Some(bar.clone());
     bar
+}
+
+/// The progress bar on the terminal, if any: log lines are printed above it, not through it.
+static ACTIVE: Mutex<Option<ProgressBar>> = Mutex::new(None);
+/// Log lines held back while a dashboard owns the terminal.
+static HELD: Mutex<Option<Vec<u8>>> = Mutex::new(None);
+
+/// Hold every log line back until [`release_logs`] (a dashboard owns the terminal meanwhile).
+pub fn hold_logs() {
+    *HELD.lock().unwrap_or_else(PoisonError::into_inner) = Some(Vec::new());
+}
+
+/// Print the log lines held back, and print them as they come again.
+pub fn release_logs() {
+    if let Some(held) = HELD.lock().unwrap_or_else(PoisonError::into_inner).take() {
+        let _ = std::io::stderr().write_all(&held);
+    }
+}
+
+/// Where `stmr`'s log lines go: stderr, above the progress bar when one is drawn (it is
+/// redrawn below them), or held back while a dashboard owns the terminal.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct LogWriter;
+
+impl std::io::Write for LogWriter {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        if let Some(held) = HELD.lock().unwrap_or_else(PoisonError::into_inner).as_mut() {
+            held.extend_from_slice(buf);
+            return Ok(buf.len());
+        }
+        let bar = ACTIVE.lock().unwrap_or_else(PoisonError::into_inner).clone();
+        match bar.filter(|b| !b.is_finished() && !b.is_hidden()) {
+            Some(b) => b.suspend(|| std::io::stderr().write_all(buf))?,
+            None => std::io::stderr().write_all(buf)?,
+        }
+        Ok(buf.len())
+    }
+
+    fn flush(&mut self) -> std::io::Result<()> {
+        std::io::stderr().flush()
+    }
 }
 
 /// A speed-up as people read it: `340×`, `2.4×`, `0.31×`.

@@ -10,3 +10,5 @@ pub mod foxglove;
 pub mod live;
 pub mod plot;
 pub mod report;
+#[cfg(feature = "runtime")]
+pub mod web;

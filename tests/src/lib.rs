@@ -277,3 +277,46 @@ pub fn csv_rows(path: &Path) -> Vec<Vec<f64>> {
 pub fn summary(dir: &Path) -> serde_json::Value {
     serde_json::from_slice(&std::fs::read(dir.join("summary.json")).unwrap()).unwrap()
 }
+
+/// Debian's headless Chromium for the web view's tests: found on `PATH`, or installed with apt
+/// (`chromium`, as root, or through `sudo -n`) the first time, under a lock. Returns its path.
+///
+/// # Panics
+/// When it is not installed and cannot be (no apt, no root), saying what to install.
+#[must_use]
+pub fn chromium() -> PathBuf {
+    let lock_path = target_dir().join("chromium.lock");
+    let lock = std::fs::File::create(&lock_path).unwrap_or_else(|e| panic!("creating {}: {e}", lock_path.display()));
+    lock.lock().unwrap_or_else(|e| panic!("locking {}: {e}", lock_path.display()));
+    let find = || {
+        ["chromium", "chromium-browser"].iter().find_map(|name| {
+            std::env::var_os("PATH")
+                .and_then(|paths| std::env::split_paths(&paths).map(|d| d.join(name)).find(|p| p.is_file()))
+        })
+    };
+    if let Some(p) = find() {
+        return p;
+    }
+    let root = Command::new("id").arg("-u").output().is_ok_and(|o| String::from_utf8_lossy(&o.stdout).trim() == "0");
+    let apt = |args: &[&str]| {
+        let mut c = if root { Command::new("apt-get") } else { Command::new("sudo") };
+        if !root {
+            c.args(["-n", "apt-get"]);
+        }
+        c.args(args).env("DEBIAN_FRONTEND", "noninteractive").output()
+    };
+    let install = ["install", "-y", "--no-install-recommends", "chromium"];
+    let ok = |o: std::io::Result<std::process::Output>| o.is_ok_and(|o| o.status.success());
+    // A fresh machine may have no package lists yet.
+    if !ok(apt(&install)) {
+        let _ = apt(&["update"]);
+        let o = apt(&install);
+        assert!(
+            o.as_ref().is_ok_and(|o| o.status.success()),
+            "the web view's tests drive Debian's chromium headless and could not install it \
+             (apt-get install chromium, as root): {:?}",
+            o.map(|o| String::from_utf8_lossy(&o.stderr).into_owned())
+        );
+    }
+    find().expect("chromium installed but not on PATH")
+}

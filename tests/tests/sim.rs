@@ -382,6 +382,22 @@ fn man_pages_and_completions_come_from_the_binaries_own_arguments() {
         assert!(page.contains(".SH SYNOPSIS"), "stmr-{sub}.1");
     }
     assert!(!out.join("man/stmr-floor.1").exists(), "a hidden subcommand is documented");
+    // The scenario file format has its page, the annotated scenario of docs/running.md.
+    let format = std::fs::read_to_string(out.join("man/stmr-scenario.5")).unwrap();
+    assert!(format.starts_with(".TH STMR-SCENARIO 5"), "{format}");
+    for key in ["min_separation", "[camera]", "[contact]", "omega_max"] {
+        assert!(format.contains(key), "stmr-scenario.5 lacks {key}");
+    }
+    let o = Command::new(bin("stmr")).args(["scenarios", "--format"]).output().unwrap();
+    let text = String::from_utf8(o.stdout).unwrap();
+    let s = stmr_config::Scenario::from_toml_str(&text, "format").unwrap_or_else(|e| panic!("{e}\n{text}"));
+    assert_eq!((s.agents, s.name.as_str()), (20, "my-run"));
+    // Every binary's --help says how to get its man page and completions.
+    for name in ["stmr", "stmr-agent", "stmr-world", "stmr-monitor"] {
+        let help = Command::new(bin(name)).arg("--help").output().unwrap();
+        let help = String::from_utf8_lossy(&help.stdout);
+        assert!(help.contains("--man-page") && help.contains("--completions SHELL"), "{name} --help: {help}");
+    }
     // Standard output, too: one page with every subcommand's options.
     let o = Command::new(bin("stmr-world")).arg("--man-page").output().unwrap();
     let page = String::from_utf8(o.stdout).unwrap();

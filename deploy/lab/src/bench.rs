@@ -257,6 +257,8 @@ fn run_options(opts: &BenchOptions, agents: u32, seconds: f64, realtime: bool, d
         topology: opts.topology,
         bin_dir: opts.bin_dir.clone(),
         no_monitor: false,
+        dashboard: false,
+        web: None,
         deadline_ms: None,
         announce: false,
         secure: opts.secure,

@@ -75,6 +75,10 @@ pub struct UpOptions {
     pub bin_dir: PathBuf,
     /// Start no monitor.
     pub no_monitor: bool,
+    /// The monitor's dashboard on this process's terminal (its standard output inherited).
+    pub dashboard: bool,
+    /// The monitor serves the live view to a browser on this port.
+    pub web: Option<u16>,
     /// Lockstep deadline for the world (ms); `None` keeps the world's default.
     pub deadline_ms: Option<u64>,
     /// Print the router's endpoint and how to attach a monitor (on stderr).
@@ -164,15 +168,22 @@ fn binary(dir: &Path, name: &str) -> Result<PathBuf, UpError> {
 }
 
 fn spawn(name: &str, exe: &Path, args: &[String], logs: &Path) -> Result<Proc, UpError> {
+    spawn_with(name, exe, args, logs, false)
+}
+
+/// [`spawn`]; with `terminal`, its standard output is this process's (a dashboard draws there,
+/// and its log lines still go to its log file).
+fn spawn_with(name: &str, exe: &Path, args: &[String], logs: &Path, terminal: bool) -> Result<Proc, UpError> {
     let log = logs.join(format!("{name}.log"));
     let io = |what: &'static str, path: PathBuf| move |source| UpError::Io { what, path, source };
     let file = std::fs::File::create(&log).map_err(io("creating", log.clone()))?;
     let err = file.try_clone().map_err(io("opening", log.clone()))?;
+    let stdout = if terminal { Stdio::inherit() } else { Stdio::from(file) };
     let mut child = Command::new(exe)
         .args(args)
         .arg("--parent-watch")
         .stdin(Stdio::piped())
-        .stdout(file)
+        .stdout(stdout)
         .stderr(err)
         .kill_on_drop(true)
         .spawn()
@@ -403,7 +414,13 @@ pub async fn up(
             "--out".to_owned(),
             opts.out.join("live-metrics.csv").display().to_string(),
         ]);
-        Some(spawn("monitor", &binary(&opts.bin_dir, "stmr-monitor")?, &a, &logs)?)
+        if let Some(port) = opts.web {
+            a.extend(["--web".to_owned(), port.to_string()]);
+            if opts.announce {
+                eprintln!("stmr up: the live view is at http://127.0.0.1:{port}/");
+            }
+        }
+        Some(spawn_with("monitor", &binary(&opts.bin_dir, "stmr-monitor")?, &a, &logs, opts.dashboard)?)
     };
     let agent_exe = binary(&opts.bin_dir, "stmr-agent")?;
     let mut agents = Vec::new();

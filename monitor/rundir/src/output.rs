@@ -102,7 +102,7 @@ impl Layout {
 
     /// Man pages and completions (`stmr docs`).
     pub fn docs() -> Self {
-        Self::new("a docs directory", Self::owned(&["man/*.1", "completions/*/*"]), &["man/stmr.1"])
+        Self::new("a docs directory", Self::owned(&["man/*.1", "man/*.5", "completions/*/*"]), &["man/stmr.1"])
     }
 
     /// `stmr bench`'s scratch directory: its reports and the run directories of its runs.

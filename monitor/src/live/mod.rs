@@ -73,8 +73,9 @@ impl std::fmt::Debug for Options {
     }
 }
 
-/// A hook on each complete tick: frame, attention reports, metrics row, switches.
-pub type OnTick = Box<dyn FnMut(&PoseFrame, &[AttentionReport], &MetricsRow, u64) + Send>;
+/// A hook on each complete tick: frame, attention reports, metrics row, switches, and the view
+/// after the tick.
+pub type OnTick = Box<dyn FnMut(&PoseFrame, &[AttentionReport], &MetricsRow, u64, &View) + Send>;
 
 /// Where the metrics rows of a live run go.
 pub enum Rows {
@@ -460,9 +461,6 @@ pub async fn run(
                     let reports: Vec<AttentionReport> = p.reports.into_values().collect();
                     let row = tracker.observe(tick, f.stamp, &f.poses, &reports);
                     let switched = reports.iter().filter(|r| r.stmd.is_some_and(|s| s.switched)).count() as u64;
-                    if let Some(hook) = on_tick.as_mut() {
-                        hook(&f, &reports, &row, switched);
-                    }
                     recent.push_back((row.t, switched));
                     while recent.front().is_some_and(|&(t, _)| t <= row.t - 1.0) {
                         recent.pop_front();
@@ -471,6 +469,9 @@ pub async fn run(
                     view.row = Some(row);
                     view.history.push(&row);
                     update_drops(&mut view);
+                    if let Some(hook) = on_tick.as_mut() {
+                        hook(&f, &reports, &row, switched, &view);
+                    }
                     *current.lock().unwrap_or_else(PoisonError::into_inner) = view.json().to_string();
                     match &mut sink {
                         Rows::Keep => rows.push(row),

@@ -140,7 +140,7 @@ impl View {
         Some(
             format!(
                 "tick {:>6}  t {:>8.2} s  live {:>4}/{}  lambda2 {:>8.4}  lambda2_union {:>8.4}  work {:>10.3}  \
-             polarisation {:.3}  mean_heading {:>7.2} deg  heading_variance {:.4} rad2  switches/s {:>5.1}  drops {}",
+             polarisation {:.3}  mean_heading {:>7.3} rad  heading_variance {:.4} rad2  switches/s {:>5.1}  drops {}",
                 r.tick,
                 r.t,
                 self.live,
@@ -149,7 +149,7 @@ impl View {
                 r.lambda2_union,
                 r.attentional_work,
                 r.polarisation,
-                r.mean_heading.to_degrees(),
+                r.mean_heading,
                 r.heading_variance,
                 self.switches_per_second,
                 self.dropped_total()
@@ -217,7 +217,7 @@ pub(crate) mod tests {
         assert_eq!(j["drops"]["agent/2"]["frame/decode"], 1);
         assert_eq!(v.drop_lines(), ["dropped by agent/2: frame/decode 1", "dropped by monitor: frame/decode 4"]);
         let line = v.line().unwrap();
-        for part in ["tick      7", "live    3/4", "lambda2_union   0.7500", "mean_heading   90.00 deg", "drops 5"] {
+        for part in ["tick      7", "live    3/4", "lambda2_union   0.7500", "mean_heading   1.571 rad", "drops 5"] {
             assert!(line.contains(part), "{part:?} not in {line}");
         }
         // Which weighting the graphs use: in the snapshot always, on the line when not the default.

@@ -464,17 +464,24 @@ pub fn init_logging() {
     init_stderr(DEFAULT_FILTER);
 }
 
-/// [`init_logging`] for a command whose output is a table (`stmr bench`): only warnings and
-/// errors unless `RUST_LOG` says otherwise, so that no progress line lands among the rows.
-pub fn init_quiet_logging() {
-    init_stderr("warn");
+/// [`init_logging`] through `writer` (stderr's colour rule applies: it must end on stderr);
+/// `quiet` for a command whose output is a table (`stmr bench`): only warnings and errors unless
+/// `RUST_LOG` says otherwise, so that no progress line lands among the rows.
+pub fn init_logging_through<W>(writer: W, quiet: bool)
+where
+    W: for<'a> tracing_subscriber::fmt::MakeWriter<'a> + Send + Sync + 'static,
+{
+    init(writer, stderr_colour(), if quiet { "warn" } else { DEFAULT_FILTER });
+}
+
+/// Colour only on a terminal, and never with NO_COLOR set (https://no-color.org).
+fn stderr_colour() -> bool {
+    use std::io::IsTerminal;
+    std::io::stderr().is_terminal() && std::env::var_os("NO_COLOR").is_none_or(|v| v.is_empty())
 }
 
 fn init_stderr(default: &str) {
-    use std::io::IsTerminal;
-    // Colour only on a terminal, and never with NO_COLOR set (https://no-color.org).
-    let ansi = std::io::stderr().is_terminal() && std::env::var_os("NO_COLOR").is_none_or(|v| v.is_empty());
-    init(std::io::stderr, ansi, default);
+    init(std::io::stderr, stderr_colour(), default);
 }
 
 /// Log without colour codes to `writer` (anything `tracing_subscriber` writes to, e.g. a closure

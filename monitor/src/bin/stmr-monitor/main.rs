@@ -45,6 +45,8 @@ enum Command {
     Compare(offline::CompareArgs),
     /// Write a recorded run as an MCAP file for Foxglove: scene, metrics, events.
     Export(offline::ExportArgs),
+    /// Replay a recorded run in the browser: the web view's page with a time slider.
+    Web(offline::WebArgs),
 }
 
 /// The live monitor (no subcommand).
@@ -83,6 +85,14 @@ struct Args {
     /// The address the Foxglove server listens on (another machine's Foxglove: 0.0.0.0).
     #[arg(long, value_name = "HOST", default_value = "127.0.0.1", requires = "foxglove")]
     foxglove_host: String,
+    /// Also serve the live view to a browser on this port: one self-contained page (it works
+    /// offline) with the swarm, λ₂(G), λ₂(G∪), attentional work, polarisation, events and drops.
+    /// Open http://HOST:PORT/.
+    #[arg(long, value_name = "PORT")]
+    web: Option<u16>,
+    /// The address the web view listens on (another machine's browser: 0.0.0.0).
+    #[arg(long, value_name = "HOST", default_value = "127.0.0.1", requires = "web")]
+    web_host: String,
     /// Stop when standard input closes (set by `stmr up`).
     #[arg(long, hide = true)]
     parent_watch: bool,
@@ -113,6 +123,7 @@ fn main() -> ExitCode {
         Some(Command::Report(args)) => return offline::report_main(&args),
         Some(Command::Compare(args)) => return offline::compare_main(&args),
         Some(Command::Export(args)) => return offline::export_main(&args),
+        Some(Command::Web(args)) => return offline::web_main(&args),
         None => {}
     }
     // The live monitor takes one frame and N reports per tick: Zenoh's runtimes on one thread.
@@ -210,11 +221,39 @@ async fn run(args: Args, logs: Option<LogBuffer>) -> anyhow::Result<()> {
             );
             let channels = stmr_monitor::foxglove::Channels::new(&ctx);
             let hook: live::OnTick =
-                Box::new(move |frame, reports, row, switches| channels.tick(frame, reports, row, switches));
+                Box::new(move |frame, reports, row, switches, _| channels.tick(frame, reports, row, switches));
             // The context must outlive the run: the server and the channels only refer to it.
             (Some((server, ctx)), Some(hook))
         }
         None => (None, None),
+    };
+    // `--web`: the page and its state, fed every complete tick once the scenario is known.
+    let web = match args.web {
+        Some(port) => {
+            let listener = tokio::net::TcpListener::bind((args.web_host.as_str(), port))
+                .await
+                .with_context(|| format!("--web: listening on {}:{port}", args.web_host))?;
+            let bound = listener.local_addr().map_or(port, |a| a.port());
+            tracing::info!("web view: open http://{}:{bound}/", args.web_host);
+            Some(listener)
+        }
+        None => None,
+    };
+    let on_tick = match web {
+        None => on_tick,
+        Some(listener) => {
+            let state = stmr_monitor::web::WebState::live(args.zenoh.swarm()?.as_str());
+            // Served until the process exits, so the page answers before the first tick.
+            tokio::spawn(stmr_monitor::web::serve(listener, Arc::clone(&state), std::future::pending()));
+            let mut fox = on_tick;
+            let hook: live::OnTick = Box::new(move |frame, reports, row, switches, view| {
+                if let Some(f) = fox.as_mut() {
+                    f(frame, reports, row, switches, view);
+                }
+                state.tick(frame, reports, row, view);
+            });
+            Some(hook)
+        }
     };
     let options = Options {
         swarm: args.zenoh.swarm()?,
@@ -246,7 +285,12 @@ async fn run(args: Args, logs: Option<LogBuffer>) -> anyhow::Result<()> {
         println!("{}", view.json());
     } else {
         if let Some(line) = view.line() {
-            println!("final {line}");
+            // Closed mid-run (`q`, Ctrl-C): the run goes on without this monitor.
+            if view.finished {
+                println!("final {line}");
+            } else {
+                println!("stopped watching; the run goes on. Last seen: {line}");
+            }
         }
         for line in view.drop_lines() {
             println!("{line}");

@@ -134,3 +134,37 @@ pub fn export_main(args: &ExportArgs) -> ExitCode {
         Err(e) => failed(&e),
     }
 }
+
+#[derive(Debug, clap::Args)]
+pub struct WebArgs {
+    /// Run directory (holds `run.log`).
+    run: PathBuf,
+    /// The port the page is served on.
+    #[arg(long, default_value_t = 8080)]
+    port: u16,
+    /// The address it listens on (another machine's browser: 0.0.0.0).
+    #[arg(long, default_value = "127.0.0.1")]
+    host: String,
+}
+
+/// `stmr-monitor web RUN`: the recorded run in the browser, until Ctrl-C.
+pub fn web_main(args: &WebArgs) -> ExitCode {
+    let state = match stmr_monitor::web::replay_dir(&args.run) {
+        Ok(s) => s,
+        Err(e) => return failed(&e),
+    };
+    let runtime = match tokio::runtime::Builder::new_current_thread().enable_all().build() {
+        Ok(r) => r,
+        Err(e) => return failed(&e),
+    };
+    runtime.block_on(async {
+        let listener = match tokio::net::TcpListener::bind((args.host.as_str(), args.port)).await {
+            Ok(l) => l,
+            Err(e) => return failed(&format!("listening on {}:{}: {e}", args.host, args.port)),
+        };
+        let port = listener.local_addr().map_or(args.port, |a| a.port());
+        super::say(&format!("replaying {} at http://{}:{port}/ (Ctrl-C stops)", args.run.display(), args.host));
+        stmr_monitor::web::serve(listener, state, stmr_net::shutdown_signal(false)).await;
+        ExitCode::SUCCESS
+    })
+}
