@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 from typing import Callable, List, Optional
 
 #: The protocol version this module speaks (the Rust codec's `PROTOCOL_VERSION`).
-PROTOCOL_VERSION = 7
+PROTOCOL_VERSION = 8
 
 #: Clock modes, in the Rust enum's order.
 CLOCK_MODES = ("lockstep", "realtime", "relay")

@@ -55,7 +55,19 @@ pub struct Agent {
     rng: ChaCha8Rng,
     /// Imperfect perception, when the scenario asks for it.
     sensor: Option<Sensor>,
+    /// The vision range (m), when the scenario sets one.
+    range: Option<f64>,
     last_tick: Option<u64>,
+}
+
+/// `frame` as agent `id` sees it with a vision range: itself and the neighbours whose centre
+/// is within `range` of its own (the order of the frame kept).
+#[must_use]
+pub fn within(frame: &PoseFrame, id: AgentId, range: f64) -> PoseFrame {
+    let Some(me) = frame.get(id) else { return frame.clone() };
+    let (x, y) = (me.x, me.y);
+    let poses = frame.poses.iter().filter(|p| p.agent == id || (p.x - x).hypot(p.y - y) <= range).copied().collect();
+    PoseFrame { tick: frame.tick, stamp: frame.stamp, poses }
 }
 
 impl Agent {
@@ -72,6 +84,7 @@ impl Agent {
             eye: Eye::new(id, scenario),
             rng: ChaCha8Rng::seed_from_u64(stream),
             sensor: Sensor::new(id, scenario),
+            range: scenario.sensing.range,
             last_tick: None,
         }
     }
@@ -142,8 +155,18 @@ impl Agent {
             }
             None => frame,
         };
+        // A vision range: the neighbours whose perceived centre is within it, and no grid of
+        // the whole frame (it would see the rest).
+        let near;
+        let frame = match self.range {
+            Some(range) => {
+                near = within(frame, self.id, range);
+                &near
+            }
+            None => frame,
+        };
         let me = frame.get(self.id).ok_or(AgentError::MissingSelf { agent: self.id, tick: frame.tick })?;
-        let scene = if self.sensor.is_some() { None } else { scene };
+        let scene = if self.sensor.is_some() || self.range.is_some() { None } else { scene };
         let sight = Sight { panorama: &mut self.panorama, eye: self.eye.as_mut(), scene };
         let mut tick = Tick::new(me, frame, self.dt, elapsed, &mut self.rng, sight);
         let steer = self.law.decide(&mut tick);

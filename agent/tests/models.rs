@@ -203,3 +203,39 @@ fn a_non_reactive_agent_keeps_its_velocity() {
         assert!(d.attention.edges.is_empty());
     }
 }
+
+#[test]
+fn a_vision_range_hides_the_neighbours_beyond_it_in_every_model() {
+    // Agent 0 at the origin heading +x; agent 1 on its left 1 m away, crossing fast; agent 2 on
+    // its right 3 m away. With a 2 m range agent 0 sees only agent 1; with 0.5 m nobody.
+    let poses = explicit(&[(0.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, -3.0, 0.0)]);
+    for (kind, model) in
+        [("stmr-pursuit", "point"), ("stmr-pursuit", "disc"), ("vicsek", "point"), ("cucker-smale", "point")]
+    {
+        let base = format!("{poses}[controller]\nkind = \"{kind}\"\nradius = 10.0\n[render]\nmodel = \"{model}\"\n");
+        let frame = World::new(&scenario(3, &base), 1).frame().clone();
+        let seen = |extra: &str| {
+            let s = scenario(3, &format!("{base}{extra}"));
+            let mut agent = Agent::new(0, &s);
+            let d = agent.decide(&frame).unwrap();
+            // What it attended to (every neighbour, for Vicsek and Cucker–Smale) and what its
+            // retina imaged (STMR attends to one of them).
+            let mut n: Vec<u32> = d.attention.edges.iter().map(|e| e.neighbour).collect();
+            n.extend(agent.panorama().samples().iter().map(|x| x.neighbour));
+            n.sort_unstable();
+            n.dedup();
+            n
+        };
+        let all = seen("");
+        assert!(all.contains(&2), "{kind}/{model}: unlimited sees agent 2: {all:?}");
+        let near = seen("[sensing]\nrange = 2.0\n");
+        assert!(!near.contains(&2) && !near.is_empty(), "{kind}/{model} with 2 m: {near:?}");
+        assert!(seen("[sensing]\nrange = 0.5\n").is_empty(), "{kind}/{model} with 0.5 m");
+    }
+    // The filter itself: itself kept, the rest by distance, order kept.
+    let frame = World::new(&scenario(3, &poses), 1).frame().clone();
+    let ids = |f: PoseFrame| f.poses.iter().map(|p| p.agent).collect::<Vec<_>>();
+    assert_eq!(ids(stmr_agent::within(&frame, 0, 2.0)), vec![0, 1]);
+    assert_eq!(ids(stmr_agent::within(&frame, 2, 3.0)), vec![0, 2]);
+    assert_eq!(ids(stmr_agent::within(&frame, 1, 1e-3)), vec![1]);
+}

@@ -17,7 +17,8 @@ use crate::msg::{AttentionReport, ClockTick, CmdMsg, DropCounts, FrameMsg, Pose,
 /// 6: scenarios carry `[camera]` and `render.flow` may be `image` (flow measured on images).
 /// 7: scenarios carry `initial.min_separation`, `[contact]` (bodies that cannot overlap) and an
 /// initial speed per explicit pose.
-pub const PROTOCOL_VERSION: u8 = 7;
+/// 8: scenarios carry `sensing.range` (a vision range).
+pub const PROTOCOL_VERSION: u8 = 8;
 
 /// Largest payload accepted, version byte included (1 MiB: a pose frame of ~16 000 agents).
 pub const MAX_PAYLOAD: usize = 1 << 20;

@@ -29,9 +29,14 @@ fn lockstep_processes_are_bit_identical_to_the_in_process_simulator() {
     // must be just as deterministic in the agent processes as in the simulator.
     let noisy: &[&str] =
         &["--set", "sensing.position_noise=0.02", "--set", "sensing.latency=0.1", "--set", "sensing.seed=3"];
-    for (scenario, seconds, seed, extra) in [("turtlebot-5", "15", "2", noisy), ("paper-sim-20", "10", "1", &[][..])] {
-        let (dist, local) = (tmp.path().join(format!("{scenario}-up")), tmp.path().join(format!("{scenario}-sim")));
-        let log = tmp.path().join(format!("{scenario}.log"));
+    // And a vision range of 1 m (a few neighbours each, at 0.67 m mean spacing).
+    let ranged: &[&str] = &["--set", "sensing.range=1.0"];
+    for (scenario, seconds, seed, extra) in
+        [("turtlebot-5", "15", "2", noisy), ("paper-sim-20", "10", "1", &[][..]), ("paper-sim-20", "10", "3", ranged)]
+    {
+        let (dist, local) =
+            (tmp.path().join(format!("{scenario}-{seed}-up")), tmp.path().join(format!("{scenario}-{seed}-sim")));
+        let log = tmp.path().join(format!("{scenario}-{seed}.log"));
         // A loaded CI machine must not make an agent miss the 1 s default deadline: identity
         // needs every agent to answer every tick, however slowly.
         let args = [&[scenario, "--seconds", seconds, "--seed", seed, "--deadline-ms", "20000"][..], extra].concat();
@@ -62,6 +67,13 @@ fn lockstep_processes_are_bit_identical_to_the_in_process_simulator() {
         let lost = s["runtime"]["events"].as_array().unwrap().iter().filter(|e| e["kind"] != "joined").count();
         assert_eq!(lost, 0, "{}", s["runtime"]["events"]);
     }
+    // The range is not a no-op: without it the same seed runs differently.
+    let unlimited = tmp.path().join("paper-sim-20-3-unlimited");
+    sim(&["paper-sim-20", "--set", "duration=10", "--seed", "3"], &unlimited);
+    assert_ne!(
+        std::fs::read(unlimited.join("trajectories.csv")).unwrap(),
+        std::fs::read(tmp.path().join("paper-sim-20-3-sim/trajectories.csv")).unwrap()
+    );
 }
 
 /// (tick, agent) → (v, omega) from a run's trajectories.

@@ -114,10 +114,10 @@ fn python_reads_and_writes_what_the_rust_codec_writes_and_reads() {
     assert_eq!(unhex(&check(&py, "recode-cmd", &hex(&encode(&stop).unwrap()))), encode(&stop).unwrap());
     // Another protocol version is refused, as the Rust codec refuses it.
     let mut old = encode(&frame).unwrap();
-    old[0] = 6;
+    old[0] = 7;
     let script = concat!(env!("CARGO_MANIFEST_DIR"), "/python/wire_check.py");
     let o = Command::new(&py).arg(script).arg("decode-frame").arg(hex(&old)).output().unwrap();
-    assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("protocol version 6"));
+    assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("protocol version 7"));
 }
 
 #[test]

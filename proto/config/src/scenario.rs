@@ -534,11 +534,14 @@ pub struct Sensing {
     pub latency: f64,
     /// Seed of the noise streams; `None` means the scenario seed.
     pub seed: Option<u64>,
+    /// Vision range (m): an agent perceives only the neighbours whose perceived centre is
+    /// within it. `None`: unlimited.
+    pub range: Option<f64>,
 }
 
 impl Default for Sensing {
     fn default() -> Self {
-        Self { position_noise: 0.0, heading_noise: 0.0, latency: 0.0, seed: None }
+        Self { position_noise: 0.0, heading_noise: 0.0, latency: 0.0, seed: None, range: None }
     }
 }
 
@@ -827,6 +830,11 @@ impl Scenario {
         }
         if sn.latency > 10.0 {
             return Err(Invalid::new("sensing.latency", format!("must be at most 10 s, got {}", sn.latency)));
+        }
+        if let Some(range) = sn.range
+            && !(range.is_finite() && range > 0.0)
+        {
+            return Err(Invalid::new("sensing.range", format!("must be a finite number of metres > 0, got {range}")));
         }
         let r = &self.render;
         if !(8..=65_536).contains(&r.pixels) {
@@ -1206,6 +1214,15 @@ pub(crate) mod tests {
         assert_eq!((e.line, e.field.as_deref()), (Some(7), Some("sensing.heading_noise")), "{e}");
         let e = Scenario::from_toml_with_overrides(MINIMAL, "m.toml", &["sensing.latency=60.0".into()]).unwrap_err();
         assert_eq!((e.file.as_str(), e.field.as_deref()), ("--set", Some("sensing.latency")), "{e}");
+        // A vision range: none by default, metres > 0 when given.
+        assert_eq!(Scenario::from_toml_str(MINIMAL, "m.toml").unwrap().sensing.range, None);
+        let s = Scenario::from_toml_with_overrides(MINIMAL, "m.toml", &["sensing.range=2.5".into()]).unwrap();
+        assert_eq!(s.sensing.range, Some(2.5));
+        for bad in ["0", "-1", "nan"] {
+            let e =
+                Scenario::from_toml_with_overrides(MINIMAL, "m.toml", &[format!("sensing.range={bad}")]).unwrap_err();
+            assert_eq!(e.field.as_deref(), Some("sensing.range"), "{e}");
+        }
     }
 
     #[test]
