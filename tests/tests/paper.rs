@@ -199,26 +199,15 @@ fn the_quick_paper_suite_writes_every_figure_and_a_claims_table_that_agrees_with
     ] {
         claim(&table, id);
     }
-    // Each printed-flow twin right after its physical one, quoting the same sentence.
-    for (k, c) in claims.iter().enumerate() {
-        if let Some(base) = c["id"].as_str().unwrap().strip_suffix(".printed") {
-            let before = &claims[k - 1];
-            assert!(
-                before["id"] == base || before["id"] == format!("{base}.as-written"),
-                "{} after {}",
-                c["id"],
-                before["id"]
-            );
-            assert_eq!(c["quote"], before["quote"]);
-        }
-    }
     // The stability row is decided on both sides of K_a = 0.
     let stability = claim(&table, "stability.bi-agent");
     assert!(stability["measured"].as_str().unwrap().contains("K = -0.1"), "{stability}");
     assert!(stability["measured"].as_str().unwrap().contains("K = 0.1:"), "{stability}");
-    // Each camera twin right after its analytic claim, quoting the same sentence.
+    // Each camera twin right after its analytic claim, and each printed-flow twin right after
+    // its physical one, quoting the same sentence.
     for (k, c) in claims.iter().enumerate() {
-        if let Some(base) = c["id"].as_str().unwrap().strip_suffix(".camera") {
+        let id = c["id"].as_str().unwrap();
+        if let Some(base) = id.strip_suffix(".camera").or_else(|| id.strip_suffix(".printed")) {
             let before = &claims[k - 1];
             assert!(
                 before["id"] == base || before["id"] == format!("{base}.as-written"),

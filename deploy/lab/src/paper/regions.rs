@@ -139,6 +139,8 @@ fn plans(quick: bool) -> Vec<Plan> {
     let pick = |q: Vec<f64>, full: Vec<f64>| if quick { q } else { full };
     let spreads = pick(vec![0.0, 1.0, PI], vec![0.0, 0.5, 1.0, 2.0, PI]);
     let uniform = spreads.len() - 1;
+    // The Turtlebot trials' latencies (50–150 ms).
+    let latency = axis("sensing latency (s)", pick(vec![0.05, 0.15], vec![0.05, 0.1, 0.15]), 2);
     vec![
         Plan {
             stem: "where-consensus",
@@ -227,7 +229,7 @@ fn plans(quick: bool) -> Vec<Plan> {
             intro: "Pure-pursuit convergence of the simulated Turtlebots (final / initial mean pairwise distance < 1) over the gain K, which the paper calls arbitrary (ours: 0.1, the simulations'), and the sensing latency of the trials (noise 2 cm / 0.03 rad), from the trials' one set of initial conditions.",
             measure: "final / initial mean pairwise distance",
             holds: Holds::Below(1.0),
-            x: axis("sensing latency (s)", pick(vec![0.05, 0.15], vec![0.05, 0.1, 0.15]), 2),
+            x: latency.clone(),
             y: axis("pursuit gain K", pick(vec![0.1, 1.0], vec![0.1, 0.3, 1.0, 3.0]), 1),
             of: Of::Poses(|poses| {
                 let at = |k: usize| {
@@ -247,7 +249,7 @@ fn plans(quick: bool) -> Vec<Plan> {
             intro: "Motion camouflage without contact (no two simulated Turtlebots closer than the 0.2 m footprint at any tick) over the gain K_mc, which the paper calls arbitrary (ours: 10), and the sensing latency of the trials.",
             measure: "fraction of trials with contact",
             holds: Holds::AtMost(0.0),
-            x: axis("sensing latency (s)", pick(vec![0.05, 0.15], vec![0.05, 0.1, 0.15]), 2),
+            x: latency.clone(),
             y: axis("camouflage gain K_mc", pick(vec![3.0, 10.0], vec![1.0, 3.0, 10.0, 30.0]), 0),
             of: Of::Poses(|poses| {
                 let closest = poses
