@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 from typing import Callable, List, Optional
 
 #: The protocol version this module speaks (the Rust codec's `PROTOCOL_VERSION`).
-PROTOCOL_VERSION = 8
+PROTOCOL_VERSION = 9
 
 #: Clock modes, in the Rust enum's order.
 CLOCK_MODES = ("lockstep", "realtime", "relay")
@@ -314,6 +314,7 @@ def keys(swarm: str, agent: int) -> dict:
     base = f"stmr/{swarm}"
     return {
         "frame": f"{base}/frame",
+        "near": f"{base}/near/{agent}",
         "cmd": f"{base}/cmd/{agent}",
         "clock": f"{base}/clock",
         "alive": f"{base}/alive/agent/{agent}",
@@ -343,10 +344,14 @@ def decide(run: int, agent: int, frame: PoseFrame, law: Law) -> Optional[CmdMsg]
     return CmdMsg(run, VelocityCommand(agent, frame.tick, d.v, d.omega), report)
 
 
-def run_agent(session, swarm: str, agent: int, law: Law, exit_when_done: bool = True) -> int:
+def run_agent(session, swarm: str, agent: int, law: Law, exit_when_done: bool = True, near: bool = False) -> int:
     """Be agent `agent` of `swarm` on an open zenoh `session`: announce it (the world waits for
     every agent before tick 0), answer every frame with `law`'s command, and return the number
-    of frames answered when the world says its run is finished (with `exit_when_done`)."""
+    of frames answered when the world says its run is finished (with `exit_when_done`).
+
+    `near`: take this agent's near frames (`near/<id>`) instead of the whole frame, as the Rust
+    agent does when the scenario sends them (a `sensing.range` with perfect perception, unless
+    `sensing.frames = "full"`)."""
     k = keys(swarm, agent)
     done = threading.Event()
     answered = [0]
@@ -377,7 +382,7 @@ def run_agent(session, swarm: str, agent: int, law: Law, exit_when_done: bool = 
         if c.finished and exit_when_done:
             done.set()
 
-    frames = session.declare_subscriber(k["frame"], on_frame)
+    frames = session.declare_subscriber(k["near" if near else "frame"], on_frame)
     clock = session.declare_subscriber(k["clock"], on_clock)
     token = session.liveliness().declare_token(k["alive"])
     done.wait()

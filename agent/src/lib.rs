@@ -60,15 +60,7 @@ pub struct Agent {
     last_tick: Option<u64>,
 }
 
-/// `frame` as agent `id` sees it with a vision range: itself and the neighbours whose centre
-/// is within `range` of its own (the order of the frame kept).
-#[must_use]
-pub fn within(frame: &PoseFrame, id: AgentId, range: f64) -> PoseFrame {
-    let Some(me) = frame.get(id) else { return frame.clone() };
-    let (x, y) = (me.x, me.y);
-    let poses = frame.poses.iter().filter(|p| p.agent == id || (p.x - x).hypot(p.y - y) <= range).copied().collect();
-    PoseFrame { tick: frame.tick, stamp: frame.stamp, poses }
-}
+pub use stmr_proto::within;
 
 impl Agent {
     /// Agent `id` of `scenario`.

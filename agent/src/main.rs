@@ -32,6 +32,11 @@ struct Args {
     /// restarts for the next run, as on real robots: a new run starts again at tick 0).
     #[arg(long)]
     exit_when_done: bool,
+    /// Take the whole frame even when the world sends near frames (`sensing.frames`): the same
+    /// decisions; on a host running many agents, its router then carries one frame a tick for
+    /// all of them instead of each one's neighbourhood.
+    #[arg(long)]
+    whole_frame: bool,
     /// Stop when standard input closes (set by `stmr up`, which holds the other end).
     #[arg(long, hide = true)]
     parent_watch: bool,
@@ -90,7 +95,13 @@ async fn run(mut args: Args) -> anyhow::Result<()> {
     } else {
         ScenarioSource::FromWorld(seconds("--scenario-timeout", args.scenario_timeout)?)
     };
-    let options = Options { id: args.id, swarm: args.zenoh.swarm()?, scenario, exit_when_done: args.exit_when_done };
+    let options = Options {
+        id: args.id,
+        swarm: args.zenoh.swarm()?,
+        scenario,
+        exit_when_done: args.exit_when_done,
+        whole_frame: args.whole_frame,
+    };
     let session = args.zenoh.open(Mode::Client).await?;
     let result = runtime::run(&session, options, shutdown_signal(args.parent_watch)).await;
     session.close().await.map_err(|e| anyhow!("closing session: {e}"))?;

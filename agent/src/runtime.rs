@@ -1,5 +1,5 @@
 //! The agent process's loop (feature `runtime`): one [`Agent`] on a Zenoh session. It subscribes
-//! to raw pose frames only, decides on each with [`Agent::decide`] (the code `stmr sim` runs),
+//! to raw pose frames only (the whole frame, or its near frame), decides on each with [`Agent::decide`] (the code `stmr sim` runs),
 //! and publishes its command with its attention report, one message per frame. When `shutdown` resolves (or, with
 //! [`Options::exit_when_done`], when the world announces the end of its run) it publishes a stop
 //! command and leaves.
@@ -41,6 +41,10 @@ pub struct Options {
     /// Leave when the world's clock says its run is finished (agents that a service manager
     /// restarts for the next run, as on real robots).
     pub exit_when_done: bool,
+    /// Take the whole frame even when the world sends near frames: the same decisions, and on a
+    /// host running many agents its router then carries one frame a tick for all of them instead
+    /// of each one's neighbourhood (docs/hosts.md).
+    pub whole_frame: bool,
 }
 
 /// Why the agent loop stopped with an error.
@@ -211,7 +215,7 @@ pub async fn run(
     options: Options,
     shutdown: impl Future<Output = ()>,
 ) -> Result<Ended, RunError> {
-    let Options { id, swarm, scenario, exit_when_done } = options;
+    let Options { id, swarm, scenario, exit_when_done, whole_frame } = options;
     tokio::pin!(shutdown);
     let scenario = match scenario {
         ScenarioSource::Given(s) => *s,
@@ -264,8 +268,11 @@ pub async fn run(
     }));
     let (d, c) = (drops.clone(), core.clone());
     let max_frame = stmr_proto::max_frame_len(scenario.agents);
-    let frames = session
-        .declare_subscriber(swarm.reader_key(Role::Agent, Key::Frame)?)
+    // Its own neighbourhood when the world sends near frames (the same poses the range keeps of
+    // the whole frame), else the whole frame: one message per tick either way.
+    let frame_key = if scenario.sensing.near_frames().is_some() && !whole_frame { Key::Near(id) } else { Key::Frame };
+    let subscriber = session
+        .declare_subscriber(swarm.reader_key(Role::Agent, frame_key)?)
         .callback(move |s| {
             // Longer than any frame of this run can be: not even decoded.
             if s.payload().len() > max_frame {
@@ -346,7 +353,8 @@ pub async fn run(
             .await
             .context("subscribing to the clock")?
     };
-    info!(agent = id, scenario = %scenario.name, "agent ready");
+    let frames = if frame_key == Key::Frame { "whole" } else { "near" };
+    info!(agent = id, scenario = %scenario.name, frames, "agent ready");
     let ended = tokio::select! {
         () = &mut shutdown => Ended::Shutdown,
         () = done.notified() => {
@@ -354,7 +362,7 @@ pub async fn run(
             Ended::WorldFinished
         }
     };
-    drop(frames);
+    drop(subscriber);
     drop(drops_q);
     {
         // A parting stop, in the run it decided in (none if it never decided: nothing to stop).

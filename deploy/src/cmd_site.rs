@@ -116,6 +116,11 @@ pub struct RouterArgs {
     /// Endpoint(s) to listen on [default: the config file's, or tcp/0.0.0.0:7447].
     #[arg(long)]
     listen: Vec<String>,
+    /// The router(s) of other hosts to link to, e.g. `tcp/10.0.0.1:7447`: one router per host,
+    /// each host's processes its clients, and Zenoh forwards each key only to the hosts that
+    /// subscribed to it (docs/hosts.md). Retried until they answer.
+    #[arg(long, value_name = "ENDPOINT")]
+    connect: Vec<String>,
     /// A Zenoh JSON5 configuration file, applied first (TLS, access control; e.g. the
     /// `base/zenoh-router.json5` of `stmr deploy render`).
     #[arg(long, value_name = "FILE")]
@@ -225,5 +230,5 @@ pub fn bundle(args: &BundleArgs) -> anyhow::Result<()> {
 
 pub async fn router(args: RouterArgs) -> anyhow::Result<()> {
     let shutdown = stmr_net::shutdown_signal(false);
-    Ok(stmr_run::up::router(&args.listen, args.config.as_deref(), args.link_limit, shutdown).await?)
+    Ok(stmr_run::up::router(&args.listen, &args.connect, args.config.as_deref(), args.link_limit, shutdown).await?)
 }

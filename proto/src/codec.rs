@@ -18,7 +18,8 @@ use crate::msg::{AttentionReport, ClockTick, CmdMsg, DropCounts, FrameMsg, Pose,
 /// 7: scenarios carry `initial.min_separation`, `[contact]` (bodies that cannot overlap) and an
 /// initial speed per explicit pose.
 /// 8: scenarios carry `sensing.range` (a vision range).
-pub const PROTOCOL_VERSION: u8 = 8;
+/// 9: scenarios carry `sensing.frames` (near frames on `near/<id>` or the whole frame).
+pub const PROTOCOL_VERSION: u8 = 9;
 
 /// Largest payload accepted, version byte included (1 MiB: a pose frame of ~16 000 agents).
 pub const MAX_PAYLOAD: usize = 1 << 20;

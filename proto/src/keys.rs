@@ -25,6 +25,8 @@ pub enum Key {
     Pose(AgentId),
     /// `frame`: every raw pose of one tick, from the world.
     Frame,
+    /// `near/<id>`: the poses of one tick within agent `<id>`'s vision range, from the world.
+    Near(AgentId),
     /// `cmd/<id>`: an agent's velocity command and what it attended to.
     Cmd(AgentId),
     /// `clock`: the world's tick.
@@ -79,8 +81,8 @@ impl Role {
         }
     }
 
-    /// Whether this role writes only the keys of its own id (`cmd/k` for agent k) rather than
-    /// every id of a family.
+    /// Whether this role writes and reads only the keys of its own id (`cmd/k`, `near/k` for
+    /// agent k) rather than every id of a family.
     #[must_use]
     pub const fn owns_its_id(self) -> bool {
         matches!(self, Self::Agent)
@@ -158,8 +160,9 @@ impl KeySpec {
 }
 
 /// Every key family of the protocol, one row each, in the order the documentation lists them.
-pub const TABLE: [KeySpec; 12] = [
+pub const TABLE: [KeySpec; 13] = [
     Key::Frame.spec(),
+    Key::Near(0).spec(),
     Key::Cmd(0).spec(),
     Key::Clock.spec(),
     Key::AliveWorld.spec(),
@@ -199,7 +202,18 @@ impl Key {
                 &[World],
                 // The world too: a frame of its run that it did not publish is forged.
                 &[World, Agent, Monitor],
-                "the run, and all raw poses of tick k sorted by id: **one message per agent per tick**",
+                "the run, and all raw poses of tick k sorted by id: **one message per reader per tick**; with near frames, agents take `near/<id>` instead (unless `stmr-agent --whole-frame`)",
+            ),
+            Self::Near(_) => (
+                Self::Near(0),
+                "near/<id>",
+                "near/*",
+                Kind::Publication,
+                "FrameMsg",
+                &[World],
+                // An agent its own only; the world every one, to tell forged ones.
+                &[World, Agent],
+                "the run, and the raw poses of tick k within agent `<id>`'s vision range, sorted by id: what `frame` would give it after its range, when `sensing.frames` sends near frames",
             ),
             Self::Cmd(_) => (
                 Self::Cmd(0),
@@ -312,7 +326,7 @@ impl Key {
     #[must_use]
     pub const fn id(self) -> Option<AgentId> {
         match self {
-            Self::Pose(id) | Self::Cmd(id) | Self::AliveAgent(id) | Self::AgentDrops(id) => Some(id),
+            Self::Pose(id) | Self::Near(id) | Self::Cmd(id) | Self::AliveAgent(id) | Self::AgentDrops(id) => Some(id),
             Self::Frame
             | Self::Clock
             | Self::AliveWorld
@@ -329,6 +343,7 @@ impl Key {
     pub const fn with_id(self, id: AgentId) -> Self {
         match self {
             Self::Pose(_) => Self::Pose(id),
+            Self::Near(_) => Self::Near(id),
             Self::Cmd(_) => Self::Cmd(id),
             Self::AliveAgent(_) => Self::AliveAgent(id),
             Self::AgentDrops(_) => Self::AgentDrops(id),
@@ -353,12 +368,10 @@ impl Key {
 /// `<!-- keys:end -->`; a test of this crate compares them).
 #[must_use]
 pub fn markdown_table() -> String {
-    let roles = |spec: &KeySpec, roles: &[Role], writing: bool| {
+    let roles = |spec: &KeySpec, roles: &[Role]| {
         let names: Vec<String> = roles
             .iter()
-            .map(
-                |r| if writing && r.owns_its_id() && spec.has_id() { "agent `<id>`".to_owned() } else { r.to_string() },
-            )
+            .map(|r| if r.owns_its_id() && spec.has_id() { "agent `<id>`".to_owned() } else { r.to_string() })
             .collect();
         if names.is_empty() { "—".to_owned() } else { names.join(", ") }
     };
@@ -379,8 +392,8 @@ pub fn markdown_table() -> String {
             "| `{}` | {} | {message} | {} | {}{read} | {} |",
             spec.pattern,
             spec.kind.name(),
-            roles(spec, spec.writers, true),
-            roles(spec, spec.readers, false),
+            roles(spec, spec.writers),
+            roles(spec, spec.readers),
             spec.doc,
         );
     }
@@ -449,11 +462,14 @@ impl Swarm {
         format!("{ROOT}/{}/{}", self.0, key.spec().read_as)
     }
 
-    /// What `role` subscribes to, queries or watches for `key`'s family ([`Self::read_expr`]),
-    /// or an error when the key table does not list `role` among its readers.
+    /// What `role` subscribes to, queries or watches for `key`'s family ([`Self::read_expr`];
+    /// `key` itself for a role that [owns its id](Role::owns_its_id): agent 3 reads `near/3`), or
+    /// an error when the key table does not list `role` among its readers.
     pub fn reader_key(&self, role: Role, key: Key) -> Result<String, KeyError> {
         let spec = key.spec();
-        if spec.is_read_by(role) {
+        if spec.is_read_by(role) && role.owns_its_id() && spec.has_id() {
+            Ok(self.key(key))
+        } else if spec.is_read_by(role) {
             Ok(self.read_expr(key))
         } else {
             Err(KeyError::NotReader { role, pattern: spec.pattern })
@@ -489,10 +505,22 @@ impl Swarm {
             .collect()
     }
 
-    /// Every key expression `role` reads ([`Self::read_expr`]), with its row of the table.
+    /// Every key expression `role` reads ([`Self::read_expr`]), with its row of the table; a
+    /// role that [owns its id](Role::owns_its_id) reads the families with an id under `id` only
+    /// (`near/3` for agent 3), as it writes them.
     #[must_use]
-    pub fn reads(&self, role: Role) -> Vec<(KeySpec, String)> {
-        TABLE.iter().filter(|spec| spec.is_read_by(role)).map(|spec| (*spec, self.read_expr(spec.family))).collect()
+    pub fn reads(&self, role: Role, id: Option<AgentId>) -> Vec<(KeySpec, String)> {
+        TABLE
+            .iter()
+            .filter(|spec| spec.is_read_by(role))
+            .map(|spec| {
+                let expr = match id {
+                    Some(id) if role.owns_its_id() && spec.has_id() => self.key(spec.family.with_id(id)),
+                    _ => self.read_expr(spec.family),
+                };
+                (*spec, expr)
+            })
+            .collect()
     }
 
     /// Every process's drop-counter queryable (`drops/**`).
@@ -569,6 +597,7 @@ mod tests {
         prop_oneof![
             any::<u32>().prop_map(Key::Pose),
             Just(Key::Frame),
+            any::<u32>().prop_map(Key::Near),
             any::<u32>().prop_map(Key::Cmd),
             Just(Key::Clock),
             Just(Key::AliveWorld),
@@ -650,17 +679,28 @@ mod tests {
         );
         assert_eq!(
             pairs(s.writes(Role::World, None)),
-            ["stmr/s/frame", "stmr/s/clock", "stmr/s/alive/world", "stmr/s/world/scenario", "stmr/s/drops/world"]
+            [
+                "stmr/s/frame",
+                "stmr/s/near/*",
+                "stmr/s/clock",
+                "stmr/s/alive/world",
+                "stmr/s/world/scenario",
+                "stmr/s/drops/world"
+            ]
         );
         assert_eq!(
             pairs(s.writes(Role::Monitor, Some(7))),
             ["stmr/s/alive/monitor", "stmr/s/monitor/report", "stmr/s/drops/monitor"]
         );
-        assert_eq!(pairs(s.reads(Role::Agent)), ["stmr/s/frame", "stmr/s/clock", "stmr/s/world/scenario"]);
         assert_eq!(
-            pairs(s.reads(Role::World)),
+            pairs(s.reads(Role::Agent, Some(2))),
+            ["stmr/s/frame", "stmr/s/near/2", "stmr/s/clock", "stmr/s/world/scenario"]
+        );
+        assert_eq!(
+            pairs(s.reads(Role::World, None)),
             [
                 "stmr/s/frame",
+                "stmr/s/near/*",
                 "stmr/s/cmd/*",
                 "stmr/s/alive/agent/*",
                 "stmr/s/alive/monitor",
@@ -669,14 +709,17 @@ mod tests {
                 "stmr/s/drops/**"
             ]
         );
-        assert_eq!(pairs(s.reads(Role::Launcher)), ["stmr/s/clock"]);
-        assert_eq!(pairs(s.reads(Role::Tool)), ["stmr/s/monitor/report"]);
+        assert_eq!(pairs(s.reads(Role::Launcher, None)), ["stmr/s/clock"]);
+        assert_eq!(pairs(s.reads(Role::Tool, None)), ["stmr/s/monitor/report"]);
         assert!(s.writes(Role::Launcher, None).is_empty() && s.writes(Role::Tool, None).is_empty());
 
         assert_eq!(s.writer_key(Role::Agent, Key::Cmd(4)).unwrap(), "stmr/s/cmd/4");
         assert_eq!(s.reader_key(Role::World, Key::Cmd(4)).unwrap(), "stmr/s/cmd/*");
         assert_eq!(s.reader_key(Role::Monitor, Key::AgentDrops(0)).unwrap(), "stmr/s/drops/**");
         assert_eq!(s.reader_key(Role::Agent, Key::Frame).unwrap(), "stmr/s/frame");
+        assert_eq!(s.reader_key(Role::Agent, Key::Near(5)).unwrap(), "stmr/s/near/5");
+        assert_eq!(s.reader_key(Role::World, Key::Near(5)).unwrap(), "stmr/s/near/*");
+        assert!(s.reader_key(Role::Monitor, Key::Near(5)).is_err());
         assert_eq!(
             s.writer_key(Role::World, Key::Cmd(4)),
             Err(KeyError::NotWriter { role: Role::World, pattern: "cmd/<id>" })
@@ -693,6 +736,7 @@ mod tests {
         use std::any::type_name;
         let ours = [
             (Key::Frame, type_name::<crate::FrameMsg>()),
+            (Key::Near(0), type_name::<crate::FrameMsg>()),
             (Key::Cmd(0), type_name::<crate::CmdMsg>()),
             (Key::Clock, type_name::<crate::ClockTick>()),
             (Key::WorldDrops, type_name::<crate::DropCounts>()),

@@ -8,10 +8,12 @@ pub mod codec;
 pub mod drops;
 pub mod keys;
 pub mod msg;
+pub mod near;
 pub mod ticks;
 
 pub use codec::{CodecError, Invalid, Message, decode, encode, max_cmd_len, max_frame_len};
 pub use msg::*;
+pub use near::{Neighbourhoods, within};
 
 /// Wrap an angle to (−π, π].
 #[must_use]

@@ -176,6 +176,18 @@ impl Link {
         }
     }
 
+    /// Bytes the `a` end has sent (towards `b`) and received so far, IP headers included.
+    #[must_use]
+    pub fn bytes_a(&self) -> (u64, u64) {
+        let (ns, dev) = &self.a;
+        let read = |what: &str| -> u64 {
+            let path = format!("/sys/class/net/{dev}/statistics/{what}");
+            let o = Command::new("ip").args(["netns", "exec", ns, "cat", &path]).output().expect("ip netns exec cat");
+            String::from_utf8_lossy(&o.stdout).trim().parse().unwrap_or_else(|_| panic!("{path} in {ns}: not a count"))
+        };
+        (read("tx_bytes"), read("rx_bytes"))
+    }
+
     /// Remove a throttle.
     pub fn unthrottle(&self) {
         for (ns, dev) in [&self.a, &self.b] {

@@ -262,6 +262,7 @@ async fn a_second_agent_with_the_same_id_refuses_to_start() {
         swarm: net.swarm.clone(),
         scenario: ScenarioSource::Given(Box::new(s.clone())),
         exit_when_done: false,
+        whole_frame: false,
     };
     let e = tokio::time::timeout(Duration::from_secs(10), agent::run(&session, options, std::future::pending()))
         .await

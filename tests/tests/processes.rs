@@ -29,14 +29,22 @@ fn lockstep_processes_are_bit_identical_to_the_in_process_simulator() {
     // must be just as deterministic in the agent processes as in the simulator.
     let noisy: &[&str] =
         &["--set", "sensing.position_noise=0.02", "--set", "sensing.latency=0.1", "--set", "sensing.seed=3"];
-    // And a vision range of 1 m (a few neighbours each, at 0.67 m mean spacing).
+    // And a vision range of 1 m (a few neighbours each, at 0.67 m mean spacing): each agent
+    // receives its own near frame, or (forced) the whole frame, and decides the same either way.
     let ranged: &[&str] = &["--set", "sensing.range=1.0"];
-    for (scenario, seconds, seed, extra) in
-        [("turtlebot-5", "15", "2", noisy), ("paper-sim-20", "10", "1", &[][..]), ("paper-sim-20", "10", "3", ranged)]
-    {
-        let (dist, local) =
-            (tmp.path().join(format!("{scenario}-{seed}-up")), tmp.path().join(format!("{scenario}-{seed}-sim")));
-        let log = tmp.path().join(format!("{scenario}-{seed}.log"));
+    let ranged_full: &[&str] = &["--set", "sensing.range=1.0", "--set", "sensing.frames=full"];
+    for (scenario, seconds, seed, extra) in [
+        ("turtlebot-5", "15", "2", noisy),
+        ("paper-sim-20", "10", "1", &[][..]),
+        ("paper-sim-20", "10", "3", ranged),
+        ("paper-sim-20", "10", "3", ranged_full),
+    ] {
+        let scenario_dir = if extra == ranged_full { "paper-sim-20-full" } else { scenario };
+        let (dist, local) = (
+            tmp.path().join(format!("{scenario_dir}-{seed}-up")),
+            tmp.path().join(format!("{scenario_dir}-{seed}-sim")),
+        );
+        let log = tmp.path().join(format!("{scenario_dir}-{seed}.log"));
         // A loaded CI machine must not make an agent miss the 1 s default deadline: identity
         // needs every agent to answer every tick, however slowly.
         let args = [&[scenario, "--seconds", seconds, "--seed", seed, "--deadline-ms", "20000"][..], extra].concat();

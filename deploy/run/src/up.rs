@@ -140,7 +140,8 @@ async fn open_router_with(
     for _ in 0..5 {
         let p = port_or_free(port)?;
         let listen = [format!("{}/127.0.0.1:{p}", scheme(security))];
-        let config = router_config_file(&listen, security.map(LocalSecurity::router_config).as_deref(), link_limit)?;
+        let config =
+            router_config_file(&listen, &[], security.map(LocalSecurity::router_config).as_deref(), link_limit)?;
         match zenoh::open(config).await {
             Ok(s) => return Ok((s, p)),
             Err(e) => {
@@ -494,19 +495,25 @@ fn status_text(status: Option<ExitStatus>, log: &Path) -> String {
 }
 
 /// `stmr router`: the embedded router alone, until interrupted.
-/// Host a router listening on `listen`, configured first by the Zenoh JSON5 file `config` (TLS,
-/// access control, …; its listen endpoints apply when `listen` is empty), until `shutdown`.
+/// Host a router listening on `listen` and linked to the routers of `connect` (other hosts'),
+/// configured first by the Zenoh JSON5 file `config` (TLS, access control, …; its listen
+/// endpoints apply when `listen` is empty), until `shutdown`.
 pub async fn router(
     listen: &[String],
+    connect: &[String],
     config: Option<&std::path::Path>,
     link_limit: f64,
     shutdown: impl std::future::Future<Output = ()>,
 ) -> Result<(), UpError> {
     let listen = if listen.is_empty() && config.is_none() { &["tcp/0.0.0.0:7447".to_owned()][..] } else { listen };
-    let config = router_config_file(listen, config, link_limit)?;
+    let config = router_config_file(listen, connect, config, link_limit)?;
     let endpoints = config.get_json("listen/endpoints").unwrap_or_default();
     let session = zenoh::open(config).await.map_err(|e| UpError::Router(stmr_net::reason(&e)))?;
-    println!("stmr router listening on {endpoints}");
+    if connect.is_empty() {
+        println!("stmr router listening on {endpoints}");
+    } else {
+        println!("stmr router listening on {endpoints}, linked to {}", connect.join(", "));
+    }
     shutdown.await;
     Ok(session.close().await.context("closing the router")?)
 }

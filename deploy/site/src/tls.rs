@@ -236,7 +236,7 @@ fn grants_keys(swarm: &Swarm, role: Role, id: Option<u32>) -> Vec<Grant> {
             }
         }
     }
-    for (spec, expr) in swarm.reads(role) {
+    for (spec, expr) in swarm.reads(role, id) {
         let (request, delivery) = match spec.kind {
             Kind::Publication => (SUB, PUT),
             Kind::Token => (LIVELINESS_SUB, TOKEN),

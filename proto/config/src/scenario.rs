@@ -537,15 +537,41 @@ pub struct Sensing {
     /// Vision range (m): an agent perceives only the neighbours whose perceived centre is
     /// within it. `None`: unlimited.
     pub range: Option<f64>,
+    /// What the world sends each agent: its neighbourhood (`near/<id>`) or every pose (`frame`).
+    pub frames: Frames,
+}
+
+/// How an agent receives the poses it decides on. Either way it decides on the same poses: a
+/// near frame holds exactly the neighbours its range keeps of the whole one.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Frames {
+    /// Near frames when a range is set and perception is perfect, the whole frame otherwise.
+    #[default]
+    Auto,
+    /// Every pose to every agent, one message for all (`frame`).
+    Full,
+    /// Each agent its own neighbourhood (`near/<id>`): needs a range and perfect perception.
+    Near,
 }
 
 impl Default for Sensing {
     fn default() -> Self {
-        Self { position_noise: 0.0, heading_noise: 0.0, latency: 0.0, seed: None, range: None }
+        Self { position_noise: 0.0, heading_noise: 0.0, latency: 0.0, seed: None, range: None, frames: Frames::Auto }
     }
 }
 
 impl Sensing {
+    /// The range of the near frames the agents receive (`near/<id>`), or `None` when each
+    /// receives the whole frame.
+    #[must_use]
+    pub fn near_frames(&self) -> Option<f64> {
+        match self.frames {
+            Frames::Full => None,
+            Frames::Auto | Frames::Near => self.range.filter(|_| self.is_perfect()),
+        }
+    }
+
     /// Whether perception is perfect (no noise, no delay).
     #[must_use]
     pub fn is_perfect(&self) -> bool {
@@ -835,6 +861,17 @@ impl Scenario {
             && !(range.is_finite() && range > 0.0)
         {
             return Err(Invalid::new("sensing.range", format!("must be a finite number of metres > 0, got {range}")));
+        }
+        if sn.frames == Frames::Near {
+            if sn.range.is_none() {
+                return Err(Invalid::new("sensing.frames", "\"near\" needs a vision range (sensing.range)"));
+            }
+            if !sn.is_perfect() {
+                return Err(Invalid::new(
+                    "sensing.frames",
+                    "\"near\" needs perfect perception: noise and latency are drawn over the whole frame",
+                ));
+            }
         }
         let r = &self.render;
         if !(8..=65_536).contains(&r.pixels) {

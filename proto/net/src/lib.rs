@@ -314,19 +314,21 @@ pub fn with_zenoh_runtime(spec: &str) {
 
 /// Configuration of an embedded router listening on `listen` (loopback by default).
 pub fn router_config(listen: &[String]) -> Result<zenoh::Config, NetError> {
-    router_config_file(listen, None, LINK_LIMIT_HZ)
+    router_config_file(listen, &[], None, LINK_LIMIT_HZ)
 }
 
 /// Configuration of a router: the Zenoh JSON5 file `file` first (TLS, access control, its own
-/// listen endpoints), then `listen` when not empty, multicast scouting off, and the per-link
-/// limit `link_limit` ([`ZenohArgs::link_limit`]).
+/// listen endpoints), then `listen` when not empty, the routers to link to (`connect`: one
+/// router per host, linked, for a swarm over several machines), multicast scouting off, and the
+/// per-link limit `link_limit` ([`ZenohArgs::link_limit`]).
 pub fn router_config_file(
     listen: &[String],
+    connect: &[String],
     file: Option<&std::path::Path>,
     link_limit: f64,
 ) -> Result<zenoh::Config, NetError> {
     let args = ZenohArgs {
-        connect: Vec::new(),
+        connect: connect.to_vec(),
         listen: listen.to_vec(),
         mode: Some(Mode::Router),
         swarm: stmr_proto::keys::DEFAULT_SWARM.to_owned(),
@@ -680,7 +682,7 @@ mod tests {
         assert!(kept.contains("tls/10.9.8.7:17449"), "{kept}");
         assert!(overridden.contains("tcp/10.1.1.1:1") && !overridden.contains("10.9.8.7"), "{overridden}");
         assert!(default.contains(DEFAULT_ENDPOINT), "{default}");
-        let r = router_config_file(&[], Some(&std::path::PathBuf::from("/nonexistent/stmr.json5")), LINK_LIMIT_HZ);
+        let r = router_config_file(&[], &[], Some(&std::path::PathBuf::from("/nonexistent/stmr.json5")), LINK_LIMIT_HZ);
         assert!(r.is_err());
     }
 }

@@ -35,7 +35,7 @@ impl Net {
         let endpoint = format!("tcp/127.0.0.1:{}", free_port());
         // No per-link limit: these tests are about what each process makes of each message (a
         // forger's burst would be thinned at the router); tests/link_limit.rs tests the limit.
-        let config = router_config_file(std::slice::from_ref(&endpoint), None, 0.0).unwrap();
+        let config = router_config_file(std::slice::from_ref(&endpoint), &[], None, 0.0).unwrap();
         let router = zenoh::open(config).await.unwrap();
         Self { endpoint, _router: router, swarm: Swarm::default() }
     }
@@ -78,7 +78,7 @@ pub async fn start_agent(net: &Net, id: u32) -> Running<agent::Ended> {
 pub async fn start_agent_from(net: &Net, id: u32, scenario: ScenarioSource) -> Running<agent::Ended> {
     let session = net.session().await;
     let (stop, shutdown) = stopper();
-    let options = agent::Options { id, swarm: net.swarm.clone(), scenario, exit_when_done: false };
+    let options = agent::Options { id, swarm: net.swarm.clone(), scenario, exit_when_done: false, whole_frame: false };
     let task = tokio::spawn(async move {
         let r = agent::run(&session, options, shutdown).await.unwrap();
         session.close().await.unwrap();

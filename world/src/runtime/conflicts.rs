@@ -61,32 +61,45 @@ impl Commands {
     }
 }
 
-/// The frames the world published lately (their encoded bytes), for telling its own frames from
-/// others on its key.
+/// The frames the world published lately (the whole frames and the near ones of each tick, as
+/// keyed hashes of their encoded bytes), for telling its own frames from others on its keys.
 #[derive(Debug, Clone, Default)]
-pub struct Published(Arc<Mutex<VecDeque<(u64, Frame)>>>);
+pub struct Published(Arc<Mutex<Recent>>);
 
-/// A frame's encoded bytes.
-type Frame = Vec<u8>;
+#[derive(Debug, Default)]
+struct Recent {
+    /// Per tick, oldest first: the hashes of every frame published for it.
+    ticks: VecDeque<(u64, Vec<u64>)>,
+    /// Keyed per run (SipHash with random keys): nobody can make a frame that hashes as ours.
+    hasher: std::hash::RandomState,
+}
 
-/// How many published frames are remembered: a frame comes back to the world's own subscriber
-/// within the same tick.
+/// How many ticks of published frames are remembered: a frame comes back to the world's own
+/// subscriber within the same tick.
 const PUBLISHED_KEPT: usize = 8;
 
 impl Published {
     /// Remember frame `bytes` of tick `tick`, published now.
     pub fn add(&self, tick: u64, bytes: &[u8]) {
-        let mut q = self.0.lock().unwrap_or_else(PoisonError::into_inner);
-        if q.len() >= PUBLISHED_KEPT {
-            q.pop_front();
+        let mut r = self.0.lock().unwrap_or_else(PoisonError::into_inner);
+        let h = std::hash::BuildHasher::hash_one(&r.hasher, bytes);
+        match r.ticks.back_mut() {
+            Some((t, hashes)) if *t == tick => hashes.push(h),
+            _ => {
+                if r.ticks.len() >= PUBLISHED_KEPT {
+                    r.ticks.pop_front();
+                }
+                r.ticks.push_back((tick, vec![h]));
+            }
         }
-        q.push_back((tick, bytes.to_vec()));
     }
 
     /// Whether `bytes` are one of the frames remembered.
     #[must_use]
     pub fn contains(&self, bytes: &[u8]) -> bool {
-        self.0.lock().unwrap_or_else(PoisonError::into_inner).iter().any(|(_, f)| f.as_slice() == bytes)
+        let r = self.0.lock().unwrap_or_else(PoisonError::into_inner);
+        let h = std::hash::BuildHasher::hash_one(&r.hasher, bytes);
+        r.ticks.iter().any(|(_, hashes)| hashes.contains(&h))
     }
 
     /// Whether a frame of tick `tick` that is not the world's could pass for one: from the oldest
@@ -94,8 +107,8 @@ impl Published {
     /// ones are stale or implausible to every agent, and harmless.
     #[must_use]
     pub fn within_reach(&self, tick: u64, ahead: u64) -> bool {
-        let q = self.0.lock().unwrap_or_else(PoisonError::into_inner);
-        let (first, last) = (q.front().map_or(0, |f| f.0), q.back().map_or(0, |f| f.0));
+        let r = self.0.lock().unwrap_or_else(PoisonError::into_inner);
+        let (first, last) = (r.ticks.front().map_or(0, |f| f.0), r.ticks.back().map_or(0, |f| f.0));
         tick >= first && tick <= last.saturating_add(ahead)
     }
 }
@@ -212,6 +225,11 @@ mod tests {
         assert!(!p.contains(&[11; 4]) && !p.contains(&[19; 3]));
         assert!(p.within_reach(12, 40) && p.within_reach(20, 40) && p.within_reach(59, 40));
         assert!(!p.within_reach(11, 40) && !p.within_reach(60, 40) && !p.within_reach(u64::MAX, 40));
+        // A tick's near frames and its whole frame: all of them known, kept as one tick.
+        for near in [[20u8, 1], [20, 2], [20, 3]] {
+            p.add(20, &near);
+        }
+        assert!(p.contains(&[20, 1]) && p.contains(&[20, 3]) && p.contains(&[13; 4]) && !p.contains(&[12; 4]));
     }
 
     #[test]

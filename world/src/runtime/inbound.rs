@@ -96,6 +96,7 @@ fn keyed<M: Message>(
 pub struct Inputs {
     _cmd: zenoh::pubsub::Subscriber<()>,
     _frames: zenoh::pubsub::Subscriber<()>,
+    _near: Option<zenoh::pubsub::Subscriber<()>>,
     _agents: zenoh::pubsub::Subscriber<()>,
     _monitor: zenoh::pubsub::Subscriber<()>,
     _scenario: zenoh::query::Queryable<()>,
@@ -151,12 +152,10 @@ pub async fn declare(
     // Its own frame key: the world is the only writer of frames, so a frame of this run that it
     // did not publish, at a tick agents would take, is forged. Garbage, other runs' frames and
     // implausible ticks are the agents' to count (and harmless).
-    let (t, d, p) = (tx.clone(), drops.clone(), published.clone());
     let max_frame = stmr_proto::max_frame_len(n);
     let ahead = stmr_proto::ticks::frame_window(scenario.dt);
-    let frames = session
-        .declare_subscriber(swarm.reader_key(Role::World, Key::Frame)?)
-        .callback(move |s| {
+    let forged = |t: Sender<Inbound>, d: SharedDrops, p: Published| {
+        move |s: Sample| {
             let bytes = payload(&s);
             if bytes.len() > max_frame || p.contains(&bytes) {
                 return;
@@ -167,9 +166,26 @@ pub async fn declare(
             {
                 hand_over(&t, &d, "frame", Inbound::ForgedFrame { tick: f.frame.tick });
             }
-        })
+        }
+    };
+    let frames = session
+        .declare_subscriber(swarm.reader_key(Role::World, Key::Frame)?)
+        .callback(forged(tx.clone(), drops.clone(), published.clone()))
         .await
         .context("declaring the world's inputs")?;
+    // The agents' near frames likewise, from other processes only: the world's own are a
+    // thousand a tick at N = 1,000, and it knows them.
+    let near = match scenario.sensing.near_frames() {
+        Some(_) => Some(
+            session
+                .declare_subscriber(swarm.reader_key(Role::World, Key::Near(0))?)
+                .allowed_origin(zenoh::sample::Locality::Remote)
+                .callback(forged(tx.clone(), drops.clone(), published.clone()))
+                .await
+                .context("declaring the world's inputs")?,
+        ),
+        None => None,
+    };
 
     let (t, d) = (tx.clone(), drops.clone());
     let agents = session
@@ -221,6 +237,7 @@ pub async fn declare(
     Ok(Inputs {
         _cmd: cmd,
         _frames: frames,
+        _near: near,
         _agents: agents,
         _monitor: monitor,
         _scenario: scenario_q,

@@ -75,10 +75,12 @@ pub(super) async fn run<S: Future<Output = ()>>(
             match msg {
                 Err(_) if tokio::time::Instant::now() >= deadline => break,
                 Err(_) => {
-                    let missing = presence.expected().into_iter().filter(|a| !answered(&late, &cmds, *a)).count();
-                    let detail = format!("tick {k}: {missing} command(s) not in after {} ms", resend_in.as_millis());
+                    let missing: Vec<AgentId> =
+                        presence.expected().into_iter().filter(|a| !answered(&late, &cmds, *a)).collect();
+                    let detail =
+                        format!("tick {k}: {} command(s) not in after {} ms", missing.len(), resend_in.as_millis());
                     dropped(drops, "frame", "resent", &detail);
-                    if let Err(e) = outputs.resend(world.frame()).await {
+                    if let Err(e) = outputs.resend(world.frame(), &missing).await {
                         return Ok(ended(e));
                     }
                     resent = true;

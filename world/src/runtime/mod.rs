@@ -242,6 +242,8 @@ impl Events {
 struct Outputs {
     run: RunId,
     frame: zenoh::pubsub::Publisher<'static>,
+    /// With near frames: each agent's publisher (`near/<id>`, by id) and the range.
+    near: Option<NearFrames>,
     clock: zenoh::pubsub::Publisher<'static>,
     mode: ClockMode,
     ticks: u64,
@@ -251,6 +253,38 @@ struct Outputs {
     /// progress and the run's mode depends on it; the end of a run is always announced).
     clock_sent: std::sync::Mutex<Option<Instant>>,
     published: conflicts::Published,
+}
+
+/// Each agent's own frame: the poses within its range (`near/<id>`).
+struct NearFrames {
+    range: f64,
+    publishers: Vec<zenoh::pubsub::Publisher<'static>>,
+}
+
+impl NearFrames {
+    /// Every agent's near frame of `f`, encoded, by id.
+    fn encode(&self, run: RunId, f: &PoseFrame) -> Result<Vec<(AgentId, Vec<u8>)>, CodecError> {
+        let near = stmr_proto::Neighbourhoods::new(f, self.range);
+        let mut idx = Vec::new();
+        let mut out = Vec::with_capacity(f.poses.len());
+        for p in &f.poses {
+            near.indices(f, p.agent, &mut idx);
+            let poses = idx.iter().map(|&i| f.poses[i]).collect();
+            let frame = PoseFrame { tick: f.tick, stamp: f.stamp, poses };
+            out.push((p.agent, encode(&FrameMsg { run, frame })?));
+        }
+        Ok(out)
+    }
+
+    /// Put each `(agent, bytes)` on that agent's key.
+    async fn put(&self, frames: Vec<(AgentId, Vec<u8>)>) -> Result<(), RunError> {
+        for (agent, bytes) in frames {
+            if let Some(p) = self.publishers.get(agent as usize) {
+                p.put(bytes).await.context("publishing a near frame")?;
+            }
+        }
+        Ok(())
+    }
 }
 
 /// How often the clock goes out with a frame: a progress bar's pace, not every tick's (which
@@ -286,6 +320,14 @@ impl Outputs {
             };
             self.clock.put(encode(&clock)?).await.context("publishing the clock")?;
         }
+        // The agents' frames first: theirs is the tick's critical path, the monitor's is not.
+        if let Some(near) = &self.near {
+            let frames = near.encode(self.run, f)?;
+            for (_, bytes) in &frames {
+                self.published.add(f.tick, bytes);
+            }
+            near.put(frames).await?;
+        }
         let bytes = encode(&FrameMsg { run: self.run, frame: f.clone() })?;
         // Known before it goes out: the world hears its own frames too, and only its own.
         self.published.add(f.tick, &bytes);
@@ -293,9 +335,15 @@ impl Outputs {
         Ok(())
     }
 
-    /// The frame of `f.tick` again, the same bytes (no clock): a lockstep tick whose command has
-    /// not arrived. An agent answers a repeated frame with the command it already sent.
-    async fn resend(&self, f: &PoseFrame) -> Result<(), RunError> {
+    /// The frame of `f.tick` again, the same bytes (no clock): a lockstep tick whose commands
+    /// from `missing` have not arrived (with near frames, theirs only). An agent answers a
+    /// repeated frame with the command it already sent.
+    async fn resend(&self, f: &PoseFrame, missing: &[AgentId]) -> Result<(), RunError> {
+        if let Some(near) = &self.near {
+            let mut frames = near.encode(self.run, f)?;
+            frames.retain(|(agent, _)| missing.binary_search(agent).is_ok());
+            return near.put(frames).await;
+        }
         let bytes = encode(&FrameMsg { run: self.run, frame: f.clone() })?;
         self.frame.put(bytes).await.context("publishing the frame again")?;
         Ok(())
@@ -396,6 +444,23 @@ pub async fn run(session: &Session, options: Options, shutdown: impl Future<Outp
             .priority(CONTROL)
             .await
             .context("declaring the frame publisher")?,
+        near: match scenario.sensing.near_frames() {
+            Some(range) => {
+                let mut publishers = Vec::with_capacity(scenario.agents as usize);
+                for id in 0..scenario.agents {
+                    publishers.push(
+                        session
+                            .declare_publisher(swarm.writer_key(Role::World, Key::Near(id))?)
+                            .congestion_control(block)
+                            .priority(CONTROL)
+                            .await
+                            .context("declaring the near-frame publishers")?,
+                    );
+                }
+                Some(NearFrames { range, publishers })
+            }
+            None => None,
+        },
         clock: session
             .declare_publisher(swarm.writer_key(Role::World, Key::Clock)?)
             .congestion_control(block)
