@@ -39,7 +39,7 @@ pub struct BenchArgs {
     /// Agent counts for the real-time runs.
     #[arg(long, value_delimiter = ',', default_value = "20,50,100,200")]
     realtime: Vec<u32>,
-    /// Simulated seconds per run [default: 20; 5 with --scale].
+    /// Simulated seconds per run [default: 20; 5 with --scale and --processes].
     #[arg(long)]
     seconds: Option<f64>,
     /// Which process hosts the router of the runs (as `stmr up --router`).
@@ -85,6 +85,20 @@ pub struct BenchArgs {
     /// Threads of each `--scale` case [default: one per core].
     #[arg(long, default_value_t = 0, hide_default_value = true)]
     threads: usize,
+    /// Instead of the table: lockstep swarms of this many agent processes (e.g. `20,100,1000`) at
+    /// the scenario's density with a vision range (`--processes-range`), each with whole and
+    /// near frames (`--processes-frames`): start-up, speed, CPU and TCP bytes received per
+    /// agent-tick, memory of every process (`OUT/processes.json`). No monitor. `--seconds`
+    /// defaults to 5 here.
+    #[arg(long, value_delimiter = ',', conflicts_with_all = ["soak", "scale"])]
+    processes: Vec<u32>,
+    /// Frames of `--processes`: `full`, `near`, or both.
+    #[arg(long, value_delimiter = ',', default_value = "full,near", value_parser = ["full", "near"])]
+    processes_frames: Vec<String>,
+    /// Vision range of `--processes` (m): at the default scenario's density (2.2 agents/m²),
+    /// 2 m holds some 28 neighbours.
+    #[arg(long, default_value_t = 2.0)]
+    processes_range: f64,
     /// One case of `--scale`, MODEL:N, run in this process (how the parent starts each case).
     #[arg(long, hide = true)]
     scale_case: Option<String>,
@@ -270,12 +284,15 @@ async fn bench_cmd(args: BenchArgs, out: PathBuf) -> anyhow::Result<()> {
         out: out.clone(),
         lockstep: args.lockstep.clone(),
         realtime: args.realtime.clone(),
-        seconds: args.seconds.unwrap_or(20.0),
+        seconds: args.seconds.unwrap_or(if args.processes.is_empty() { 20.0 } else { 5.0 }),
         topology: args.router,
         secure: args.secure,
         port: args.port,
     };
     let json = args.json;
+    if !args.processes.is_empty() {
+        return processes_cmd(&args, &opts, &out).await;
+    }
     if let Some(minutes) = args.soak {
         out!("soak: {} agents in real time for {minutes} min…", args.soak_agents);
         let r = stmr_lab::bench::soak(&opts, args.soak_agents, minutes).await?;
@@ -318,6 +335,41 @@ async fn bench_cmd(args: BenchArgs, out: PathBuf) -> anyhow::Result<()> {
         out!("{text}");
     } else {
         out!("machine: {} ({} cores); JSON in {}", report.machine, report.cores, out.join("bench.json").display());
+    }
+    Ok(())
+}
+
+/// `stmr bench --processes`: each case, a line as it is measured, then `processes.json`.
+async fn processes_cmd(args: &BenchArgs, opts: &stmr_lab::bench::BenchOptions, out: &Path) -> anyhow::Result<()> {
+    use stmr_config::scenario::Frames;
+    use stmr_lab::processes;
+    if !(args.processes_range.is_finite() && args.processes_range > 0.0) {
+        anyhow::bail!("--processes-range must be a number of metres > 0, got {}", args.processes_range);
+    }
+    let frames = args.processes_frames.iter().map(|f| if f == "near" { Frames::Near } else { Frames::Full }).collect();
+    let req = processes::ProcessRequest { agents: args.processes.clone(), frames, range: args.processes_range };
+    let json = args.json;
+    out!(
+        "lockstep, one process per agent, {} at the scenario's density, range {} m, {} s simulated each, no monitor:",
+        opts.scenario.name,
+        req.range,
+        opts.seconds
+    );
+    let cases = processes::run(opts, &req, |line| if json { eprintln!("{line}") } else { out!("{line}") }).await?;
+    let report = serde_json::json!({
+        "machine": stmr_lab::bench::machine(),
+        "cores": std::thread::available_parallelism().map_or(1, std::num::NonZero::get),
+        "scenario": opts.scenario.name,
+        "range_m": req.range,
+        "seconds": opts.seconds,
+        "cases": cases,
+    });
+    let text = serde_json::to_string_pretty(&report)?;
+    std::fs::write(out.join("processes.json"), format!("{text}\n")).context("writing processes.json")?;
+    if json {
+        out!("{text}");
+    } else {
+        out!("machine: {}; JSON in {}", stmr_lab::bench::machine(), out.join("processes.json").display());
     }
     Ok(())
 }

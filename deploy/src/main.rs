@@ -75,6 +75,9 @@ fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
     // Log lines above a progress bar, not through it (and held while a dashboard is up).
     stmr_net::init_logging_through(|| show::LogWriter, matches!(cli.command, Command::Bench(_) | Command::Floor(_)));
+    // `stmr up` holds pipes to every child (and perhaps the router), `stmr router` a connection per
+    // client.
+    let _ = stmr_net::raise_open_files_limit();
     let result = match cli.command {
         Command::Sim(args) => cmd_run::sim(&args),
         Command::Sweep(args) => cmd_run::sweep_cmd(&args),

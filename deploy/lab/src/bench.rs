@@ -107,7 +107,7 @@ pub struct UsageRow {
     pub involuntary_switches: u64,
 }
 
-fn steady(agents: u32, dt: f64, a: &Mark, b: &Mark) -> Option<Steady> {
+pub(crate) fn steady(agents: u32, dt: f64, a: &Mark, b: &Mark) -> Option<Steady> {
     let ticks = b.0.checked_sub(a.0).filter(|&t| t > 0)?;
     let wall_s = b.2.duration_since(a.2).as_secs_f64();
     let used = procstat::between(&a.1, &b.1);
@@ -242,7 +242,14 @@ fn children_memory(name: &str) -> Vec<Memory> {
 
 /// The `stmr up` of one measured run: the bench's scenario with `agents` for `seconds`, with a
 /// monitor, on the bench's topology.
-fn run_options(opts: &BenchOptions, agents: u32, seconds: f64, realtime: bool, dir: &Path, swarm: &str) -> UpOptions {
+pub(crate) fn run_options(
+    opts: &BenchOptions,
+    agents: u32,
+    seconds: f64,
+    realtime: bool,
+    dir: &Path,
+    swarm: &str,
+) -> UpOptions {
     let mut scenario = opts.scenario.clone();
     scenario.agents = agents;
     scenario.duration = seconds;
@@ -267,7 +274,7 @@ fn run_options(opts: &BenchOptions, agents: u32, seconds: f64, realtime: bool, d
 }
 
 /// A tick of a run, every process's usage then, and when.
-type Mark = (u64, Snapshot, Instant);
+pub(crate) type Mark = (u64, Snapshot, Instant);
 
 async fn one_run(
     opts: &BenchOptions,

@@ -114,6 +114,42 @@ pub fn run_processes() -> BTreeMap<String, Vec<u32>> {
     groups
 }
 
+/// The TCP payload bytes received so far by the sockets of this run's processes of group `name`
+/// (`stmr-agent`), as the kernel counts them per socket (`ss -tinp`'s `bytes_received`), or
+/// `None` when `ss` cannot be run.
+#[must_use]
+pub fn tcp_received(name: &str) -> Option<u64> {
+    let pids: std::collections::BTreeSet<u32> = run_processes().remove(name).unwrap_or_default().into_iter().collect();
+    let out = std::process::Command::new("ss").args(["-tinpH"]).output().ok()?;
+    if !out.status.success() {
+        return None;
+    }
+    Some(sum_received(&String::from_utf8_lossy(&out.stdout), &pids))
+}
+
+/// `ss -tinp` output: a line per socket naming its processes (`pid=…`), then a line of its
+/// figures (`bytes_received:…`); the sockets of `pids` added up.
+fn sum_received(text: &str, pids: &std::collections::BTreeSet<u32>) -> u64 {
+    let mut total = 0;
+    let mut ours = false;
+    for line in text.lines() {
+        if line.starts_with(char::is_whitespace) {
+            if ours {
+                let bytes = line.split_whitespace().find_map(|f| f.strip_prefix("bytes_received:"));
+                total += bytes.and_then(|b| b.parse::<u64>().ok()).unwrap_or(0);
+            }
+            ours = false;
+        } else {
+            ours = line
+                .split("pid=")
+                .skip(1)
+                .filter_map(|rest| rest.split(|c: char| !c.is_ascii_digit()).next()?.parse::<u32>().ok())
+                .any(|pid| pids.contains(&pid));
+        }
+    }
+    total
+}
+
 /// Every thread of every process of the run at one moment: group → (pid, tid) → usage.
 pub type Snapshot = BTreeMap<String, BTreeMap<(u32, u32), Usage>>;
 
@@ -208,5 +244,22 @@ mod tests {
         let _ = child.wait();
         assert_eq!(groups.get("launcher").map(Vec::len), Some(1));
         assert_eq!(groups.get("sleep"), Some(&vec![child.id()]), "{groups:?}");
+    }
+
+    #[test]
+    fn the_bytes_received_are_those_of_the_sockets_of_the_processes_asked_for() {
+        let ss = "ESTAB 0 0 127.0.0.1:1 127.0.0.1:7447 users:((\"stmr-agent\",pid=12,fd=9))\n\
+                  \t bbr bytes_sent:10 bytes_acked:11 bytes_received:1000 segs_out:3\n\
+                  ESTAB 0 0 127.0.0.1:2 127.0.0.1:7447 users:((\"stmr-agent\",pid=120,fd=9))\n\
+                  \t bbr bytes_received:50 segs_out:3\n\
+                  ESTAB 0 0 127.0.0.1:3 127.0.0.1:7447 users:((\"stmr-world\",pid=7,fd=9),(\"x\",pid=13,fd=1))\n\
+                  \t bbr bytes_received:7 segs_out:3\n\
+                  ESTAB 0 0 127.0.0.1:4 127.0.0.1:7447\n\
+                  \t bbr bytes_received:9999\n";
+        let pids = |p: &[u32]| p.iter().copied().collect();
+        assert_eq!(sum_received(ss, &pids(&[12])), 1000, "pid 12, not 120");
+        assert_eq!(sum_received(ss, &pids(&[12, 120])), 1050);
+        assert_eq!(sum_received(ss, &pids(&[13])), 7, "a socket shared by two processes");
+        assert_eq!(sum_received(ss, &pids(&[])), 0, "a socket of nobody we know is not counted");
     }
 }

@@ -5,7 +5,7 @@ use rayon::prelude::*;
 use stmr_agent::perception::Scene;
 use stmr_agent::{Agent, AgentError, Decision};
 use stmr_config::Scenario;
-use stmr_proto::{AgentId, AttentionReport, PoseFrame, VelocityCommand};
+use stmr_proto::{AgentId, AttentionReport, Neighbourhoods, PoseFrame, VelocityCommand};
 use stmr_world::World;
 
 /// One tick of a run: the tick-k poses and the decisions taken from them.
@@ -40,6 +40,10 @@ pub struct Simulation {
     reports: Vec<AttentionReport>,
     /// One grid over each tick's poses, shared by every agent's renderer.
     scene: Scene,
+    /// With a vision range and perfect perception: each agent decides on its own neighbourhood,
+    /// found once per tick for all (what `within` keeps of the whole frame, so the same
+    /// decisions, without each agent scanning all N poses).
+    range: Option<f64>,
     decisions: Vec<Option<Result<Decision, AgentError>>>,
     /// The threads the agents of one tick are decided on (none: the calling thread).
     pool: Option<rayon::ThreadPool>,
@@ -57,6 +61,7 @@ impl Simulation {
             commands: Vec::with_capacity(n),
             reports: Vec::with_capacity(n),
             scene: Scene::for_model(scenario.render.model),
+            range: scenario.sensing.range.filter(|_| scenario.sensing.is_perfect()),
             decisions: Vec::with_capacity(n),
             pool: None,
         }
@@ -120,12 +125,12 @@ impl Simulation {
     where
         E: From<AgentError>,
     {
-        let Self { ticks, world, agents, commands, reports, scene, decisions, .. } = self;
+        let Self { ticks, world, agents, commands, reports, scene, range, decisions, .. } = self;
         loop {
             let frame = world.frame();
             let tick = frame.tick;
-            scene.rebuild(&frame.poses);
-            decide_all(false, agents, decisions, frame, scene, commands, reports)?;
+            let near = sight(scene, *range, frame);
+            decide_all(false, agents, decisions, frame, scene, near.as_ref(), commands, reports)?;
             observe(&TickView { frame, t: world.time_of(tick), commands, reports })?;
             if tick >= *ticks {
                 return Ok(());
@@ -142,11 +147,11 @@ impl Simulation {
     where
         E: From<AgentError> + Send,
     {
-        let Self { ticks, world, agents, commands, reports, scene, decisions, .. } = self;
+        let Self { ticks, world, agents, commands, reports, scene, range, decisions, .. } = self;
         {
             let frame = world.frame();
-            scene.rebuild(&frame.poses);
-            pool.install(|| decide_all(true, agents, decisions, frame, scene, commands, reports))?;
+            let near = sight(scene, *range, frame);
+            pool.install(|| decide_all(true, agents, decisions, frame, scene, near.as_ref(), commands, reports))?;
         }
         // Tick k's poses and decisions while tick k + 1 is decided.
         let mut held = PoseFrame { tick: 0, stamp: 0.0, poses: Vec::new() };
@@ -162,10 +167,13 @@ impl Simulation {
             std::mem::swap(reports, &mut held_reports);
             world.step(|id| held_commands.get(id as usize).copied());
             let frame = world.frame();
-            scene.rebuild(&frame.poses);
+            let near = sight(scene, *range, frame);
             let view = TickView { frame: &held, t, commands: &held_commands, reports: &held_reports };
             let (seen, decided) = pool.install(|| {
-                rayon::join(|| observe(&view), || decide_all(true, agents, decisions, frame, scene, commands, reports))
+                rayon::join(
+                    || observe(&view),
+                    || decide_all(true, agents, decisions, frame, scene, near.as_ref(), commands, reports),
+                )
             });
             seen?;
             decided?;
@@ -173,14 +181,42 @@ impl Simulation {
     }
 }
 
+/// What the agents of `frame` see through: the neighbourhoods within `range`, or else the grid of
+/// the whole frame (`scene`, rebuilt).
+fn sight(scene: &mut Scene, range: Option<f64>, frame: &PoseFrame) -> Option<Neighbourhoods> {
+    match range {
+        Some(r) => Some(Neighbourhoods::new(frame, r)),
+        None => {
+            scene.rebuild(&frame.poses);
+            None
+        }
+    }
+}
+
+/// `agent`'s decision on `frame`: on its neighbourhood when there is a range, which is all its
+/// range would keep of the frame anyway.
+fn decide_one(
+    agent: &mut Agent,
+    frame: &PoseFrame,
+    scene: &Scene,
+    near: Option<&Neighbourhoods>,
+) -> Result<Decision, AgentError> {
+    match near {
+        Some(n) => agent.decide(&n.frame_of(frame, agent.id())),
+        None => agent.decide_in(frame, Some(scene)),
+    }
+}
+
 /// Every agent's decision on `frame`, in id order, into `commands` and `reports` (on the
 /// current rayon pool when `parallel`).
+#[allow(clippy::too_many_arguments)] // one tick's inputs and outputs, borrowed apart from one struct
 fn decide_all(
     parallel: bool,
     agents: &mut [Agent],
     decisions: &mut Vec<Option<Result<Decision, AgentError>>>,
     frame: &PoseFrame,
     scene: &Scene,
+    near: Option<&Neighbourhoods>,
     commands: &mut Vec<VelocityCommand>,
     reports: &mut Vec<AttentionReport>,
 ) -> Result<(), AgentError> {
@@ -194,7 +230,7 @@ fn decide_all(
             .par_iter_mut()
             .zip(decisions.par_iter_mut())
             .with_min_len(32)
-            .for_each(|(agent, out)| *out = Some(agent.decide_in(frame, Some(scene))));
+            .for_each(|(agent, out)| *out = Some(decide_one(agent, frame, scene, near)));
         for d in decisions.drain(..).flatten() {
             let d = d?;
             commands.push(d.command);
@@ -202,7 +238,7 @@ fn decide_all(
         }
     } else {
         for agent in agents {
-            let d = agent.decide_in(frame, Some(scene))?;
+            let d = decide_one(agent, frame, scene, near)?;
             commands.push(d.command);
             reports.push(d.attention);
         }
@@ -216,8 +252,13 @@ mod tests {
 
     use super::*;
 
-    fn trace(scenario: &Scenario, threads: usize) -> Vec<(PoseFrame, Vec<VelocityCommand>, Vec<AttentionReport>)> {
-        let mut sim = Simulation::new(scenario).with_threads(threads).unwrap();
+    type Trace = Vec<(PoseFrame, Vec<VelocityCommand>, Vec<AttentionReport>)>;
+
+    fn trace(scenario: &Scenario, threads: usize) -> Trace {
+        trace_of(Simulation::new(scenario).with_threads(threads).unwrap())
+    }
+
+    fn trace_of(mut sim: Simulation) -> Trace {
         let mut out = Vec::new();
         sim.run(|v| -> Result<(), AgentError> {
             out.push((v.frame.clone(), v.commands.to_vec(), v.reports.to_vec()));
@@ -238,6 +279,25 @@ mod tests {
             assert_eq!(one.len(), 21);
             assert_eq!(one, three, "{model}");
             assert_eq!(Simulation::new(&s).with_threads(3).unwrap().threads(), 3);
+        }
+    }
+
+    #[test]
+    fn neighbourhoods_found_once_decide_as_each_agent_filtering_the_whole_frame() {
+        for model in ["disc", "point"] {
+            let text = format!(
+                "agents = 150\nduration = 1.0\nseed = 4\n[initial]\nside = 8.2\n[render]\nmodel = \"{model}\"\n[sensing]\nrange = 1.5\n"
+            );
+            let s = Scenario::from_toml_str(&text, "t.toml").unwrap();
+            let near = trace(&s, 3);
+            let mut whole = Simulation::new(&s);
+            whole.range = None;
+            let whole = trace_of(whole);
+            assert_eq!(near, whole, "{model}");
+            // And the range matters here: without it the same swarm moves otherwise.
+            let mut unlimited = s.clone();
+            unlimited.sensing.range = None;
+            assert_ne!(trace(&unlimited, 1), near, "{model}");
         }
     }
 }

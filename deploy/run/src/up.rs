@@ -32,7 +32,7 @@ pub enum UpError {
     #[error("serialising the scenario: {0}")]
     Scenario(String),
     #[error(
-        "{agents} agent processes need about {need_mib} MiB ({AGENT_RSS_MIB} MiB each), and this machine has {available_mib} MiB available: run fewer, or spread them over machines"
+        "{agents} agent processes need about {need_mib} MiB ({AGENT_MIB} MiB each), and this machine has {available_mib} MiB available: run fewer, or spread them over machines"
     )]
     TooMany { agents: u32, need_mib: u64, available_mib: u64 },
     #[error("{} not found: build every binary first (`cargo build --release`)", .0.display())]
@@ -212,8 +212,11 @@ fn tail(path: &Path, lines: usize) -> String {
     all[all.len().saturating_sub(lines)..].join("\n")
 }
 
-/// Resident memory of one agent process, measured by `stmr bench` (12.8–14.1 MiB), rounded up.
-pub const AGENT_RSS_MIB: u64 = 16;
+/// The memory one agent process takes from the machine, rounded up: measured by `stmr bench
+/// --processes` as 1.3–2.0 MiB of proportional set size each, and 1,000 of them took about
+/// 2.5 GiB of `MemAvailable` (their resident sets, 13–14 MiB each, count the shared binary and
+/// libraries in every process).
+pub const AGENT_MIB: u64 = 4;
 
 /// `MemAvailable` of `/proc/meminfo` (MiB), when the system says.
 fn available_mib() -> Option<u64> {
@@ -224,7 +227,7 @@ fn available_mib() -> Option<u64> {
 
 /// Refuse, before starting anything, a swarm whose processes this machine cannot hold.
 pub fn check_capacity(agents: u32) -> Result<(), UpError> {
-    let need_mib = u64::from(agents) * AGENT_RSS_MIB;
+    let need_mib = u64::from(agents) * AGENT_MIB;
     match available_mib() {
         Some(available_mib) if need_mib > available_mib * 9 / 10 => {
             Err(UpError::TooMany { agents, need_mib, available_mib })
@@ -526,7 +529,7 @@ mod capacity_tests {
     fn a_swarm_the_machine_cannot_hold_is_refused_with_the_figures() {
         let available = available_mib().expect("/proc/meminfo");
         assert!(check_capacity(20).is_ok());
-        let too_many = u32::try_from(available / AGENT_RSS_MIB + 1).unwrap_or(u32::MAX);
+        let too_many = u32::try_from(available / AGENT_MIB + 1).unwrap_or(u32::MAX);
         let e = check_capacity(too_many).unwrap_err();
         assert!(matches!(e, UpError::TooMany { .. }), "{e}");
         assert!(e.to_string().contains(&format!("{too_many} agent processes")), "{e}");

@@ -107,15 +107,15 @@ impl Layout {
 
     /// `stmr bench`'s scratch directory: its reports and the run directories of its runs.
     pub fn bench() -> Self {
-        let own = ["bench.json", "soak.json", "scale.json", "scale.csv", "scale.png", "scale.svg"];
+        let own = ["bench.json", "soak.json", "scale.json", "scale.csv", "scale.png", "scale.svg", "processes.json"];
         let runs = Self::run()
             .files
             .into_iter()
-            .flat_map(|p| ["lockstep-*", "realtime-*", "soak-*", "scale-*"].map(|d| format!("{d}/{p}")));
+            .flat_map(|p| ["lockstep-*", "realtime-*", "soak-*", "scale-*", "processes-*"].map(|d| format!("{d}/{p}")));
         Self::new(
             "a bench directory",
             Self::owned(&own).chain(runs),
-            &["bench.json", "soak.json", "scale.json", "lockstep-*/run.log"],
+            &["bench.json", "soak.json", "scale.json", "processes.json", "lockstep-*/run.log"],
         )
     }
 

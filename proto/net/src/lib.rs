@@ -273,6 +273,18 @@ impl ZenohArgs {
                 });
             }
         }
+        if mode == Mode::Router {
+            // Zenoh's defaults refuse a router's 1,001st session and its 101st handshake at once:
+            // a swarm of 1,000 agent processes (and its world, monitor and launcher) needs more.
+            for (key, default, ours) in [
+                ("transport/unicast/max_sessions", "1000", MAX_SESSIONS),
+                ("transport/unicast/accept_pending", "100", ACCEPT_PENDING),
+            ] {
+                if config.get_json(key).is_ok_and(|j| j.trim() == default) {
+                    set(&mut config, key, &ours.to_string())?;
+                }
+            }
+        }
         if mode == Mode::Router && !file_limits && self.link_limit > 0.0 {
             set(&mut config, "downsampling", &link_limits(self.link_limit, frame_limit).to_string())?;
         }
@@ -310,6 +322,32 @@ pub fn with_zenoh_runtime(spec: &str) {
     // `exec` only returns on failure.
     let err = std::process::Command::new(exe).args(std::env::args_os().skip(1)).env(VAR, spec).exec();
     eprintln!("could not set {VAR} ({err}); going on with Zenoh's default runtimes");
+}
+
+/// The sessions a router of ours accepts (Zenoh's default: 1,000), unless its configuration file
+/// says otherwise: one per agent process, and a few more.
+pub const MAX_SESSIONS: usize = 100_000;
+
+/// Handshakes a router of ours accepts at once (Zenoh's default: 100): a thousand agent processes
+/// started together connect within a second or two.
+pub const ACCEPT_PENDING: usize = 2_000;
+
+/// Raise this process's soft limit on open files to its hard limit, and return it: a router (the
+/// world's, `stmr up`'s or `stmr router`) holds a connection per agent process, and `stmr up` a
+/// few pipes per child, past the usual soft limit of 1,024 at a few hundred agents. `None` when
+/// the limit cannot be read.
+pub fn raise_open_files_limit() -> Option<u64> {
+    use rustix::process::{Resource, getrlimit, setrlimit};
+    let mut limit = getrlimit(Resource::Nofile);
+    if limit.current != limit.maximum {
+        limit.current = limit.maximum;
+        if let Err(e) = setrlimit(Resource::Nofile, limit) {
+            tracing::debug!(error = %e, "could not raise the open-files limit");
+            return getrlimit(Resource::Nofile).current;
+        }
+    }
+    // None is unlimited.
+    Some(limit.current.unwrap_or(u64::MAX))
 }
 
 /// Configuration of an embedded router listening on `listen` (loopback by default).
@@ -660,6 +698,22 @@ mod tests {
         assert!(json.contains("17447"), "{json}");
         assert!(ZenohArgs::client("tcp/127.0.0.1:1", "bad/name").swarm().is_err());
         assert!(router_config(&["tcp/127.0.0.1:17448".into()]).is_ok());
+    }
+
+    #[test]
+    fn routers_accept_a_thousand_agents_unless_their_file_says_otherwise() {
+        let r = router_config(&["tcp/127.0.0.1:0".to_owned()]).unwrap();
+        assert_eq!(r.get_json("transport/unicast/max_sessions").unwrap(), MAX_SESSIONS.to_string());
+        assert_eq!(r.get_json("transport/unicast/accept_pending").unwrap(), ACCEPT_PENDING.to_string());
+        let dir = std::env::temp_dir().join(format!("stmr-net-sessions-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let file = dir.join("r.json5");
+        std::fs::write(&file, "{ transport: { unicast: { max_sessions: 50 } } }").unwrap();
+        let r = router_config_file(&[], &[], Some(&file), LINK_LIMIT_HZ).unwrap();
+        let _ = std::fs::remove_dir_all(&dir);
+        assert_eq!(r.get_json("transport/unicast/max_sessions").unwrap(), "50");
+        let client = ZenohArgs::client("tcp/127.0.0.1:7447", "a").config(Mode::Client).unwrap();
+        assert_eq!(client.get_json("transport/unicast/max_sessions").unwrap(), "1000");
     }
 
     #[test]

@@ -44,4 +44,9 @@ impl Presence {
     pub fn expected(&self) -> Vec<AgentId> {
         self.alive.difference(&self.lost).copied().collect()
     }
+
+    /// Whether the lockstep world waits for `agent` ([`Self::expected`] holds it).
+    pub fn is_expected(&self, agent: AgentId) -> bool {
+        self.alive.contains(&agent) && !self.lost.contains(&agent)
+    }
 }

@@ -93,6 +93,8 @@ fn main() -> ExitCode {
     stmr_net::with_zenoh_runtime(stmr_net::SINGLE_THREAD_RUNTIME);
     init_logging();
     let cli = Cli::parse();
+    // A connection per agent when it hosts the router.
+    let _ = stmr_net::raise_open_files_limit();
     let runtime = match tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build() {
         Ok(r) => r,
         Err(e) => {
