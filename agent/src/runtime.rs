@@ -1,6 +1,7 @@
 //! The agent process's loop (feature `runtime`): one [`Agent`] on a Zenoh session. It subscribes
-//! to raw pose frames only (the whole frame, or its near frame), decides on each with [`Agent::decide`] (the code `stmr sim` runs),
-//! and publishes its command with its attention report, one message per frame. When `shutdown` resolves (or, with
+//! to raw pose frames only (the whole frame, or its near frame), decides on each with
+//! [`Agent::decide`] (the code `stmr sim` runs), and publishes its command with its attention
+//! report, one message per frame. When `shutdown` resolves (or, with
 //! [`Options::exit_when_done`], when the world announces the end of its run) it publishes a stop
 //! command and leaves.
 //!

@@ -40,12 +40,22 @@ fn counts(summary: &serde_json::Value, key: &str) -> Vec<(String, u64)> {
 /// The fourth forgery: right after each of 20 real frames k, a forged frame k + 1 of the
 /// run with every neighbour moved 50 m. Run in lockstep and in real time.
 async fn forge_next_frames(clock: Clock, s: &stmr_config::Scenario, first: u64) -> (serde_json::Value, String) {
+    forge_next_frames_on(Key::Frame, clock, s, first).await
+}
+
+/// [`forge_next_frames`] on `key`: the whole frame, or one agent's near frame.
+async fn forge_next_frames_on(
+    key: Key,
+    clock: Clock,
+    s: &stmr_config::Scenario,
+    first: u64,
+) -> (serde_json::Value, String) {
     let tmp = tempfile::tempdir().unwrap();
     let net = Net::new().await;
     let out = tmp.path().join("run");
     let swarm = LocalSwarm::start(&net, s, &out, clock).await;
     let hostile = net.session().await;
-    let frames = hostile.declare_subscriber(net.swarm.key(Key::Frame)).await.unwrap();
+    let frames = hostile.declare_subscriber(net.swarm.key(key)).await.unwrap();
     let (mut forged, mut answered) = (BTreeSet::new(), BTreeSet::new());
     while let Ok(Ok(sample)) = tokio::time::timeout(Duration::from_secs(5), frames.recv_async()).await {
         let bytes = sample.payload().to_bytes().to_vec();
@@ -58,7 +68,7 @@ async fn forge_next_frames(clock: Clock, s: &stmr_config::Scenario, first: u64) 
             break;
         }
         let fake = encode(&next_frame_moved(&heard, s.dt)).unwrap();
-        hostile.put(net.swarm.key(Key::Frame), fake.clone()).await.unwrap();
+        hostile.put(net.swarm.key(key), fake.clone()).await.unwrap();
         forged.insert(fake);
     }
     drop(frames);
@@ -117,6 +127,30 @@ async fn forged_next_frames_are_detected_and_a_real_time_swarm_is_back_within_a_
     let s = scenario("default", &["duration=6", "seed=1"]);
     let (summary, error) = forge_next_frames(Clock::Realtime { watchdog: Duration::from_millis(500) }, &s, 30).await;
     assert_detected_and_recovered(&summary, &error, s.ticks(), s.agents, 20);
+}
+
+/// With near frames: a forged near frame k + 1 for agent 0 after each of its 20 real ones. The
+/// world tells it from its own (it hears near frames from other processes only), agent 0 counts
+/// each beside the real one, and nobody else hears them.
+#[allow(clippy::await_holding_lock)]
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn forged_near_frames_are_detected_by_the_world_and_the_agent_they_were_for() {
+    let _serial = serial();
+    let s = scenario("default", &["duration=10", "seed=1", "sensing.range=2"]);
+    assert!(s.sensing.near_frames().is_some());
+    let (summary, error) =
+        forge_next_frames_on(Key::Near(0), Clock::Lockstep { deadline: Duration::from_secs(2) }, &s, 40).await;
+    assert!(error.contains("20 frame(s) of this run that the world did not publish"), "{error}");
+    assert_eq!(summary["healthy"], false, "{summary}");
+    assert_eq!(summary["ticks"], s.ticks(), "the run went to its end: {summary}");
+    let conflicts: std::collections::BTreeMap<String, u64> = counts(&summary, "frame/conflict").into_iter().collect();
+    assert_eq!((conflicts.get("world"), conflicts.get("agent/0")), (Some(&20), Some(&20)), "{conflicts:?}");
+    let others: Vec<_> =
+        conflicts.iter().filter(|(p, n)| !["world", "agent/0"].contains(&p.as_str()) && **n > 0).collect();
+    assert!(others.is_empty(), "only the world and agent 0 heard them: {others:?}");
+    let events = summary["runtime"]["events"].as_array().unwrap();
+    assert_eq!(events.iter().filter(|e| e["kind"] == "forged-frame").count(), 1, "{events:?}");
+    assert_eq!(events.iter().filter(|e| e["kind"] == "lost").count(), 0, "{events:?}");
 }
 
 /// The third forgery: commands of the run for agents 0–2 at the current tick, within the

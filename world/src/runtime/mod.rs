@@ -336,13 +336,13 @@ impl Outputs {
     }
 
     /// The frame of `f.tick` again, the same bytes (no clock): a lockstep tick whose commands
-    /// from `missing` have not arrived (with near frames, theirs only). An agent answers a
-    /// repeated frame with the command it already sent.
+    /// from `missing` have not arrived (with near frames, theirs, and the whole frame for the
+    /// agents that take it). An agent answers a repeated frame with the command it already sent.
     async fn resend(&self, f: &PoseFrame, missing: &[AgentId]) -> Result<(), RunError> {
         if let Some(near) = &self.near {
             let mut frames = near.encode(self.run, f)?;
             frames.retain(|(agent, _)| missing.binary_search(agent).is_ok());
-            return near.put(frames).await;
+            near.put(frames).await?;
         }
         let bytes = encode(&FrameMsg { run: self.run, frame: f.clone() })?;
         self.frame.put(bytes).await.context("publishing the frame again")?;
