@@ -371,5 +371,10 @@ async fn processes_cmd(args: &BenchArgs, opts: &stmr_lab::bench::BenchOptions, o
     } else {
         out!("machine: {}; JSON in {}", stmr_lab::bench::machine(), out.join("processes.json").display());
     }
+    let differ: Vec<String> =
+        cases.iter().filter(|c| !c.identical_to_sim).map(|c| format!("N = {} {} frames", c.agents, c.frames)).collect();
+    if !differ.is_empty() {
+        anyhow::bail!("these runs differ from stmr sim's of the same scenario: {}", differ.join(", "));
+    }
     Ok(())
 }

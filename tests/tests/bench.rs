@@ -110,3 +110,41 @@ fn the_scale_benchmark_measures_each_case_in_its_own_process_at_the_scenarios_de
     // No exponent is fitted from fewer than two cases of N ≥ 100.
     assert!(!stdout.contains("grows as"), "{stdout}");
 }
+
+#[test]
+fn the_process_bench_runs_whole_and_near_frames_and_checks_each_against_stmr_sim() {
+    let _serial = stmr_tests::serial();
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("processes");
+    let port = stmr_tests::free_port().to_string();
+    let o = std::process::Command::new(stmr_tests::bin("stmr"))
+        .args(["bench", "--processes", "30", "--processes-range", "1", "--seconds", "4", "--port", &port, "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{stdout}{}", String::from_utf8_lossy(&o.stderr));
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("processes.json")).unwrap()).unwrap();
+    let cases = report["cases"].as_array().unwrap();
+    let frames: Vec<&str> = cases.iter().map(|c| c["frames"].as_str().unwrap()).collect();
+    assert_eq!(frames, ["full", "near"], "{stdout}");
+    let f = |c: &serde_json::Value, k: &str| c[k].as_f64().unwrap_or(f64::NAN);
+    for c in cases {
+        assert_eq!(c["identical_to_sim"], true, "{c}");
+        let (n, side) = (f(c, "agents"), f(c, "side_m"));
+        assert!((n / (side * side) - 20.0 / 9.0).abs() < 1e-9, "the density is kept: {c}");
+        assert!(f(c, "startup_s") > 0.0 && f(c, "speedup") > 0.0, "{c}");
+        assert!(f(c, "pss_total_mib") > 0.0 && f(c, "pss_total_mib") <= f(c, "rss_total_mib"), "{c}");
+        assert_eq!(c["memory"]["stmr-agent"]["processes"], 30, "{c}");
+    }
+    let (full, near) = (&cases[0], &cases[1]);
+    // The whole frame holds all 30; a 1 m range at 2.2 agents per m² about 8.
+    assert!((f(full, "poses_per_frame") - 30.0).abs() < 1e-9, "{full}");
+    assert!(f(near, "poses_per_frame") < 15.0, "{near}");
+    // What the agents' sockets received follows: fewer poses, fewer bytes (when `ss` is there).
+    if let (Some(a), Some(b)) = (full["received_per_agent_tick"].as_f64(), near["received_per_agent_tick"].as_f64()) {
+        assert!(b < a * 0.7, "near {b} B against whole {a} B per agent-tick");
+        assert!(a > 30.0 * 45.0, "a whole frame of 30 poses is at least 1,350 B: {a}");
+    }
+}

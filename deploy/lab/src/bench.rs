@@ -27,6 +27,9 @@ pub enum BenchError {
     /// The Zenoh floor could not be measured.
     #[error("measuring the zenoh floor: {0}")]
     Floor(String),
+    /// The in-process run a case is compared with failed.
+    #[error("running stmr sim to compare: {0}")]
+    Sim(String),
 }
 
 /// What to measure.

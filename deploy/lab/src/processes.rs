@@ -39,6 +39,9 @@ pub struct ProcessCase {
     /// TCP payload the agent processes received per agent-tick in the steady state (bytes, Zenoh's
     /// framing included), from the kernel's count of each socket (`ss`); `None` without `ss`.
     pub received_per_agent_tick: Option<f64>,
+    /// Whether the run's trajectories and metrics are byte for byte `stmr sim`'s of the same
+    /// scenario (run in this process after the case).
+    pub identical_to_sim: bool,
     /// Memory at 90 % of the run, per process group: the agents, the world (with its router),
     /// the launcher.
     pub memory: BTreeMap<String, GroupMemory>,
@@ -148,6 +151,23 @@ fn case_scenario(base: &Scenario, agents: u32, range: f64, frames: Frames) -> Sc
     s
 }
 
+/// Whether the run in `dir` is `stmr sim`'s of `scenario`, byte for byte (its `trajectories.csv`
+/// and `metrics.csv`), the simulation run here into a scratch directory.
+fn identical_to_sim(scenario: &Scenario, dir: &Path) -> Result<bool, BenchError> {
+    let scratch = std::env::temp_dir().join(format!("stmr-bench-sim-{}-{}", std::process::id(), scenario.agents));
+    // A scratch directory of ours from an earlier case that failed.
+    let _ = std::fs::remove_dir_all(&scratch);
+    let result = stmr_run::simulate::simulate_to_dir(scenario, &scratch, 0, |_| {});
+    let same = result.map(|_| {
+        ["trajectories.csv", "metrics.csv"].iter().all(|f| {
+            let (a, b) = (std::fs::read(scratch.join(f)), std::fs::read(dir.join(f)));
+            matches!((a, b), (Ok(a), Ok(b)) if a == b)
+        })
+    });
+    let _ = std::fs::remove_dir_all(&scratch);
+    same.map_err(|e| BenchError::Sim(e.to_string()))
+}
+
 /// A moment of a case: the tick, every thread's usage, the agents' TCP bytes received, when.
 struct Mark {
     tick: u64,
@@ -209,6 +229,7 @@ async fn one_case(
         _ => (None, None),
     };
     let near = (scenario.sensing.near_frames().is_some()).then_some(range);
+    let identical = identical_to_sim(&up_opts.scenario, dir)?;
     let simulated = s.ticks as f64 * s.dt;
     Ok(ProcessCase {
         agents,
@@ -222,6 +243,7 @@ async fn one_case(
         speedup: simulated / s.wall_seconds,
         steady: steady_state,
         received_per_agent_tick: received,
+        identical_to_sim: identical,
         rss_total_mib: mem.values().map(|m: &GroupMemory| m.rss_total_mib).sum(),
         pss_total_mib: mem.values().map(|m| m.pss_total_mib).sum(),
         memory: mem,
@@ -256,7 +278,7 @@ pub fn line(c: &ProcessCase) -> String {
     let st = c.steady.as_ref();
     let agents_mem = c.memory.get("stmr-agent").copied().unwrap_or_default();
     format!(
-        "N = {:>4} {:<4} frames ({:.0} poses each): start-up {:.1} s; {:.2}x real time ({:.2}x steady); {:.0} µs CPU per agent-tick ({:.0} in agents), world+router {:.1} ms/tick; {} B received per agent-tick; memory RSS {:.0} MiB, PSS {:.0} MiB in all (an agent: RSS {:.1}, PSS {:.1})",
+        "N = {:>4} {:<4} frames ({:.0} poses each): start-up {:.1} s; {:.2}x real time ({:.2}x steady); {:.0} µs CPU per agent-tick ({:.0} in agents), world+router {:.1} ms/tick; {} B received per agent-tick; memory RSS {:.0} MiB, PSS {:.0} MiB in all (an agent: RSS {:.1}, PSS {:.1}); {}",
         c.agents,
         c.frames,
         c.poses_per_frame,
@@ -271,5 +293,6 @@ pub fn line(c: &ProcessCase) -> String {
         c.pss_total_mib,
         agents_mem.rss_mean_mib,
         agents_mem.pss_mean_mib,
+        if c.identical_to_sim { "byte-identical to stmr sim" } else { "DIFFERS from stmr sim" },
     )
 }
