@@ -74,6 +74,8 @@ fn bench_reports_steady_state_usage_of_every_process_and_the_floors() {
 
 #[test]
 fn the_scale_benchmark_measures_each_case_in_its_own_process_at_the_scenarios_density() {
+    // Alone: its cases load both cores, and the other benches' figures are of a machine at rest.
+    let _serial = serial();
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("scale");
     let o = std::process::Command::new(stmr_tests::bin("stmr"))
@@ -113,12 +115,12 @@ fn the_scale_benchmark_measures_each_case_in_its_own_process_at_the_scenarios_de
 
 #[test]
 fn the_process_bench_runs_whole_and_near_frames_and_checks_each_against_stmr_sim() {
-    let _serial = stmr_tests::serial();
+    let _serial = serial();
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("processes");
     let port = stmr_tests::free_port().to_string();
     let o = std::process::Command::new(stmr_tests::bin("stmr"))
-        .args(["bench", "--processes", "30", "--processes-range", "1", "--seconds", "4", "--port", &port, "--out"])
+        .args(["bench", "--processes", "30", "--processes-range", "1", "--seconds", "6", "--port", &port, "--out"])
         .arg(&out)
         .output()
         .unwrap();
@@ -137,6 +139,7 @@ fn the_process_bench_runs_whole_and_near_frames_and_checks_each_against_stmr_sim
         assert!(f(c, "startup_s") > 0.0 && f(c, "speedup") > 0.0, "{c}");
         assert!(f(c, "pss_total_mib") > 0.0 && f(c, "pss_total_mib") <= f(c, "rss_total_mib"), "{c}");
         assert_eq!(c["memory"]["stmr-agent"]["processes"], 30, "{c}");
+        assert!(c["steady"].is_object(), "the steady state was measured: {c}");
     }
     let (full, near) = (&cases[0], &cases[1]);
     // The whole frame holds all 30; a 1 m range at 2.2 agents per m² about 8.

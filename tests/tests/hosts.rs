@@ -15,7 +15,7 @@ use std::collections::BTreeMap;
 use std::path::Path;
 use std::time::Duration;
 
-use stmr_proto::{FrameMsg, Neighbourhoods, Pose, PoseFrame, encode};
+use stmr_proto::{FrameMsg, Neighbourhoods, PoseFrame, encode};
 use stmr_tests::netns::{Link, Netns, or_skip};
 use stmr_tests::{Reaped, assert_same_run, free_port, serial, sim, summary};
 
@@ -46,27 +46,11 @@ fn host_of(agent: u32) -> u32 {
     agent % AGENT_HOSTS
 }
 
-/// Every tick's poses from a run's `trajectories.csv` (x and y exact: the file's numbers
-/// round-trip).
+/// Every tick's poses, from a run's log.
 fn frames(dir: &Path) -> Vec<PoseFrame> {
-    let text = std::fs::read_to_string(dir.join("trajectories.csv")).unwrap();
-    let mut by_tick: BTreeMap<u64, Vec<Pose>> = BTreeMap::new();
-    for line in text.lines().skip(1) {
-        let f: Vec<&str> = line.split(',').collect();
-        let tick: u64 = f[0].parse().unwrap();
-        let pose = Pose {
-            agent: f[2].parse().unwrap(),
-            tick,
-            stamp: f[1].parse().unwrap(),
-            x: f[3].parse().unwrap(),
-            y: f[4].parse().unwrap(),
-            theta: 0.0,
-            v: 0.0,
-            omega: 0.0,
-        };
-        by_tick.entry(tick).or_default().push(pose);
-    }
-    by_tick.into_iter().map(|(tick, poses)| PoseFrame { tick, stamp: poses[0].stamp, poses }).collect()
+    let log = stmr_rundir::runlog::read_log(std::fs::File::open(dir.join("run.log")).unwrap()).unwrap();
+    assert!(log.error.is_none(), "{:?}", log.error);
+    log.frames().into_iter().cloned().collect()
 }
 
 /// Encoded size of a frame message (sizes depend on ids and ticks, not on the numbers).
@@ -75,7 +59,8 @@ fn size(frame: PoseFrame) -> u64 {
 }
 
 /// The payload bytes per tick the world sends towards each agent host: its agents' near frames
-/// (`near`), or one whole frame (`whole`), over every tick of the run.
+/// (`near`), or one whole frame (`whole`), over every tick of the run (sizes depend on ids and
+/// ticks, not on the numbers).
 fn expected_per_tick(frames: &[PoseFrame], near_hosts: &[u32]) -> BTreeMap<u32, f64> {
     let mut sum: BTreeMap<u32, u64> = BTreeMap::new();
     for f in frames {

@@ -223,24 +223,26 @@ fn cpu_model() -> String {
 
 /// Memory of one process (KiB), from `/proc/<pid>/smaps_rollup`.
 #[derive(Debug, Clone, Copy, Default)]
-struct Memory {
-    rss: u64,
-    pss: u64,
-    anon: u64,
+pub(crate) struct Memory {
+    pub rss: u64,
+    pub pss: u64,
+    pub anon: u64,
+}
+
+impl Memory {
+    /// Process `pid`'s, or `None` when it is gone.
+    pub(crate) fn of(pid: u32) -> Option<Self> {
+        let rollup = std::fs::read_to_string(format!("/proc/{pid}/smaps_rollup")).ok()?;
+        let kb = |field: &str| -> Option<u64> {
+            rollup.lines().find(|l| l.starts_with(field))?.split_whitespace().nth(1)?.parse().ok()
+        };
+        Some(Self { rss: kb("Rss:")?, pss: kb("Pss:")?, anon: kb("Anonymous:")? })
+    }
 }
 
 /// The memory of this run's processes of executable `name` (see [`procstat::run_processes`]).
 fn children_memory(name: &str) -> Vec<Memory> {
-    let pids = procstat::run_processes().remove(name).unwrap_or_default();
-    pids.into_iter()
-        .filter_map(|pid| {
-            let rollup = std::fs::read_to_string(format!("/proc/{pid}/smaps_rollup")).ok()?;
-            let kb = |field: &str| -> Option<u64> {
-                rollup.lines().find(|l| l.starts_with(field))?.split_whitespace().nth(1)?.parse().ok()
-            };
-            Some(Memory { rss: kb("Rss:")?, pss: kb("Pss:")?, anon: kb("Anonymous:")? })
-        })
-        .collect()
+    procstat::run_processes().remove(name).unwrap_or_default().into_iter().filter_map(Memory::of).collect()
 }
 
 /// The `stmr up` of one measured run: the bench's scenario with `agents` for `seconds`, with a

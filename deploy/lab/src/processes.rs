@@ -12,10 +12,10 @@ use std::time::Instant;
 use serde::Serialize;
 use stmr_config::Scenario;
 use stmr_config::scenario::Frames;
-use stmr_proto::{Neighbourhoods, Pose, PoseFrame};
+use stmr_proto::Neighbourhoods;
 use stmr_rundir::Summary;
 
-use crate::bench::{BenchError, BenchOptions, Steady, run_options, steady};
+use crate::bench::{BenchError, BenchOptions, Memory, Steady, run_options, steady};
 use crate::procstat::{self, Snapshot};
 
 /// One measured case.
@@ -35,6 +35,7 @@ pub struct ProcessCase {
     /// The world's run loop (s) and simulated seconds per wall second over it.
     pub run_wall_s: f64,
     pub speedup: f64,
+    /// `None` when the window could not be measured (the launcher heard the clock late).
     pub steady: Option<Steady>,
     /// TCP payload the agent processes received per agent-tick in the steady state (bytes, Zenoh's
     /// framing included), from the kernel's count of each socket (`ss`); `None` without `ss`.
@@ -78,25 +79,19 @@ pub fn frames_name(f: Frames) -> &'static str {
     }
 }
 
-/// Memory of this process and its children, by group, from `/proc/<pid>/smaps_rollup` (KiB).
+/// Memory of this process and its children, by group.
 fn memory() -> BTreeMap<String, GroupMemory> {
-    let kb = |pid: u32, field: &str| -> Option<u64> {
-        let rollup = std::fs::read_to_string(format!("/proc/{pid}/smaps_rollup")).ok()?;
-        rollup.lines().find(|l| l.starts_with(field))?.split_whitespace().nth(1)?.parse().ok()
-    };
     procstat::run_processes()
         .into_iter()
         .map(|(name, pids)| {
-            let (rss, pss): (Vec<u64>, Vec<u64>) =
-                pids.iter().filter_map(|&p| Some((kb(p, "Rss:")?, kb(p, "Pss:")?))).unzip();
-            let n = rss.len();
-            let mib = |v: &[u64]| v.iter().sum::<u64>() as f64 / 1024.0;
-            let mean = |total: f64| if n == 0 { f64::NAN } else { total / n as f64 };
-            let (r, p) = (mib(&rss), mib(&pss));
+            let each: Vec<Memory> = pids.into_iter().filter_map(Memory::of).collect();
+            let mib = |f: fn(&Memory) -> u64| each.iter().map(f).sum::<u64>() as f64 / 1024.0;
+            let mean = |total: f64| if each.is_empty() { f64::NAN } else { total / each.len() as f64 };
+            let (r, p) = (mib(|m| m.rss), mib(|m| m.pss));
             (
                 name,
                 GroupMemory {
-                    processes: n,
+                    processes: each.len(),
                     rss_total_mib: r,
                     pss_total_mib: p,
                     rss_mean_mib: mean(r),
@@ -108,30 +103,21 @@ fn memory() -> BTreeMap<String, GroupMemory> {
 }
 
 /// Poses per agent-frame over a run: N with whole frames, each agent's neighbourhood with near
-/// ones (from its `trajectories.csv`).
+/// ones (from its run log).
 fn poses_per_frame(dir: &Path, range: Option<f64>) -> Option<f64> {
-    let text = std::fs::read_to_string(dir.join("trajectories.csv")).ok()?;
-    let mut by_tick: BTreeMap<u64, Vec<Pose>> = BTreeMap::new();
-    for line in text.lines().skip(1) {
-        let f: Vec<&str> = line.split(',').collect();
-        let (tick, agent, x, y) = (f.first()?.parse().ok()?, f.get(2)?.parse().ok()?, f.get(3)?, f.get(4)?);
-        let pose =
-            Pose { agent, tick, stamp: 0.0, x: x.parse().ok()?, y: y.parse().ok()?, theta: 0.0, v: 0.0, omega: 0.0 };
-        by_tick.entry(tick).or_default().push(pose);
-    }
+    let log = stmr_rundir::runlog::read_log(std::fs::File::open(dir.join("run.log")).ok()?).ok()?;
     let (mut poses, mut frames) = (0usize, 0usize);
     let mut idx = Vec::new();
-    for (tick, list) in by_tick {
-        let f = PoseFrame { tick, stamp: 0.0, poses: list };
+    for f in log.frames() {
         match range {
             None => {
                 poses += f.poses.len() * f.poses.len();
                 frames += f.poses.len();
             }
             Some(r) => {
-                let n = Neighbourhoods::new(&f, r);
+                let n = Neighbourhoods::new(f, r);
                 for p in &f.poses {
-                    n.indices(&f, p.agent, &mut idx);
+                    n.indices(f, p.agent, &mut idx);
                     poses += idx.len();
                     frames += 1;
                 }
@@ -219,8 +205,15 @@ async fn one_case(
         return Err(BenchError::Failed { agents, failed: outcome.failed });
     }
     let s = Summary::read(&outcome.summary)?;
+    // The marks are taken when the launcher hears the clock: on a starved machine it may hear
+    // both late, at the end of a short run, and the window between them is then no window. A
+    // window less than half as long as its ticks took on average is not measured.
+    let tick_s = s.wall_seconds / s.ticks.max(1) as f64;
+    let on_time = |a: &Mark, b: &Mark| {
+        b.at.duration_since(a.at).as_secs_f64() >= 0.5 * b.tick.saturating_sub(a.tick) as f64 * tick_s
+    };
     let (steady_state, received) = match marks.as_slice() {
-        [a, b] => {
+        [a, b] if on_time(a, b) => {
             let st = steady(agents, s.dt, &(a.tick, a.usage.clone(), a.at), &(b.tick, b.usage.clone(), b.at));
             let bytes = a.received.zip(b.received).map(|(x, y)| y.saturating_sub(x));
             let per = st.as_ref().and_then(|st| bytes.map(|b| b as f64 / st.agent_ticks.max(1) as f64));
@@ -275,19 +268,23 @@ pub async fn run(
 /// A case as one line of the table.
 #[must_use]
 pub fn line(c: &ProcessCase) -> String {
-    let st = c.steady.as_ref();
     let agents_mem = c.memory.get("stmr-agent").copied().unwrap_or_default();
+    let steady = c.steady.as_ref().map_or_else(
+        || "the steady state not measured (the launcher heard the clock late: run longer)".to_owned(),
+        |s| {
+            format!(
+                "{:.2}x steady; {:.0} µs CPU per agent-tick ({:.0} in agents), world+router {:.1} ms/tick",
+                s.speedup, s.cpu_per_agent_tick_us, s.agent_cpu_per_agent_tick_us, s.fixed_cpu_per_tick_ms
+            )
+        },
+    );
     format!(
-        "N = {:>4} {:<4} frames ({:.0} poses each): start-up {:.1} s; {:.2}x real time ({:.2}x steady); {:.0} µs CPU per agent-tick ({:.0} in agents), world+router {:.1} ms/tick; {} B received per agent-tick; memory RSS {:.0} MiB, PSS {:.0} MiB in all (an agent: RSS {:.1}, PSS {:.1}); {}",
+        "N = {:>4} {:<4} frames ({:.0} poses each): start-up {:.1} s; {:.2}x real time ({steady}); {} B received per agent-tick; memory RSS {:.0} MiB, PSS {:.0} MiB in all (an agent: RSS {:.1}, PSS {:.1}); {}",
         c.agents,
         c.frames,
         c.poses_per_frame,
         c.startup_s,
         c.speedup,
-        st.map_or(f64::NAN, |s| s.speedup),
-        st.map_or(f64::NAN, |s| s.cpu_per_agent_tick_us),
-        st.map_or(f64::NAN, |s| s.agent_cpu_per_agent_tick_us),
-        st.map_or(f64::NAN, |s| s.fixed_cpu_per_tick_ms),
         c.received_per_agent_tick.map_or_else(|| "?".to_owned(), |b| format!("{b:.0}")),
         c.rss_total_mib,
         c.pss_total_mib,

@@ -107,6 +107,17 @@ pub struct Log {
     pub error: Option<LogError>,
 }
 
+impl Log {
+    /// Every tick's frame, in the order recorded.
+    #[must_use]
+    pub fn frames(&self) -> Vec<&PoseFrame> {
+        self.records
+            .iter()
+            .filter_map(|r| if let Record::Tick { frame, .. } = r { Some(frame) } else { None })
+            .collect()
+    }
+}
+
 /// Read a whole log. Never panics; a damaged log yields the records before the damage.
 pub fn read_log(mut input: impl Read) -> io::Result<Log> {
     let mut bytes = Vec::new();

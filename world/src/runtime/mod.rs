@@ -265,15 +265,7 @@ impl NearFrames {
     /// Every agent's near frame of `f`, encoded, by id.
     fn encode(&self, run: RunId, f: &PoseFrame) -> Result<Vec<(AgentId, Vec<u8>)>, CodecError> {
         let near = stmr_proto::Neighbourhoods::new(f, self.range);
-        let mut idx = Vec::new();
-        let mut out = Vec::with_capacity(f.poses.len());
-        for p in &f.poses {
-            near.indices(f, p.agent, &mut idx);
-            let poses = idx.iter().map(|&i| f.poses[i]).collect();
-            let frame = PoseFrame { tick: f.tick, stamp: f.stamp, poses };
-            out.push((p.agent, encode(&FrameMsg { run, frame })?));
-        }
-        Ok(out)
+        f.poses.iter().map(|p| Ok((p.agent, encode(&FrameMsg { run, frame: near.frame_of(f, p.agent) })?))).collect()
     }
 
     /// Put each `(agent, bytes)` on that agent's key.
